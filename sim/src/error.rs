@@ -1,0 +1,45 @@
+//! Errors of the sim crate: bad input is an `Err`, never a panic or a NaN.
+
+use crate::domain::Domain;
+
+/// Everything that can go wrong in the model layer.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A robot or gait file field holds a value outside what is expected.
+    #[error("invalid field `{field}`: got {value}, expected {expected}")]
+    InvalidField {
+        field: String,
+        value: String,
+        expected: String,
+    },
+    /// A file could not be parsed (syntax, missing or unknown field); `path` is the JSON path.
+    #[error("cannot read {what}: at `{path}`: {message}")]
+    Parse {
+        what: String,
+        path: String,
+        message: String,
+    },
+    /// A vector argument has the wrong length.
+    #[error("{what}: expected {expected} values, got {got}")]
+    DimensionMismatch {
+        what: String,
+        expected: usize,
+        got: usize,
+    },
+    /// The constrained dynamics or a reset map met a singular matrix (e.g. the mass matrix
+    /// is not positive definite, or held contact rows are dependent).
+    #[error("singular {what} in domain {domain}: {detail}")]
+    Singular {
+        what: &'static str,
+        domain: Domain,
+        detail: String,
+    },
+    #[error("I/O error on {path}: {source}")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+pub type Result<T> = std::result::Result<T, SimError>;

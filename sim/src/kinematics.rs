@@ -1,0 +1,364 @@
+//! Planar forward kinematics of the 7-link biped, generic in the scalar so that exact
+//! derivatives come from dual numbers (SPEC §1).
+//!
+//! A point on a body is `p = p_hip + Σ_k w_k`, where `w_k = R(φ_k) r_k` are the world vectors of
+//! the chain segments from the hip to the point and `φ_k` their absolute pitch angles. Each `φ_k`
+//! is θ_b plus the leg's joint angles down to segment k, so with `R'(φ) r = perp(R(φ) r)`,
+//! `perp(v) = (v_z, −v_x)`:
+//! - ∂p/∂x_b = (1, 0), ∂p/∂z_b = (0, 1), ∂p/∂θ_b = Σ_k perp(w_k),
+//!   ∂p/∂q_joint j = Σ_{k ≥ j} perp(w_k);
+//! - J̇ q̇ = −Σ_k φ̇_k² w_k.
+#![allow(non_snake_case)]
+
+use nalgebra::{SMatrix, SVector, Vector2};
+
+use crate::robot::RobotModel;
+use crate::Scalar;
+
+/// Number of generalized coordinates, `q = [x_b, z_b, θ_b, st hip, st knee, st ankle, sw hip,
+/// sw knee, sw ankle]`.
+pub const NQ: usize = 9;
+/// Number of actuated joints.
+pub const NU: usize = 6;
+
+/// Configuration or velocity vector (dim NQ).
+pub type VectorQ<T = f64> = SVector<T, NQ>;
+/// Torque vector (dim NU).
+pub type VectorU<T = f64> = SVector<T, NU>;
+/// A 2×NQ planar point Jacobian (rows x, z).
+pub type PointJacobian<T = f64> = SMatrix<T, 2, NQ>;
+
+/// Which leg, in the current stance/swing labelling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Leg {
+    Stance,
+    Swing,
+}
+
+impl Leg {
+    /// Index in `q` of the leg's hip joint (its knee and ankle follow).
+    pub fn first_joint(self) -> usize {
+        match self {
+            Leg::Stance => 3,
+            Leg::Swing => 6,
+        }
+    }
+}
+
+/// A rigid body of the robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Body {
+    Torso,
+    Thigh(Leg),
+    Shank(Leg),
+    Foot(Leg),
+}
+
+impl Body {
+    /// All seven bodies.
+    pub const ALL: [Body; 7] = [
+        Body::Torso,
+        Body::Thigh(Leg::Stance),
+        Body::Shank(Leg::Stance),
+        Body::Foot(Leg::Stance),
+        Body::Thigh(Leg::Swing),
+        Body::Shank(Leg::Swing),
+        Body::Foot(Leg::Swing),
+    ];
+
+    /// Leg and depth below the hip (thigh 1, shank 2, foot 3); the torso has none.
+    fn chain(self) -> Option<(Leg, usize)> {
+        match self {
+            Body::Torso => None,
+            Body::Thigh(l) => Some((l, 1)),
+            Body::Shank(l) => Some((l, 2)),
+            Body::Foot(l) => Some((l, 3)),
+        }
+    }
+}
+
+/// The four foot contact points, in the current labelling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ContactPoint {
+    StHeel,
+    StToe,
+    SwHeel,
+    SwToe,
+}
+
+impl ContactPoint {
+    pub const ALL: [ContactPoint; 4] = [
+        ContactPoint::StHeel,
+        ContactPoint::StToe,
+        ContactPoint::SwHeel,
+        ContactPoint::SwToe,
+    ];
+
+    /// Name used in files and the CLI (`st_heel`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            ContactPoint::StHeel => "st_heel",
+            ContactPoint::StToe => "st_toe",
+            ContactPoint::SwHeel => "sw_heel",
+            ContactPoint::SwToe => "sw_toe",
+        }
+    }
+
+    pub fn leg(self) -> Leg {
+        match self {
+            ContactPoint::StHeel | ContactPoint::StToe => Leg::Stance,
+            ContactPoint::SwHeel | ContactPoint::SwToe => Leg::Swing,
+        }
+    }
+
+    /// Position of the point in the foot frame.
+    pub fn local(self, model: &RobotModel) -> [f64; 2] {
+        match self {
+            ContactPoint::StHeel | ContactPoint::SwHeel => model.foot.heel,
+            ContactPoint::StToe | ContactPoint::SwToe => model.foot.toe,
+        }
+    }
+}
+
+/// Position, Jacobian and acceleration bias of one point.
+#[derive(Clone, Copy, Debug)]
+pub struct PointKinematics<T: Scalar = f64> {
+    /// World position `[x, z]` (m).
+    pub p: Vector2<T>,
+    /// ∂p/∂q, 2×NQ.
+    pub J: PointJacobian<T>,
+    /// J̇ q̇ `[x, z]` (m/s²): the point's acceleration when q̈ = 0.
+    pub Jdot_qdot: Vector2<T>,
+}
+
+impl<T: Scalar> PointKinematics<T> {
+    /// Velocity J q̇ of the point.
+    pub fn velocity(&self, dq: &VectorQ<T>) -> Vector2<T> {
+        self.J * dq
+    }
+}
+
+/// Joint-level kinematics of one state `(q, q̇)`: absolute pitch angles, their rates, and the
+/// world vectors of the thigh and shank segments. Everything else is derived from it on demand.
+#[derive(Clone, Copy, Debug)]
+pub struct Kinematics<T: Scalar = f64> {
+    hip: Vector2<T>,
+    /// Absolute pitch per body (order of [`Body::ALL`]).
+    angle: [T; 7],
+    /// (cos φ, sin φ) per body.
+    rot: [(T, T); 7],
+    /// φ̇ per body.
+    rate: [T; 7],
+    /// World vector hip → knee and knee → ankle, per leg (stance, swing).
+    segment: [[Vector2<T>; 2]; 2],
+}
+
+fn body_index(body: Body) -> usize {
+    match body {
+        Body::Torso => 0,
+        Body::Thigh(Leg::Stance) => 1,
+        Body::Shank(Leg::Stance) => 2,
+        Body::Foot(Leg::Stance) => 3,
+        Body::Thigh(Leg::Swing) => 4,
+        Body::Shank(Leg::Swing) => 5,
+        Body::Foot(Leg::Swing) => 6,
+    }
+}
+
+fn leg_index(leg: Leg) -> usize {
+    match leg {
+        Leg::Stance => 0,
+        Leg::Swing => 1,
+    }
+}
+
+/// `R(φ) r` for a rotation about +y (positive pitches nose down), with `(c, s) = (cos φ, sin φ)`.
+#[inline]
+fn rotate<T: Scalar>((c, s): (T, T), r: [T; 2]) -> Vector2<T> {
+    Vector2::new(r[0] * c + r[1] * s, -r[0] * s + r[1] * c)
+}
+
+/// ∂(R(φ) r)/∂φ = perp(R(φ) r).
+#[inline]
+fn perp<T: Scalar>(v: &Vector2<T>) -> Vector2<T> {
+    Vector2::new(v.y, -v.x)
+}
+
+#[inline]
+pub(crate) fn cst<T: Scalar>(x: f64) -> T {
+    nalgebra::convert(x)
+}
+
+impl<T: Scalar> Kinematics<T> {
+    /// Evaluates the joint-level kinematics at `q` (dim NQ) and `dq` (dim NQ).
+    pub fn new(model: &RobotModel, q: &VectorQ<T>, dq: &VectorQ<T>) -> Self {
+        let mut angle = [q[2]; 7];
+        let mut rate = [dq[2]; 7];
+        for leg in [Leg::Stance, Leg::Swing] {
+            let j = leg.first_joint();
+            let (a, r) = (angle[0], rate[0]);
+            let i = 1 + 3 * leg_index(leg);
+            angle[i] = a + q[j];
+            angle[i + 1] = angle[i] + q[j + 1];
+            angle[i + 2] = angle[i + 1] + q[j + 2];
+            rate[i] = r + dq[j];
+            rate[i + 1] = rate[i] + dq[j + 1];
+            rate[i + 2] = rate[i + 1] + dq[j + 2];
+        }
+        let rot = angle.map(|a| (a.cos(), a.sin()));
+        let thigh = [T::zero(), cst(-model.thigh.length)];
+        let shank = [T::zero(), cst(-model.shank.length)];
+        let segment = [
+            [rotate(rot[1], thigh), rotate(rot[2], shank)],
+            [rotate(rot[4], thigh), rotate(rot[5], shank)],
+        ];
+        Kinematics {
+            hip: Vector2::new(q[0], q[1]),
+            angle,
+            rot,
+            rate,
+            segment,
+        }
+    }
+
+    /// Absolute pitch of a body (rad); for a foot this is its pitch γ.
+    pub fn pitch(&self, body: Body) -> T {
+        self.angle[body_index(body)]
+    }
+
+    /// Pitch rate of a body (rad/s).
+    pub fn pitch_rate(&self, body: Body) -> T {
+        self.rate[body_index(body)]
+    }
+
+    /// Kinematics of the point `local` (`[x, z]` in the body frame) of `body`.
+    pub fn point(&self, body: Body, local: [f64; 2]) -> PointKinematics<T> {
+        let b = body_index(body);
+        let tip = rotate(self.rot[b], [cst(local[0]), cst(local[1])]);
+        let mut J = PointJacobian::<T>::zeros();
+        J[(0, 0)] = T::one();
+        J[(1, 1)] = T::one();
+        let mut p = self.hip + tip;
+        let mut bias = tip * (-self.rate[b] * self.rate[b]);
+        let mut column = perp(&tip);
+        match body.chain() {
+            None => J.set_column(2, &column),
+            Some((leg, depth)) => {
+                let l = leg_index(leg);
+                let first = leg.first_joint();
+                // Walk from the point back up to the hip, accumulating Σ_{k ≥ j} perp(w_k).
+                J.set_column(first + depth - 1, &column);
+                for k in (0..depth - 1).rev() {
+                    let w = self.segment[l][k];
+                    let rate = self.rate[1 + 3 * l + k];
+                    p += w;
+                    bias -= w * (rate * rate);
+                    column += perp(&w);
+                    J.set_column(first + k, &column);
+                }
+                J.set_column(2, &column);
+            }
+        }
+        PointKinematics {
+            p,
+            J,
+            Jdot_qdot: bias,
+        }
+    }
+
+    /// Kinematics of a body's centre of mass.
+    pub fn com(&self, model: &RobotModel, body: Body) -> PointKinematics<T> {
+        self.point(body, body_com(model, body))
+    }
+
+    /// Kinematics of a foot contact point.
+    pub fn contact(&self, model: &RobotModel, point: ContactPoint) -> PointKinematics<T> {
+        self.point(Body::Foot(point.leg()), point.local(model))
+    }
+
+    /// Position of a leg's knee.
+    pub fn knee(&self, leg: Leg) -> Vector2<T> {
+        self.hip + self.segment[leg_index(leg)][0]
+    }
+
+    /// Position of a leg's ankle.
+    pub fn ankle(&self, leg: Leg) -> Vector2<T> {
+        let s = &self.segment[leg_index(leg)];
+        self.hip + s[0] + s[1]
+    }
+}
+
+/// COM of a body in its own frame.
+pub fn body_com(model: &RobotModel, body: Body) -> [f64; 2] {
+    match body {
+        Body::Torso => model.torso.com,
+        Body::Thigh(_) => model.thigh.com,
+        Body::Shank(_) => model.shank.com,
+        Body::Foot(_) => model.foot.com,
+    }
+}
+
+/// Mass and pitch inertia about the COM of a body.
+pub fn body_inertia(model: &RobotModel, body: Body) -> (f64, f64) {
+    match body {
+        Body::Torso => (model.torso.mass, model.torso.inertia),
+        Body::Thigh(_) => (model.thigh.mass, model.thigh.inertia),
+        Body::Shank(_) => (model.shank.mass, model.shank.inertia),
+        Body::Foot(_) => (model.foot.mass, model.foot.inertia),
+    }
+}
+
+/// Row selector S of a body's absolute pitch: φ = S q. Entries are 0 or 1 (dim NQ).
+pub fn pitch_selector(body: Body) -> [bool; NQ] {
+    let mut s = [false; NQ];
+    s[2] = true;
+    if let Some((leg, depth)) = body.chain() {
+        for k in 0..depth {
+            s[leg.first_joint() + k] = true;
+        }
+    }
+    s
+}
+
+/// The standing configuration of SPEC §1: torso up, legs straight, soles flat on z = 0.
+pub fn standing_configuration(model: &RobotModel) -> VectorQ {
+    let mut q = VectorQ::zeros();
+    q[1] = model.standing_hip_height();
+    q
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn standing_soles_on_the_ground() {
+        let m = RobotModel::planar7();
+        let q = standing_configuration(&m);
+        assert!((q[1] - 0.866).abs() < 1e-12);
+        let k = Kinematics::new(&m, &q, &VectorQ::zeros());
+        for c in ContactPoint::ALL {
+            let p = k.contact(&m, c).p;
+            assert!(p.y.abs() < 1e-12, "{c:?} at z = {}", p.y);
+        }
+        assert!((k.contact(&m, ContactPoint::StToe).p.x - 0.186).abs() < 1e-12);
+        assert!((k.contact(&m, ContactPoint::SwHeel).p.x + 0.062).abs() < 1e-12);
+        assert!((k.knee(Leg::Stance).y - 0.466).abs() < 1e-12);
+    }
+
+    #[test]
+    fn sign_conventions_match_spec() {
+        let m = RobotModel::planar7();
+        let mut q = standing_configuration(&m);
+        // Positive hip angle moves the distal end of a hanging leg backward.
+        q[3] = 0.3;
+        let k = Kinematics::new(&m, &q, &VectorQ::zeros());
+        assert!(k.knee(Leg::Stance).x < 0.0);
+        // Dorsiflexion (toe up) is negative.
+        let mut q = standing_configuration(&m);
+        q[8] = -0.2;
+        let k = Kinematics::new(&m, &q, &VectorQ::zeros());
+        assert!(k.contact(&m, ContactPoint::SwToe).p.y > 0.0);
+        assert!(k.contact(&m, ContactPoint::SwHeel).p.y < 0.0);
+    }
+}

@@ -1,0 +1,178 @@
+//! Impacts: the reset map of Eq. (5) holding every post-impact contact row (SPEC §3), its
+//! impulses and admissibility, and the stance/swing relabel at the end of a step.
+#![allow(non_snake_case)]
+
+use nalgebra::{Cholesky, Const, SMatrix, SVector};
+
+use crate::domain::{cone_margin, ContactSet, Domain, OA_CONTACTS, TOE_STRIKE_CONTACTS};
+use crate::dynamics::{held_rows, mass_matrix_and_bias, MatrixQ, RowValues};
+use crate::error::{Result, SimError};
+use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
+use crate::robot::RobotModel;
+use crate::Scalar;
+
+/// The two impacts of a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Impact {
+    /// UA → OA: the swing heel lands; held after: st toe (x, z), sw heel (x, z), p = 4.
+    HeelStrike,
+    /// OA → FA: the swing toe lands and the stance toe is released; held after: sw heel (x, z),
+    /// sw toe (z), p = 3. The relabel follows.
+    ToeStrike,
+}
+
+impl Impact {
+    /// Contact rows held right after the impact.
+    pub fn held(self) -> &'static ContactSet {
+        match self {
+            Impact::HeelStrike => &OA_CONTACTS,
+            Impact::ToeStrike => &TOE_STRIKE_CONTACTS,
+        }
+    }
+
+    /// The contact point released by the impact, if any.
+    pub fn released(self) -> Option<ContactPoint> {
+        match self {
+            Impact::HeelStrike => None,
+            Impact::ToeStrike => Some(ContactPoint::StToe),
+        }
+    }
+
+    /// The domain entered (OA, or FA after the relabel).
+    pub fn next_domain(self) -> Domain {
+        match self {
+            Impact::HeelStrike => Domain::OA,
+            Impact::ToeStrike => Domain::FA,
+        }
+    }
+}
+
+/// Why an impact is not admissible.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ImpactViolation {
+    /// A normal impulse or cone margin is negative (N·s): the ground would have to pull.
+    OutsideFrictionCone { margin: f64 },
+    /// The released point would keep moving into the ground (m/s, normal velocity < 0).
+    ReleasedPenetrates { point: ContactPoint, velocity: f64 },
+}
+
+/// Result of applying a reset map.
+#[derive(Clone, Debug)]
+pub struct ImpactOutcome {
+    /// q̇⁺ (dim NQ), before any relabel.
+    pub dq_plus: VectorQ,
+    /// Impulses δF on the held rows (N·s), order of [`Impact::held`].
+    pub impulse: RowValues,
+    /// Smallest normal impulse / cone margin of the impulses (N·s); ≥ 0 when admissible.
+    pub cone_margin: f64,
+    /// Normal velocity of the released point after the impact (m/s), if one is released.
+    pub release_velocity: Option<f64>,
+    /// Every reason the impact is inadmissible; empty when admissible.
+    pub violations: Vec<ImpactViolation>,
+}
+
+impl ImpactOutcome {
+    pub fn admissible(&self) -> bool {
+        self.violations.is_empty()
+    }
+}
+
+/// Post-impact velocity and impulses for held rows J (P×NQ):
+/// `[M −Jᵀ; J 0] [q̇⁺; δF] = [M q̇⁻; 0]` ⇒ δF = −(J M⁻¹ Jᵀ)⁻¹ J q̇⁻, q̇⁺ = q̇⁻ + M⁻¹ Jᵀ δF.
+/// Generic in the scalar for exact derivatives; `None` when M or J M⁻¹ Jᵀ is singular.
+pub(crate) fn impact_solve<T: Scalar, const P: usize>(
+    M: &MatrixQ<T>,
+    J: &SMatrix<T, P, 9>,
+    dq_minus: &VectorQ<T>,
+) -> Option<(VectorQ<T>, SVector<T, P>)> {
+    let chol = Cholesky::new(*M)?;
+    let MinvJt = chol.solve(&J.transpose());
+    let G = Cholesky::<T, Const<P>>::new(J * MinvJt)?;
+    let impulse = -G.solve(&(J * dq_minus));
+    Some((dq_minus + MinvJt * impulse, impulse))
+}
+
+/// Generic reset map: (q̇⁺, δF padded to 4 rows) at (q, q̇⁻).
+pub(crate) fn reset_velocity<T: Scalar>(
+    model: &RobotModel,
+    impact: Impact,
+    q: &VectorQ<T>,
+    dq_minus: &VectorQ<T>,
+) -> Option<(VectorQ<T>, SVector<T, 4>)> {
+    let kin = Kinematics::new(model, q, dq_minus);
+    let (M, _) = mass_matrix_and_bias(model, &kin);
+    let mut padded = SVector::<T, 4>::zeros();
+    let dq_plus = match impact {
+        Impact::HeelStrike => {
+            let (J, _) = held_rows::<T, 4>(model, &kin, impact.held());
+            let (v, f) = impact_solve(&M, &J, dq_minus)?;
+            padded.copy_from(&f);
+            v
+        }
+        Impact::ToeStrike => {
+            let (J, _) = held_rows::<T, 3>(model, &kin, impact.held());
+            let (v, f) = impact_solve(&M, &J, dq_minus)?;
+            padded.fixed_rows_mut::<3>(0).copy_from(&f);
+            v
+        }
+    };
+    Some((dq_plus, padded))
+}
+
+/// Reset map, Eq. (5) (SPEC §3: all held rows), with the admissibility verdict.
+pub fn reset_map(
+    model: &RobotModel,
+    impact: Impact,
+    q: &VectorQ,
+    dq_minus: &VectorQ,
+) -> Result<ImpactOutcome> {
+    let (dq_plus, padded) =
+        reset_velocity(model, impact, q, dq_minus).ok_or_else(|| SimError::Singular {
+            what: "impact matrix",
+            domain: impact.next_domain(),
+            detail: "M or J M⁻¹ Jᵀ of the post-impact rows is not positive definite".into(),
+        })?;
+    let set = impact.held();
+    let impulse = RowValues::from_slice(&padded.as_slice()[..set.rows.len()]);
+    let margin = cone_margin(set, impulse.as_slice(), model.friction_coefficient);
+    let mut violations = Vec::new();
+    if margin < 0.0 {
+        violations.push(ImpactViolation::OutsideFrictionCone { margin });
+    }
+    let release_velocity = impact.released().map(|point| {
+        let kin = Kinematics::new(model, q, &dq_plus);
+        let v = kin.contact(model, point).velocity(&dq_plus).y;
+        if v < 0.0 {
+            violations.push(ImpactViolation::ReleasedPenetrates { point, velocity: v });
+        }
+        v
+    });
+    Ok(ImpactOutcome {
+        dq_plus,
+        impulse,
+        cone_margin: margin,
+        release_velocity,
+        violations,
+    })
+}
+
+/// Relabel stance ↔ swing (SPEC §1): swaps the joint triples q3..q5 ↔ q6..q8; the base
+/// (x_b, z_b, θ_b), shared by both legs, is unchanged. Applies to q, q̇ and q̈ alike.
+pub fn relabel(v: &VectorQ) -> VectorQ {
+    let mut out = *v;
+    for i in 0..3 {
+        out[3 + i] = v[6 + i];
+        out[6 + i] = v[3 + i];
+    }
+    out
+}
+
+/// Relabels a torque vector (u0..u2 ↔ u3..u5).
+pub fn relabel_torques(u: &crate::kinematics::VectorU) -> crate::kinematics::VectorU {
+    let mut out = *u;
+    for i in 0..3 {
+        out[i] = u[3 + i];
+        out[3 + i] = u[i];
+    }
+    out
+}

@@ -1,0 +1,412 @@
+//! Robot description: the `gaitlab.robot/1` file, its validation, and the built-in `planar7`
+//! (SPEC §2).
+//!
+//! Link frames (SPEC §1): every link frame has x forward and z up when its absolute pitch is 0.
+//! The torso frame sits at the hip point, the thigh frame at the hip, the shank frame at the knee
+//! and the foot frame at the ankle; thigh and shank hang along their frame's −z axis, so the knee
+//! is at (0, −thigh.length) in the thigh frame and the ankle at (0, −shank.length) in the shank
+//! frame. Points (COM, heel, toe) are `[x, z]` in their link frame.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, SimError};
+
+/// Schema tag of a robot file.
+pub const ROBOT_SCHEMA: &str = "gaitlab.robot/1";
+
+/// A rigid link of the planar chain.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Link {
+    /// Mass (kg), > 0.
+    pub mass: f64,
+    /// Length (m), > 0: torso hip → shoulder, thigh hip → knee, shank knee → ankle.
+    pub length: f64,
+    /// Centre of mass `[x, z]` in the link frame (m).
+    pub com: [f64; 2],
+    /// Pitch inertia about the centre of mass (kg·m²), > 0.
+    pub inertia: f64,
+}
+
+/// The foot: a rigid link at the ankle with a flat sole through its heel and toe points.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Foot {
+    /// Mass (kg), > 0.
+    pub mass: f64,
+    /// Centre of mass `[x, z]` in the foot frame (m).
+    pub com: [f64; 2],
+    /// Pitch inertia about the centre of mass (kg·m²), > 0.
+    pub inertia: f64,
+    /// Heel contact point `[x, z]` in the foot frame (m); z = −ankle height.
+    pub heel: [f64; 2],
+    /// Toe contact point `[x, z]` in the foot frame (m); same z as the heel (flat sole).
+    pub toe: [f64; 2],
+}
+
+impl Foot {
+    /// Height of the ankle above a flat sole (m).
+    pub fn ankle_height(&self) -> f64 {
+        -self.heel[1]
+    }
+}
+
+/// One value per joint of a leg.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerJoint<T> {
+    pub hip: T,
+    pub knee: T,
+    pub ankle: T,
+}
+
+impl<T: Copy> PerJoint<T> {
+    /// Values in leg order hip, knee, ankle.
+    pub fn as_array(&self) -> [T; 3] {
+        [self.hip, self.knee, self.ankle]
+    }
+}
+
+/// The immutable robot model: the robot file's content, validated. Build it with
+/// [`RobotModel::planar7`] or [`RobotModel::from_json`]; it is never mutated afterwards.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotModel {
+    /// Always [`ROBOT_SCHEMA`].
+    pub schema: String,
+    /// Name of the robot, e.g. `planar7`.
+    pub name: String,
+    /// Gravitational acceleration (m/s²), > 0, acting along −z.
+    pub gravity: f64,
+    /// Coulomb friction coefficient μ of every foot contact, > 0.
+    pub friction_coefficient: f64,
+    pub torso: Link,
+    /// Both thighs.
+    pub thigh: Link,
+    /// Both shanks.
+    pub shank: Link,
+    /// Both feet.
+    pub foot: Foot,
+    /// Joint position limits `[lower, upper]` (rad), lower < upper.
+    pub joint_limits: PerJoint<[f64; 2]>,
+    /// Joint torque limits (N·m), > 0: |u| ≤ limit.
+    pub torque_limits: PerJoint<f64>,
+}
+
+impl Default for RobotModel {
+    fn default() -> Self {
+        Self::planar7()
+    }
+}
+
+impl RobotModel {
+    /// The default robot of SPEC §2: Winter's segment fractions applied to 32 kg and 1.633 m.
+    pub fn planar7() -> Self {
+        RobotModel {
+            schema: ROBOT_SCHEMA.to_string(),
+            name: "planar7".to_string(),
+            gravity: 9.81,
+            friction_coefficient: 0.6,
+            torso: Link {
+                mass: 21.70,
+                length: 0.470,
+                com: [0.0, 0.294],
+                inertia: 1.18,
+            },
+            thigh: Link {
+                mass: 3.20,
+                length: 0.400,
+                com: [0.0, -0.173],
+                inertia: 0.053,
+            },
+            shank: Link {
+                mass: 1.49,
+                length: 0.402,
+                com: [0.0, -0.174],
+                inertia: 0.022,
+            },
+            foot: Foot {
+                mass: 0.46,
+                com: [0.093, -0.032],
+                inertia: 0.0041,
+                heel: [-0.062, -0.064],
+                toe: [0.186, -0.064],
+            },
+            joint_limits: PerJoint {
+                hip: [-1.6, 1.6],
+                knee: [0.0, 1.5],
+                ankle: [-0.8, 0.8],
+            },
+            torque_limits: PerJoint {
+                hip: 150.0,
+                knee: 150.0,
+                ankle: 100.0,
+            },
+        }
+    }
+
+    /// Parses and validates a robot file. Errors name the offending field.
+    pub fn from_json(text: &str) -> Result<Self> {
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| SimError::Parse {
+            what: "robot file".into(),
+            path: ".".into(),
+            message: e.to_string(),
+        })?;
+        match value.get("schema") {
+            Some(serde_json::Value::String(s)) if s == ROBOT_SCHEMA => {}
+            Some(other) => {
+                return Err(SimError::InvalidField {
+                    field: "schema".into(),
+                    value: other.to_string(),
+                    expected: format!("\"{ROBOT_SCHEMA}\""),
+                })
+            }
+            None => {
+                return Err(SimError::Parse {
+                    what: "robot file".into(),
+                    path: ".".into(),
+                    message: "missing field `schema`".into(),
+                })
+            }
+        }
+        let model: RobotModel =
+            serde_path_to_error::deserialize(value).map_err(|e| SimError::Parse {
+                what: "robot file".into(),
+                path: e.path().to_string(),
+                message: e.inner().to_string(),
+            })?;
+        model.validate()?;
+        Ok(model)
+    }
+
+    /// Reads and validates a robot file from disk.
+    pub fn from_file(path: &std::path::Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_json(&text)
+    }
+
+    /// The robot file text (pretty JSON).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a robot model always serializes")
+    }
+
+    /// Total mass (kg).
+    pub fn total_mass(&self) -> f64 {
+        self.torso.mass + 2.0 * (self.thigh.mass + self.shank.mass + self.foot.mass)
+    }
+
+    /// Hip height when standing straight with flat soles (m).
+    pub fn standing_hip_height(&self) -> f64 {
+        self.thigh.length + self.shank.length + self.foot.ankle_height()
+    }
+
+    /// Checks every physical requirement; the error names the field, the value and what was expected.
+    pub fn validate(&self) -> Result<()> {
+        if self.schema != ROBOT_SCHEMA {
+            return Err(invalid("schema", &self.schema, ROBOT_SCHEMA));
+        }
+        positive("gravity", self.gravity)?;
+        positive("friction_coefficient", self.friction_coefficient)?;
+        for (name, link) in [
+            ("torso", &self.torso),
+            ("thigh", &self.thigh),
+            ("shank", &self.shank),
+        ] {
+            positive(&format!("{name}.mass"), link.mass)?;
+            positive(&format!("{name}.length"), link.length)?;
+            positive(&format!("{name}.inertia"), link.inertia)?;
+            finite_point(&format!("{name}.com"), link.com)?;
+        }
+        let foot = &self.foot;
+        positive("foot.mass", foot.mass)?;
+        positive("foot.inertia", foot.inertia)?;
+        finite_point("foot.com", foot.com)?;
+        finite_point("foot.heel", foot.heel)?;
+        finite_point("foot.toe", foot.toe)?;
+        if foot.heel[0] >= foot.toe[0] {
+            return Err(invalid(
+                "foot.heel[0]",
+                foot.heel[0],
+                &format!("heel behind toe: less than foot.toe[0] = {}", foot.toe[0]),
+            ));
+        }
+        if foot.heel[1] >= 0.0 {
+            return Err(invalid(
+                "foot.heel[1]",
+                foot.heel[1],
+                "a sole below the ankle: < 0",
+            ));
+        }
+        if foot.toe[1] != foot.heel[1] {
+            return Err(invalid(
+                "foot.toe[1]",
+                foot.toe[1],
+                &format!("a flat sole: equal to foot.heel[1] = {}", foot.heel[1]),
+            ));
+        }
+        for (name, [lo, hi]) in [
+            ("hip", self.joint_limits.hip),
+            ("knee", self.joint_limits.knee),
+            ("ankle", self.joint_limits.ankle),
+        ] {
+            finite(&format!("joint_limits.{name}[0]"), lo)?;
+            finite(&format!("joint_limits.{name}[1]"), hi)?;
+            if lo >= hi {
+                return Err(invalid(
+                    &format!("joint_limits.{name}"),
+                    format!("[{lo}, {hi}]"),
+                    "[lower, upper] with lower < upper",
+                ));
+            }
+        }
+        positive("torque_limits.hip", self.torque_limits.hip)?;
+        positive("torque_limits.knee", self.torque_limits.knee)?;
+        positive("torque_limits.ankle", self.torque_limits.ankle)?;
+        Ok(())
+    }
+
+    /// Joint position limits in `q` order of the six joints (st hip … sw ankle).
+    pub fn joint_limits_q(&self) -> [[f64; 2]; 6] {
+        let j = self.joint_limits.as_array();
+        [j[0], j[1], j[2], j[0], j[1], j[2]]
+    }
+
+    /// Torque limits in `u` order (st hip … sw ankle).
+    pub fn torque_limits_u(&self) -> [f64; 6] {
+        let t = self.torque_limits.as_array();
+        [t[0], t[1], t[2], t[0], t[1], t[2]]
+    }
+}
+
+fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> SimError {
+    SimError::InvalidField {
+        field: field.to_string(),
+        value: value.to_string(),
+        expected: expected.to_string(),
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "a finite number"))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "a finite number > 0"))
+    }
+}
+
+fn finite_point(field: &str, p: [f64; 2]) -> Result<()> {
+    finite(&format!("{field}[0]"), p[0])?;
+    finite(&format!("{field}[1]"), p[1])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn with(edit: impl FnOnce(&mut serde_json::Value)) -> Result<RobotModel> {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&RobotModel::planar7().to_json()).unwrap();
+        edit(&mut v);
+        RobotModel::from_json(&v.to_string())
+    }
+
+    fn field_of(err: SimError) -> String {
+        match err {
+            SimError::InvalidField { field, .. } => field,
+            SimError::Parse { path, message, .. } => format!("{path}: {message}"),
+            other => panic!("unexpected error {other}"),
+        }
+    }
+
+    #[test]
+    fn planar7_has_spec_mass_and_height() {
+        let m = RobotModel::planar7();
+        assert!((m.total_mass() - 32.0).abs() < 1e-12);
+        assert!((m.standing_hip_height() - 0.866).abs() < 1e-12);
+        m.validate().unwrap();
+    }
+
+    #[test]
+    fn robot_file_round_trips() {
+        let m = RobotModel::planar7();
+        let back = RobotModel::from_json(&m.to_json()).unwrap();
+        assert_eq!(m, back);
+    }
+
+    #[test]
+    fn wrong_schema_is_named() {
+        let e = with(|v| v["schema"] = "gaitlab.robot/2".into()).unwrap_err();
+        assert_eq!(field_of(e), "schema");
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let e = with(|v| {
+            v["thigh"].as_object_mut().unwrap().remove("mass");
+        })
+        .unwrap_err();
+        let f = field_of(e);
+        assert!(f.starts_with("thigh") && f.contains("mass"), "{f}");
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let e = with(|v| v["shank"]["colour"] = "red".into()).unwrap_err();
+        let f = field_of(e);
+        assert!(f.contains("colour"), "{f}");
+    }
+
+    #[test]
+    fn non_positive_mass_inertia_length_are_named() {
+        assert_eq!(
+            field_of(with(|v| v["torso"]["mass"] = 0.0.into()).unwrap_err()),
+            "torso.mass"
+        );
+        assert_eq!(
+            field_of(with(|v| v["foot"]["inertia"] = (-1.0).into()).unwrap_err()),
+            "foot.inertia"
+        );
+        assert_eq!(
+            field_of(with(|v| v["shank"]["length"] = 0.0.into()).unwrap_err()),
+            "shank.length"
+        );
+    }
+
+    #[test]
+    fn non_finite_values_are_rejected() {
+        // JSON has no NaN literal; an overflowing literal is the way a file carries one.
+        let text = RobotModel::planar7().to_json().replace("9.81", "1e999");
+        assert!(RobotModel::from_json(&text).is_err());
+        let mut m = RobotModel::planar7();
+        m.thigh.com[1] = f64::NAN;
+        assert_eq!(field_of(m.validate().unwrap_err()), "thigh.com[1]");
+        m = RobotModel::planar7();
+        m.gravity = f64::INFINITY;
+        assert_eq!(field_of(m.validate().unwrap_err()), "gravity");
+    }
+
+    #[test]
+    fn heel_not_behind_toe_is_rejected() {
+        let e = with(|v| v["foot"]["heel"] = serde_json::json!([0.2, -0.064])).unwrap_err();
+        assert_eq!(field_of(e), "foot.heel[0]");
+    }
+
+    #[test]
+    fn inverted_limits_are_rejected() {
+        let e = with(|v| v["joint_limits"]["knee"] = serde_json::json!([1.5, 0.0])).unwrap_err();
+        assert_eq!(field_of(e), "joint_limits.knee");
+        let e = with(|v| v["torque_limits"]["ankle"] = 0.0.into()).unwrap_err();
+        assert_eq!(field_of(e), "torque_limits.ankle");
+    }
+}
