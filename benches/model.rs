@@ -1,1 +1,86 @@
-fn main() {}
+//! Model benches: M + c + contact kinematics, constrained dynamics per domain, reset maps and
+//! the exact-derivative calls. States are built once, outside the timed closures.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gaitlab::sim::derivatives::{
+    contact_derivatives, point, point_residual_hvp, point_residual_jacobian, PointResiduals,
+    PointVariables,
+};
+use gaitlab::sim::dynamics::{constrained_dynamics, mass_matrix_and_bias};
+use gaitlab::sim::reset::{reset_map, Impact};
+use gaitlab::sim::{derivatives, ContactPoint, Domain, Kinematics, RobotModel, VectorQ, VectorU};
+
+fn state() -> (VectorQ, VectorQ, VectorU) {
+    let q = VectorQ::from_column_slice(&[0.05, 0.84, 0.04, -0.35, 0.25, 0.1, 0.3, 0.45, -0.2]);
+    let dq = VectorQ::from_column_slice(&[0.3, -0.05, 0.1, 0.8, -0.6, 0.2, -1.2, 1.5, 0.4]);
+    let u = VectorU::from_column_slice(&[10.0, -20.0, 5.0, 3.0, 8.0, -2.0]);
+    (q, dq, u)
+}
+
+fn bench_model(c: &mut Criterion) {
+    let m = RobotModel::planar7();
+    let (q, dq, u) = state();
+    c.bench_function("M + c + 4 contact Jacobians", |b| {
+        b.iter(|| {
+            let kin = Kinematics::new(&m, black_box(&q), black_box(&dq));
+            let mc = mass_matrix_and_bias(&m, &kin);
+            let contacts = ContactPoint::ALL.map(|p| kin.contact(&m, p));
+            black_box((mc, contacts))
+        })
+    });
+    for domain in Domain::ALL {
+        c.bench_function(&format!("constrained dynamics {domain}"), |b| {
+            b.iter(|| {
+                constrained_dynamics(&m, domain, black_box(&q), black_box(&dq), black_box(&u))
+                    .unwrap()
+            })
+        });
+    }
+    for impact in [Impact::HeelStrike, Impact::ToeStrike] {
+        c.bench_function(&format!("reset map {impact:?}"), |b| {
+            b.iter(|| reset_map(&m, impact, black_box(&q), black_box(&dq)).unwrap())
+        });
+    }
+}
+
+fn bench_derivatives(c: &mut Criterion) {
+    let m = RobotModel::planar7();
+    let (q, dq, u) = state();
+    let mut z = PointVariables::zeros();
+    z.fixed_rows_mut::<9>(point::Q.start).copy_from(&q);
+    z.fixed_rows_mut::<9>(point::DQ.start).copy_from(&dq);
+    z.fixed_rows_mut::<6>(point::U.start).copy_from(&u);
+    z[point::LAMBDA.start + 1] = 150.0;
+    for domain in Domain::ALL {
+        c.bench_function(&format!("point residual Jacobian {domain}"), |b| {
+            b.iter(|| point_residual_jacobian(&m, domain, black_box(&z)))
+        });
+    }
+    let w = PointResiduals::from_element(0.5);
+    let v = PointVariables::from_element(0.1);
+    c.bench_function("point residual HVP OA", |b| {
+        b.iter(|| point_residual_hvp(&m, Domain::OA, black_box(&z), &w, &v))
+    });
+    c.bench_function("contact derivatives (one point)", |b| {
+        b.iter(|| {
+            contact_derivatives(
+                &m,
+                ContactPoint::SwToe,
+                black_box(&q),
+                black_box(&dq),
+                black_box(&dq),
+            )
+        })
+    });
+    c.bench_function("reset map derivatives HeelStrike", |b| {
+        b.iter(|| {
+            derivatives::reset_derivatives(&m, Impact::HeelStrike, black_box(&q), black_box(&dq))
+                .unwrap()
+        })
+    });
+}
+
+criterion_group!(benches, bench_model, bench_derivatives);
+criterion_main!(benches);

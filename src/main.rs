@@ -1,1 +1,25 @@
-fn main() {}
+use clap::Parser;
+
+use gaitlab::cli::{Cli, Command, RobotCommand};
+use gaitlab::commands::{load_robot, robot};
+use gaitlab::error::CliError;
+
+fn run(cli: Cli) -> Result<i32, CliError> {
+    let model = load_robot(cli.robot.as_deref())?;
+    match cli.command {
+        Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
+        Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
+        Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
+    }
+}
+
+fn main() {
+    let code = match run(Cli::parse()) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("gaitlab: error: {e}");
+            e.exit_code()
+        }
+    };
+    std::process::exit(code);
+}

@@ -1,1 +1,15 @@
-
+//! # gaitlab-planner
+//!
+//! The gait planner of gaitlab: direct collocation (Hermite–Simpson) of the three domains of one
+//! walking step, FA → UA → OA, as a sparse nonlinear program solved by SQP whose QP subproblems
+//! go to clarabel (SPEC §7). Its decision variables are the states, accelerations, torques and
+//! contact forces at the collocation points, the three durations, the step length and the
+//! Bézier coefficients of every output of every domain; its constraints are the full-order
+//! dynamics, the virtual constraints (so that impact invariance, Eq. 12, holds by construction),
+//! reset maps, periodicity with relabel, speed, limits, clearance and admissible impacts.
+//!
+//! Every model quantity and every derivative comes from `gaitlab-sim`, the same code the
+//! simulator runs, so a gait the planner finds is a gait the simulator walks.
+//!
+//! Status: the transcription and the solver are not implemented yet (issue "Direct-collocation
+//! gait planner"); this crate holds no planning code so far.

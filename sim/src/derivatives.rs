@@ -7,13 +7,16 @@
 //! `r(z) = [M q̈ + c − B u − J_hᵀ λ (9); J_h q̈ + J̇_h q̇ (4)]` (dim 13; rows past 9 + n_h are 0).
 #![allow(non_snake_case)]
 
+use nalgebra::Vector2;
 use nalgebra::{Const, SMatrix, SVector, U1};
-use num_dual::{Derivative, DualSVec64, HyperDualSVec64};
+use num_dual::{Dual64, DualSVec64};
 
-use crate::domain::Domain;
+use crate::domain::{Axis, Domain};
 use crate::dynamics::{actuate, held_rows, inverse_dynamics, mass_matrix_and_bias, MatrixQ};
 use crate::error::{Result, SimError};
-use crate::kinematics::{ContactPoint, Kinematics, VectorQ, VectorU, NQ};
+use crate::kinematics::{
+    body_com, body_inertia, cst, perp, Body, Chain, ContactPoint, Kinematics, VectorQ, VectorU, NQ,
+};
 use crate::reset::{reset_velocity, Impact};
 use crate::robot::RobotModel;
 use crate::Scalar;
@@ -69,15 +72,16 @@ fn held_padded<T: Scalar>(
     (J, b)
 }
 
-fn split<T: Scalar>(
-    z: &PointVariables<T>,
-) -> (
+/// The parts of z: (q, q̇, q̈, u, λ padded to 4).
+type Parts<T> = (
     VectorQ<T>,
     VectorQ<T>,
     VectorQ<T>,
     VectorU<T>,
     SVector<T, 4>,
-) {
+);
+
+fn split<T: Scalar>(z: &PointVariables<T>) -> Parts<T> {
     (
         z.fixed_rows::<9>(point::Q.start).into_owned(),
         z.fixed_rows::<9>(point::DQ.start).into_owned(),
@@ -104,46 +108,119 @@ pub fn point_residuals<T: Scalar>(
     r
 }
 
-/// r(z) and its exact Jacobian ∂r/∂z (13×37). The (q, q̇) columns come from dual numbers with
-/// 18 directions; the columns of q̈, u, λ, in which r is linear, are M, J_h, −B and −J_hᵀ.
+/// Tail sums of one chain that its derivatives need, at accelerations q̈:
+/// `W_d = Σ_{k≥d} w_k`, `Aq_d = Σ_{k≥d} (−φ̈_k w_k − φ̇_k² perp(w_k))` (= ∂a/∂q_j for a
+/// coordinate starting at segment d), `Av_d = Σ_{k≥d} −2 φ̇_k w_k` (= ∂a/∂q̇_j), and the
+/// point's acceleration a = (q̈₀, q̈₁) + Σ_k (φ̈_k perp(w_k) − φ̇_k² w_k).
+struct ChainTails<T: Scalar> {
+    chain: Chain<T>,
+    W: [Vector2<T>; 3],
+    Aq: [Vector2<T>; 3],
+    Av: [Vector2<T>; 3],
+    a: Vector2<T>,
+}
+
+fn chain_tails<T: Scalar>(chain: Chain<T>, ddq: &VectorQ<T>) -> ChainTails<T> {
+    let mut phi_dd = [T::zero(); 3];
+    for &(j, d) in chain.coords() {
+        for acc in phi_dd.iter_mut().take(chain.len).skip(d) {
+            *acc += ddq[j];
+        }
+    }
+    let two: T = cst(2.0);
+    let W = chain.tail_sums();
+    let Aq = chain.tail_sums_of(|k| {
+        -(chain.w[k] * phi_dd[k]) - perp(&chain.w[k]) * (chain.rate[k] * chain.rate[k])
+    });
+    let Av = chain.tail_sums_of(|k| -(chain.w[k] * (two * chain.rate[k])));
+    let mut a = Vector2::new(ddq[0], ddq[1]);
+    for (k, &pdd) in phi_dd.iter().enumerate().take(chain.len) {
+        a += perp(&chain.w[k]) * pdd - chain.w[k] * (chain.rate[k] * chain.rate[k]);
+    }
+    ChainTails {
+        chain,
+        W,
+        Aq,
+        Av,
+        a,
+    }
+}
+
+/// ∂r/∂z of [`point_residuals`] (13×37), analytic and generic in the scalar. With J_b[:, j] =
+/// perp(W_{d_j}) and ∂perp(W_d)/∂q_l = −W_{max(d, d_l)}, a body term m J_bᵀ (a_b + g e_z) has
+/// ∂/∂q_l = m (−W_{max(d_i,d_l)}·(a_b + g e_z) + J_b[:, i]·Aq_{d_l}) and ∂/∂q̇_l = m J_b[:, i]·Av_{d_l};
+/// the pitch-inertia terms are constant in (q, q̇). Contact rows and −J_hᵀλ follow the same rules.
+pub fn residual_jacobian<T: Scalar>(
+    model: &RobotModel,
+    domain: Domain,
+    z: &PointVariables<T>,
+) -> SMatrix<T, { point::NR }, { point::NZ }> {
+    let (q, dq, ddq, _, lambda) = split(z);
+    let kin = Kinematics::new(model, &q, &dq);
+    let mut jac = SMatrix::<T, { point::NR }, { point::NZ }>::zeros();
+    let g: T = cst(model.gravity);
+    let (Q, DQ) = (point::Q.start, point::DQ.start);
+    for body in Body::ALL {
+        let t = chain_tails(kin.chain(body, body_com(model, body)), &ddq);
+        let m: T = cst(body_inertia(model, body).0);
+        let load = t.a + Vector2::new(T::zero(), g);
+        for &(l, dl) in t.chain.coords() {
+            for k in 0..2 {
+                jac[(k, Q + l)] += m * t.Aq[dl][k];
+                jac[(k, DQ + l)] += m * t.Av[dl][k];
+            }
+            for &(i, di) in t.chain.coords() {
+                let Ji = perp(&t.W[di]);
+                jac[(i, Q + l)] += m * (Ji.dot(&t.Aq[dl]) - t.W[di.max(dl)].dot(&load));
+                jac[(i, DQ + l)] += m * Ji.dot(&t.Av[dl]);
+            }
+        }
+    }
+    let (M, _) = mass_matrix_and_bias(model, &kin);
+    jac.fixed_view_mut::<9, 9>(0, point::DDQ.start)
+        .copy_from(&M);
+    for i in 0..6 {
+        jac[(3 + i, point::U.start + i)] = -T::one();
+    }
+    for (r, row) in domain.contacts().rows.iter().enumerate() {
+        let c = row.point;
+        let t = chain_tails(kin.chain(Body::Foot(c.leg()), c.local(model)), &ddq);
+        let e = match row.axis {
+            Axis::X => 0,
+            Axis::Z => 1,
+        };
+        let (res, col) = (point::CONTACT.start + r, point::LAMBDA.start + r);
+        let basis = if e == 0 { 0 } else { 1 };
+        jac[(res, point::DDQ.start + basis)] = T::one();
+        jac[(basis, col)] = -T::one();
+        for &(l, dl) in t.chain.coords() {
+            jac[(res, Q + l)] = t.Aq[dl][e];
+            jac[(res, DQ + l)] = t.Av[dl][e];
+            jac[(res, point::DDQ.start + l)] = perp(&t.W[dl])[e];
+            jac[(l, col)] = -perp(&t.W[dl])[e];
+            for &(i, di) in t.chain.coords() {
+                jac[(i, Q + l)] += lambda[r] * t.W[di.max(dl)][e];
+            }
+        }
+    }
+    jac
+}
+
+/// r(z) and its exact Jacobian ∂r/∂z (13×37), see [`residual_jacobian`].
 pub fn point_residual_jacobian(
     model: &RobotModel,
     domain: Domain,
     z: &PointVariables,
 ) -> (PointResiduals, PointJacobian) {
-    let mut zd: PointVariables<DualSVec64<18>> = z.map(DualSVec64::from_re);
-    for i in 0..18 {
-        zd[i] = zd[i].derivative(i);
-    }
-    let rd = point_residuals(model, domain, &zd);
-    let mut jac = PointJacobian::zeros();
-    let mut r = PointResiduals::zeros();
-    for i in 0..point::NR {
-        r[i] = rd[i].re;
-        let eps = rd[i].eps.unwrap_generic(Const::<18>, U1);
-        for j in 0..18 {
-            jac[(i, j)] = eps[j];
-        }
-    }
-    let (q, dq, ..) = split(z);
-    let kin = Kinematics::new(model, &q, &dq);
-    let (M, _) = mass_matrix_and_bias(model, &kin);
-    let (J, _) = held_padded(model, &kin, domain);
-    jac.fixed_view_mut::<9, 9>(0, point::DDQ.start)
-        .copy_from(&M);
-    jac.fixed_view_mut::<4, 9>(9, point::DDQ.start)
-        .copy_from(&J);
-    for i in 0..6 {
-        jac[(3 + i, point::U.start + i)] = -1.0;
-    }
-    jac.fixed_view_mut::<9, 4>(0, point::LAMBDA.start)
-        .copy_from(&(-J.transpose()));
-    (r, jac)
+    (
+        point_residuals(model, domain, z),
+        residual_jacobian(model, domain, z),
+    )
 }
 
-/// Hessian–vector product of a weighted sum of residuals: `∇²_z (wᵀ r(z)) v` (dim 37), exact,
-/// for an exact Lagrangian Hessian in the planner. Hyper-dual numbers carry the direction v in
-/// their first part and the 37 coordinate directions in their second.
+/// Hessian–vector product of a weighted sum of residuals, `∇²_z (wᵀ r(z)) v` (dim 37), exact,
+/// for an exact Lagrangian Hessian in the planner: the directional derivative of the gradient
+/// (∂r/∂z)ᵀ w along v, by one dual number through [`residual_jacobian`].
 pub fn point_residual_hvp(
     model: &RobotModel,
     domain: Domain,
@@ -151,21 +228,10 @@ pub fn point_residual_hvp(
     w: &PointResiduals,
     v: &PointVariables,
 ) -> PointVariables {
-    type H = HyperDualSVec64<1, { point::NZ }>;
-    let mut zh: PointVariables<H> = z.map(H::from_re);
-    for i in 0..point::NZ {
-        zh[i] = zh[i].derivative2(i);
-        zh[i].eps1 = Derivative::some(SVector::<f64, 1>::new(v[i]));
-    }
-    let rh = point_residuals(model, domain, &zh);
-    let mut s = H::from_re(0.0);
-    for i in 0..point::NR {
-        s += rh[i] * w[i];
-    }
-    let cross = s
-        .eps1eps2
-        .unwrap_generic(Const::<1>, Const::<{ point::NZ }>);
-    PointVariables::from_iterator(cross.iter().copied())
+    let zd: PointVariables<Dual64> = PointVariables::from_fn(|i, _| Dual64::new(z[i], v[i]));
+    let wd: PointResiduals<Dual64> = w.map(Dual64::from_re);
+    let grad = residual_jacobian(model, domain, &zd).transpose() * wd;
+    grad.map(|g| g.eps)
 }
 
 /// A contact point's position, velocity and acceleration with their exact Jacobians.
@@ -234,42 +300,47 @@ pub struct ResetDerivatives {
     pub dimpulse_ddqminus: SMatrix<f64, 4, NQ>,
 }
 
-/// The reset map of Eq. (5) with its exact Jacobians (dual numbers over q, q̇⁻).
+/// The reset map of Eq. (5) with its exact Jacobians. q̇⁺ and δF are linear in q̇⁻, so
+/// ∂/∂q̇⁻ is the map itself applied to unit vectors (q̇⁺ = R(q) q̇⁻); ∂/∂q comes from nine
+/// single-direction dual numbers through the same generic reset code.
 pub fn reset_derivatives(
     model: &RobotModel,
     impact: Impact,
     q: &VectorQ,
     dq_minus: &VectorQ,
 ) -> Result<ResetDerivatives> {
-    type D = DualSVec64<18>;
-    let qd: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(q[i]).derivative(i));
-    let dqd: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(dq_minus[i]).derivative(9 + i));
-    let (v, f) = reset_velocity(model, impact, &qd, &dqd).ok_or_else(|| SimError::Singular {
+    let singular = || SimError::Singular {
         what: "impact matrix",
         domain: impact.next_domain(),
         detail: "M or J M⁻¹ Jᵀ of the post-impact rows is not positive definite".into(),
-    })?;
+    };
     let mut out = ResetDerivatives {
-        dq_plus: v.map(|x| x.re),
-        impulse: f.map(|x| x.re),
+        dq_plus: VectorQ::zeros(),
+        impulse: SVector::zeros(),
         ddqplus_dq: MatrixQ::zeros(),
         ddqplus_ddqminus: MatrixQ::zeros(),
         dimpulse_dq: SMatrix::zeros(),
         dimpulse_ddqminus: SMatrix::zeros(),
     };
-    for i in 0..NQ {
-        let e = v[i].eps.unwrap_generic(Const::<18>, U1);
-        for j in 0..NQ {
-            out.ddqplus_dq[(i, j)] = e[j];
-            out.ddqplus_ddqminus[(i, j)] = e[9 + j];
+    let dqd = dq_minus.map(Dual64::from_re);
+    for j in 0..NQ {
+        let qd = VectorQ::from_fn(|i, _| Dual64::new(q[i], if i == j { 1.0 } else { 0.0 }));
+        let (v, f) = reset_velocity(model, impact, &qd, &dqd).ok_or_else(singular)?;
+        out.ddqplus_dq.set_column(j, &v.map(|x| x.eps));
+        out.dimpulse_dq.set_column(j, &f.map(|x| x.eps));
+        if j == 0 {
+            out.dq_plus = v.map(|x| x.re);
+            out.impulse = f.map(|x| x.re);
         }
-    }
-    for i in 0..4 {
-        let e = f[i].eps.unwrap_generic(Const::<18>, U1);
-        for j in 0..NQ {
-            out.dimpulse_dq[(i, j)] = e[j];
-            out.dimpulse_ddqminus[(i, j)] = e[9 + j];
-        }
+        let (vj, fj) = reset_velocity(
+            model,
+            impact,
+            q,
+            &VectorQ::from_fn(|i, _| (i == j) as u8 as f64),
+        )
+        .ok_or_else(singular)?;
+        out.ddqplus_ddqminus.set_column(j, &vj);
+        out.dimpulse_ddqminus.set_column(j, &fj);
     }
     Ok(out)
 }

@@ -12,7 +12,8 @@ use nalgebra::{Cholesky, Const, SMatrix, SVector, Vector2};
 use crate::domain::{ContactSet, Domain, MAX_ROWS};
 use crate::error::{Result, SimError};
 use crate::kinematics::{
-    body_inertia, cst, pitch_selector, Body, Kinematics, PointKinematics, VectorQ, VectorU, NQ, NU,
+    body_com, body_inertia, cst, perp, pitch_selector, Body, Kinematics, PointKinematics, VectorQ,
+    VectorU, NQ, NU,
 };
 use crate::robot::RobotModel;
 use crate::Scalar;
@@ -43,7 +44,9 @@ fn com_points<T: Scalar>(model: &RobotModel, kin: &Kinematics<T>) -> [PointKinem
     Body::ALL.map(|b| kin.com(model, b))
 }
 
-/// M(q) (NQ×NQ, symmetric positive definite) and c(q, q̇) (dim NQ): Eq. (2).
+/// M(q) (NQ×NQ, symmetric positive definite) and c(q, q̇) (dim NQ): Eq. (2). A body's COM
+/// Jacobian has at most six non-zero columns: (1, 0) for x_b, (0, 1) for z_b and perp(W_d) for
+/// each angle of its chain (see [`crate::kinematics::Chain`]), so the sums run over those only.
 pub fn mass_matrix_and_bias<T: Scalar>(
     model: &RobotModel,
     kin: &Kinematics<T>,
@@ -51,30 +54,36 @@ pub fn mass_matrix_and_bias<T: Scalar>(
     let g: T = cst(model.gravity);
     let mut M = MatrixQ::<T>::zeros();
     let mut c = VectorQ::<T>::zeros();
-    for (body, com) in Body::ALL.iter().zip(com_points(model, kin)) {
-        let (m, I) = body_inertia(model, *body);
-        let m: T = cst(m);
-        M.gemm_tr(m, &com.J, &com.J, T::one());
-        let a0 = com.Jdot_qdot + Vector2::new(T::zero(), g);
-        c.gemv_tr(m, &com.J, &a0, T::one());
-        add_pitch_inertia(&mut M, *body, cst(I));
-    }
-    (M, c)
-}
-
-/// Adds I Sᵀ S for a body's pitch selector S.
-fn add_pitch_inertia<T: Scalar>(M: &mut MatrixQ<T>, body: Body, I: T) {
-    let s = pitch_selector(body);
-    for i in 0..NQ {
-        if !s[i] {
-            continue;
+    for body in Body::ALL {
+        let (m, I) = body_inertia(model, body);
+        let (m, I): (T, T) = (cst(m), cst(I));
+        let chain = kin.chain(body, body_com(model, body));
+        let tails = chain.tail_sums();
+        let mut cols = [(0usize, Vector2::x()); 6];
+        cols[1] = (1, Vector2::y());
+        let mut n = 2;
+        for &(j, d) in chain.coords() {
+            cols[n] = (j, perp(&tails[d]));
+            n += 1;
         }
-        for j in 0..NQ {
-            if s[j] {
-                M[(i, j)] += I;
+        let mut a0 = Vector2::new(T::zero(), g);
+        for k in 0..chain.len {
+            a0 -= chain.w[k] * (chain.rate[k] * chain.rate[k]);
+        }
+        for x in 0..n {
+            let (i, Ji) = cols[x];
+            c[i] += m * Ji.dot(&a0);
+            for (y, &(j, Jj)) in cols.iter().enumerate().take(n).skip(x) {
+                let mut v = m * Ji.dot(&Jj);
+                if x >= 2 && y >= 2 {
+                    v += I;
+                }
+                M[(i, j)] += v;
             }
         }
     }
+    M.fill_lower_triangle_with_upper_triangle();
+    (M, c)
 }
 
 /// Inverse dynamics M(q) q̈ + c(q, q̇) (dim NQ) without forming M.

@@ -138,6 +138,44 @@ impl<T: Scalar> PointKinematics<T> {
     }
 }
 
+/// The serial chain from the hip to one point: `p = p_hip + Σ_k w_k`, segment k pitching at
+/// φ̇_k. An angle coordinate `(j, d)` (θ_b or a leg joint) rotates every segment k ≥ d, so
+/// ∂w_k/∂q_j = perp(w_k) for k ≥ d and ∂p/∂q_j = perp(W_d) with the tail sum W_d = Σ_{k≥d} w_k.
+#[derive(Clone, Copy, Debug)]
+pub struct Chain<T: Scalar = f64> {
+    /// Number of segments (1 to 3).
+    pub len: usize,
+    /// World vectors of the segments, from the hip outward.
+    pub w: [Vector2<T>; 3],
+    /// Absolute pitch rate φ̇_k of each segment.
+    pub rate: [T; 3],
+    coords: [(usize, usize); 4],
+    n_coords: usize,
+}
+
+impl<T: Scalar> Chain<T> {
+    /// The angle coordinates moving the point: (index in q, first segment rotated).
+    pub fn coords(&self) -> &[(usize, usize)] {
+        &self.coords[..self.n_coords]
+    }
+
+    /// Tail sums W_d = Σ_{k≥d} w_k for d in 0..len (entries past len are zero).
+    pub fn tail_sums(&self) -> [Vector2<T>; 3] {
+        self.tail_sums_of(|k| self.w[k])
+    }
+
+    /// Tail sums of any per-segment vector f(k).
+    pub fn tail_sums_of(&self, f: impl Fn(usize) -> Vector2<T>) -> [Vector2<T>; 3] {
+        let mut out = [Vector2::zeros(); 3];
+        let mut acc = Vector2::zeros();
+        for k in (0..self.len).rev() {
+            acc += f(k);
+            out[k] = acc;
+        }
+        out
+    }
+}
+
 /// Joint-level kinematics of one state `(q, q̇)`: absolute pitch angles, their rates, and the
 /// world vectors of the thigh and shank segments. Everything else is derived from it on demand.
 #[derive(Clone, Copy, Debug)]
@@ -180,7 +218,7 @@ fn rotate<T: Scalar>((c, s): (T, T), r: [T; 2]) -> Vector2<T> {
 
 /// ∂(R(φ) r)/∂φ = perp(R(φ) r).
 #[inline]
-fn perp<T: Scalar>(v: &Vector2<T>) -> Vector2<T> {
+pub fn perp<T: Scalar>(v: &Vector2<T>) -> Vector2<T> {
     Vector2::new(v.y, -v.x)
 }
 
@@ -205,7 +243,10 @@ impl<T: Scalar> Kinematics<T> {
             rate[i + 1] = rate[i] + dq[j + 1];
             rate[i + 2] = rate[i + 1] + dq[j + 2];
         }
-        let rot = angle.map(|a| (a.cos(), a.sin()));
+        let rot = angle.map(|a| {
+            let (s, c) = a.sin_cos();
+            (c, s)
+        });
         let thigh = [T::zero(), cst(-model.thigh.length)];
         let shank = [T::zero(), cst(-model.shank.length)];
         let segment = [
@@ -231,36 +272,49 @@ impl<T: Scalar> Kinematics<T> {
         self.rate[body_index(body)]
     }
 
-    /// Kinematics of the point `local` (`[x, z]` in the body frame) of `body`.
-    pub fn point(&self, body: Body, local: [f64; 2]) -> PointKinematics<T> {
+    /// The chain from the hip to the point `local` (`[x, z]` in the frame of `body`).
+    pub fn chain(&self, body: Body, local: [f64; 2]) -> Chain<T> {
         let b = body_index(body);
         let tip = rotate(self.rot[b], [cst(local[0]), cst(local[1])]);
+        let mut c = Chain {
+            len: 1,
+            w: [tip; 3],
+            rate: [self.rate[b]; 3],
+            coords: [(2, 0); 4],
+            n_coords: 1,
+        };
+        if let Some((leg, depth)) = body.chain() {
+            let l = leg_index(leg);
+            c.len = depth;
+            for k in 0..depth - 1 {
+                c.w[k] = self.segment[l][k];
+                c.rate[k] = self.rate[1 + 3 * l + k];
+            }
+            c.w[depth - 1] = tip;
+            for k in 0..depth {
+                c.coords[1 + k] = (leg.first_joint() + k, k);
+            }
+            c.n_coords = 1 + depth;
+        }
+        c
+    }
+
+    /// Kinematics of the point `local` (`[x, z]` in the body frame) of `body`.
+    pub fn point(&self, body: Body, local: [f64; 2]) -> PointKinematics<T> {
+        let chain = self.chain(body, local);
+        let tails = chain.tail_sums();
         let mut J = PointJacobian::<T>::zeros();
         J[(0, 0)] = T::one();
         J[(1, 1)] = T::one();
-        let mut p = self.hip + tip;
-        let mut bias = tip * (-self.rate[b] * self.rate[b]);
-        let mut column = perp(&tip);
-        match body.chain() {
-            None => J.set_column(2, &column),
-            Some((leg, depth)) => {
-                let l = leg_index(leg);
-                let first = leg.first_joint();
-                // Walk from the point back up to the hip, accumulating Σ_{k ≥ j} perp(w_k).
-                J.set_column(first + depth - 1, &column);
-                for k in (0..depth - 1).rev() {
-                    let w = self.segment[l][k];
-                    let rate = self.rate[1 + 3 * l + k];
-                    p += w;
-                    bias -= w * (rate * rate);
-                    column += perp(&w);
-                    J.set_column(first + k, &column);
-                }
-                J.set_column(2, &column);
-            }
+        for &(j, d) in chain.coords() {
+            J.set_column(j, &perp(&tails[d]));
+        }
+        let mut bias = Vector2::zeros();
+        for k in 0..chain.len {
+            bias -= chain.w[k] * (chain.rate[k] * chain.rate[k]);
         }
         PointKinematics {
-            p,
+            p: self.hip + tails[0],
             J,
             Jdot_qdot: bias,
         }

@@ -1,0 +1,219 @@
+//! End-to-end tests of `gaitlab robot …` and of the CLI's input handling.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use gaitlab::sim::RobotModel;
+
+fn gaitlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .expect("the gaitlab binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8(o.stdout.clone()).unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8(o.stderr.clone()).unwrap()
+}
+
+#[test]
+fn robot_show_prints_planar7_and_round_trips_through_robot() {
+    let o = gaitlab(&["robot", "show"]);
+    assert_eq!(o.status.code(), Some(0));
+    let m = RobotModel::from_json(&stdout(&o)).unwrap();
+    assert_eq!(m, RobotModel::planar7());
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("copy.json");
+    assert_eq!(
+        gaitlab(&["robot", "show", "--out", file.to_str().unwrap()])
+            .status
+            .code(),
+        Some(0)
+    );
+    let again = gaitlab(&["--robot", file.to_str().unwrap(), "robot", "show"]);
+    assert_eq!(stdout(&again), stdout(&o));
+}
+
+#[test]
+fn an_edited_robot_file_changes_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("heavy.json");
+    let mut m = RobotModel::planar7();
+    m.torso.mass = 30.0;
+    std::fs::write(&file, m.to_json()).unwrap();
+    let o = gaitlab(&["--robot", file.to_str().unwrap(), "robot", "eval"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let total = v["M"][0][0].as_f64().unwrap();
+    assert!((total - (32.0 - 21.7 + 30.0)).abs() < 1e-9);
+}
+
+#[test]
+fn a_bad_robot_file_is_exit_2_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("bad.json");
+    let mut v: serde_json::Value = serde_json::from_str(&RobotModel::planar7().to_json()).unwrap();
+    v["shank"]["mass"] = (-1.0).into();
+    std::fs::write(&file, v.to_string()).unwrap();
+    let o = gaitlab(&["--robot", file.to_str().unwrap(), "robot", "show"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("shank.mass"), "{}", stderr(&o));
+    assert!(stdout(&o).is_empty());
+    let o = gaitlab(&["--robot", "/nonexistent/robot.json", "robot", "show"]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::write(&file, "{ not json").unwrap();
+    let o = gaitlab(&["--robot", file.to_str().unwrap(), "robot", "show"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn robot_eval_prints_the_model_and_domain_dynamics() {
+    let q = "0.1,0.85,0.05,-0.3,0.4,-0.1,0.2,0.3,0.1";
+    let o = gaitlab(&[
+        "robot",
+        "eval",
+        "--q",
+        q,
+        "--dq",
+        "0.2,0,0,0.5,-0.5,0,1,0,0",
+        "--domain",
+        "OA",
+        "--u",
+        "1,2,3,4,5,6",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let m = v["M"].as_array().unwrap();
+    assert_eq!(m.len(), 9);
+    for i in 0..9 {
+        for j in 0..9 {
+            assert_eq!(m[i][j], m[j][i]);
+        }
+    }
+    assert_eq!(v["bias"].as_array().unwrap().len(), 9);
+    for name in ["st_heel", "st_toe", "sw_heel", "sw_toe"] {
+        let c = &v["contacts"][name];
+        assert_eq!(c["p"].as_array().unwrap().len(), 2);
+        assert_eq!(c["J"].as_array().unwrap().len(), 2);
+        assert_eq!(c["J"][0].as_array().unwrap().len(), 9);
+        assert_eq!(c["Jdot_qdot"].as_array().unwrap().len(), 2);
+    }
+    assert_eq!(v["ddq"].as_array().unwrap().len(), 9);
+    assert_eq!(v["lambda"].as_array().unwrap().len(), 4);
+    assert_eq!(v["lambda_rows"][3], "sw_heel_z");
+}
+
+#[test]
+fn robot_eval_rejects_bad_vectors_with_exit_2() {
+    for args in [
+        vec!["robot", "eval", "--q", "1,2,3"],
+        vec!["robot", "eval", "--dq", "0,0,0,0,0,0,0,0,nan"],
+        vec!["robot", "eval", "--q", "0,0.8,0,0,0,0,0,0,x"],
+        vec!["robot", "eval", "--u", "0,0,0,0,0,0"],
+        vec!["robot", "eval", "--domain", "XY"],
+    ] {
+        let o = gaitlab(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(!stderr(&o).is_empty());
+    }
+}
+
+#[test]
+fn urdf_export_is_a_consistent_tree() {
+    let o = gaitlab(&["robot", "urdf"]);
+    assert_eq!(o.status.code(), Some(0));
+    let text = stdout(&o);
+    let doc = roxmltree::Document::parse(&text).expect("the URDF is well-formed XML");
+    let robot = doc.root_element();
+    assert_eq!(robot.attribute("name"), Some("planar7"));
+    let joints: Vec<_> = robot
+        .children()
+        .filter(|n| n.has_tag_name("joint"))
+        .collect();
+    let moving: Vec<&str> = joints
+        .iter()
+        .filter(|j| j.attribute("type") != Some("fixed"))
+        .map(|j| j.attribute("name").unwrap())
+        .collect();
+    assert_eq!(
+        moving,
+        [
+            "base_x_joint",
+            "base_z_joint",
+            "base_pitch_joint",
+            "st_hip",
+            "st_knee",
+            "st_ankle",
+            "sw_hip",
+            "sw_knee",
+            "sw_ankle"
+        ]
+    );
+    let mass: f64 = robot
+        .descendants()
+        .filter(|n| n.has_tag_name("mass"))
+        .map(|n| n.attribute("value").unwrap().parse::<f64>().unwrap())
+        .sum();
+    assert!((mass - 32.0).abs() < 1e-5);
+    // Standing (all joints 0): the chain of joint origins puts each toe at the SPEC position.
+    let origin = |child: &str| -> (f64, f64, String) {
+        let j = joints
+            .iter()
+            .find(|j| {
+                j.children()
+                    .any(|c| c.has_tag_name("child") && c.attribute("link") == Some(child))
+            })
+            .unwrap();
+        let xyz: Vec<f64> = j
+            .children()
+            .find(|c| c.has_tag_name("origin"))
+            .unwrap()
+            .attribute("xyz")
+            .unwrap()
+            .split(' ')
+            .map(|s| s.parse().unwrap())
+            .collect();
+        let parent = j.children().find(|c| c.has_tag_name("parent")).unwrap();
+        (
+            xyz[0],
+            xyz[2],
+            parent.attribute("link").unwrap().to_string(),
+        )
+    };
+    let mut link = "st_toe".to_string();
+    let (mut x, mut z) = (0.0, 0.0);
+    while link != "world" {
+        let (dx, dz, parent) = origin(&link);
+        x += dx;
+        z += dz;
+        link = parent;
+    }
+    assert!(
+        (x - 0.186).abs() < 1e-12 && (z + 0.866).abs() < 1e-12,
+        "toe at ({x}, {z})"
+    );
+}
+
+#[test]
+fn out_writes_atomically_and_a_failed_write_leaves_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("robot.urdf");
+    std::fs::write(&file, "old").unwrap();
+    assert_eq!(
+        gaitlab(&["robot", "urdf", "--out", file.to_str().unwrap()])
+            .status
+            .code(),
+        Some(0)
+    );
+    assert!(std::fs::read_to_string(&file).unwrap().starts_with("<?xml"));
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(leftovers.len(), 1, "no temporary file is left behind");
+    let missing = dir.path().join("no/such/dir/robot.urdf");
+    let o = gaitlab(&["robot", "urdf", "--out", missing.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!Path::new(&missing).exists());
+}
