@@ -34,6 +34,12 @@ pub enum SimError {
         domain: Domain,
         detail: String,
     },
+    /// The decoupling matrix A = (∂h/∂q) M⁻¹ B̄ is singular (or nearly): the controller is undefined.
+    #[error("singular decoupling matrix in domain {domain}: condition number {condition:.3e}")]
+    SingularDecoupling { domain: Domain, condition: f64 },
+    /// The integrator could not meet its tolerance with any step (the dynamics blew up).
+    #[error("integration step size underflow at t = {t} s (step {h:e} s)")]
+    StepSizeUnderflow { t: f64, h: f64 },
     #[error("I/O error on {path}: {source}")]
     Io {
         path: String,

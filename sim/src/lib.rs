@@ -10,13 +10,19 @@
 //! [`reset`], [`derivatives`], [`urdf`]. Model code is generic in the scalar ([`Scalar`]) so that
 //! dual numbers give exact derivatives of exactly the code that is simulated.
 
+pub mod bezier;
+pub mod controller;
 pub mod derivatives;
 pub mod domain;
 pub mod dynamics;
 pub mod error;
+pub mod gait;
+pub mod integrator;
 pub mod kinematics;
+pub mod outputs;
 pub mod reset;
 pub mod robot;
+pub mod simulate;
 pub mod urdf;
 
 pub use domain::Domain;

@@ -176,3 +176,35 @@ pub fn relabel_torques(u: &crate::kinematics::VectorU) -> crate::kinematics::Vec
     }
     out
 }
+
+/// Projects a velocity onto the held rows of `domain` as an impact would (Eq. 5 with the
+/// domain's rows): the closest velocity in the M-metric with J_h q̇ = 0. `None` if singular.
+pub fn project_onto_held(
+    model: &RobotModel,
+    domain: Domain,
+    q: &VectorQ,
+    dq: &VectorQ,
+) -> Option<VectorQ> {
+    let kin = Kinematics::new(model, q, dq);
+    let (M, _) = mass_matrix_and_bias(model, &kin);
+    match domain {
+        Domain::FA => impact_solve(
+            &M,
+            &held_rows::<f64, 3>(model, &kin, domain.contacts()).0,
+            dq,
+        )
+        .map(|(v, _)| v),
+        Domain::UA => impact_solve(
+            &M,
+            &held_rows::<f64, 2>(model, &kin, domain.contacts()).0,
+            dq,
+        )
+        .map(|(v, _)| v),
+        Domain::OA => impact_solve(
+            &M,
+            &held_rows::<f64, 4>(model, &kin, domain.contacts()).0,
+            dq,
+        )
+        .map(|(v, _)| v),
+    }
+}

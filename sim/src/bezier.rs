@@ -1,0 +1,111 @@
+//! Bézier polynomials of any order, Eq. (8): φ(s) = Σ_k α_k C(M, k) s^k (1 − s)^(M−k).
+
+use crate::kinematics::cst;
+use crate::Scalar;
+
+/// Value, first and second derivative in s of the Bézier polynomial with coefficients `alpha`
+/// (order M = alpha.len() − 1 ≥ 0). Derivatives use the difference form
+/// φ' = M Σ (α_{k+1} − α_k) B_{k,M−1}, φ'' = M (M−1) Σ (α_{k+2} − 2α_{k+1} + α_k) B_{k,M−2}.
+pub fn bezier<T: Scalar>(alpha: &[f64], s: T) -> (T, T, T) {
+    let m = alpha.len() - 1;
+    let value = bernstein_sum(m, s, |k| cst(alpha[k]));
+    if m == 0 {
+        return (value, T::zero(), T::zero());
+    }
+    let d1 = bernstein_sum(m - 1, s, |k| cst(alpha[k + 1] - alpha[k])) * cst(m as f64);
+    let d2 = if m >= 2 {
+        bernstein_sum(m - 2, s, |k| {
+            cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k])
+        }) * cst((m * (m - 1)) as f64)
+    } else {
+        T::zero()
+    };
+    (value, d1, d2)
+}
+
+/// Σ_k c(k) B_{k,n}(s), by de Casteljau's algorithm (stable for s in and near [0, 1]).
+fn bernstein_sum<T: Scalar>(n: usize, s: T, c: impl Fn(usize) -> T) -> T {
+    let mut b = [T::zero(); 16];
+    let mut heap;
+    let work: &mut [T] = if n < 16 {
+        &mut b[..=n]
+    } else {
+        heap = vec![T::zero(); n + 1];
+        &mut heap
+    };
+    for (k, w) in work.iter_mut().enumerate() {
+        *w = c(k);
+    }
+    let one_minus = T::one() - s;
+    for r in 1..=n {
+        for k in 0..=n - r {
+            work[k] = work[k] * one_minus + work[k + 1] * s;
+        }
+    }
+    work[0]
+}
+
+/// The Bernstein basis B_{k,M}(s), k = 0..=M: ∂φ/∂α_k (φ is linear in α).
+pub fn bernstein_basis(order: usize, s: f64) -> Vec<f64> {
+    (0..=order)
+        .map(|k| bernstein_sum(order, s, |j| if j == k { 1.0 } else { 0.0 }))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_interpolate_first_and_last_coefficients() {
+        let a = [0.3, -1.0, 2.0, 0.5, 1.5, -0.7];
+        let (v0, d0, dd0) = bezier(&a, 0.0f64);
+        let (v1, d1, dd1) = bezier(&a, 1.0f64);
+        assert!((v0 - 0.3).abs() < 1e-15 && (v1 + 0.7).abs() < 1e-15);
+        // φ'(0) = M (α₁ − α₀), φ''(0) = M (M−1)(α₂ − 2α₁ + α₀).
+        assert!((d0 - 5.0 * (-1.3)).abs() < 1e-12);
+        assert!((d1 - 5.0 * (-0.7 - 1.5)).abs() < 1e-12);
+        assert!((dd0 - 20.0 * (2.0 + 2.0 + 0.3)).abs() < 1e-12);
+        assert!((dd1 - 20.0 * (-0.7 - 3.0 + 0.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn matches_the_power_form_and_its_derivatives() {
+        // With α_k = k/M, φ(s) = s for any order (linear precision).
+        for m in 1..9 {
+            let a: Vec<f64> = (0..=m).map(|k| k as f64 / m as f64).collect();
+            for s in [0.0f64, 0.1, 0.5, 0.77, 1.0, 1.2] {
+                let (v, d, dd) = bezier(&a, s);
+                assert!((v - s).abs() < 1e-13 && (d - 1.0).abs() < 1e-12 && dd.abs() < 1e-10);
+            }
+        }
+        // Order 3 with α = [1, 0, 0, 0] is (1 − s)³.
+        let (v, d, dd) = bezier(&[1.0, 0.0, 0.0, 0.0], 0.3f64);
+        assert!((v - 0.343).abs() < 1e-15);
+        assert!((d + 3.0 * 0.49).abs() < 1e-14);
+        assert!((dd - 6.0 * 0.7).abs() < 1e-14);
+    }
+
+    #[test]
+    fn derivatives_match_differences() {
+        let a = [0.3, -1.0, 2.0, 0.5, 1.5, -0.7];
+        let h = 1e-6;
+        for s in [0.05f64, 0.4, 0.93] {
+            let (_, d, dd) = bezier(&a, s);
+            let (vp, dp, _) = bezier(&a, s + h);
+            let (vm, dm, _) = bezier(&a, s - h);
+            assert!(d.abs() > 1e-3 && dd.abs() > 1e-3);
+            assert!((d - (vp - vm) / (2.0 * h)).abs() < 1e-7);
+            assert!((dd - (dp - dm) / (2.0 * h)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn basis_sums_to_one_and_reproduces_the_polynomial() {
+        let a = [0.3, -1.0, 2.0, 0.5, 1.5, -0.7];
+        let b = bernstein_basis(5, 0.37);
+        assert!((b.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+        let v: f64 = b.iter().zip(&a).map(|(b, a)| b * a).sum();
+        assert!((v - bezier(&a, 0.37f64).0).abs() < 1e-15);
+    }
+}

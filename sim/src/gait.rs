@@ -1,0 +1,203 @@
+//! The gait file `gaitlab.gait/1` (SPEC §8): a periodic multi-domain gait, self-contained.
+
+use serde::{Deserialize, Serialize};
+
+use crate::domain::Domain;
+use crate::error::{Result, SimError};
+use crate::kinematics::VectorQ;
+use crate::outputs::{output_names, tracks_global_position, DesiredPosition, DomainOutputs};
+use crate::robot::RobotModel;
+
+/// Schema tag of a gait file.
+pub const GAIT_SCHEMA: &str = "gaitlab.gait/1";
+
+/// One value per domain of a step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerDomain<T> {
+    pub fa: T,
+    pub ua: T,
+    pub oa: T,
+}
+
+impl<T> PerDomain<T> {
+    pub fn get(&self, d: Domain) -> &T {
+        match d {
+            Domain::FA => &self.fa,
+            Domain::UA => &self.ua,
+            Domain::OA => &self.oa,
+        }
+    }
+}
+
+/// Desired outputs of one domain as stored: the names of the Bézier rows beside the coefficients.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoredOutputs {
+    /// Names of the phase-based outputs, one per row of `alpha` (see [`output_names`]).
+    pub names: Vec<String>,
+    #[serde(flatten)]
+    pub outputs: DomainOutputs,
+}
+
+/// The state at the start of a step (start of FA), SPEC §1 order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StoredState {
+    pub q: Vec<f64>,
+    pub dq: Vec<f64>,
+}
+
+/// A periodic gait: everything needed to walk it, verify it and re-plan from it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gait {
+    /// Always [`GAIT_SCHEMA`].
+    pub schema: String,
+    /// The robot the gait was planned for.
+    pub robot: RobotModel,
+    /// Desired speed v (m/s) and offset x_0 (m): x_d(t) = v t + x_0.
+    pub speed: f64,
+    pub x0: f64,
+    /// Step length L (m): the stance toe advances by L each step.
+    pub step_length: f64,
+    /// Nominal durations Δτ of FA, UA, OA (s).
+    pub durations: PerDomain<f64>,
+    /// Desired outputs (θ range and Bézier coefficients) per domain.
+    pub outputs: PerDomain<StoredOutputs>,
+    /// Nominal state at the start of the step (FA start, t = 0, stance toe at x = 0).
+    pub initial_state: StoredState,
+}
+
+impl Gait {
+    /// Parses and validates a gait file; errors name the field.
+    pub fn from_json(text: &str) -> Result<Gait> {
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| SimError::Parse {
+            what: "gait file".into(),
+            path: ".".into(),
+            message: e.to_string(),
+        })?;
+        match value.get("schema") {
+            Some(serde_json::Value::String(s)) if s == GAIT_SCHEMA => {}
+            other => {
+                return Err(SimError::InvalidField {
+                    field: "schema".into(),
+                    value: other.map_or("nothing".into(), |v| v.to_string()),
+                    expected: format!("\"{GAIT_SCHEMA}\""),
+                })
+            }
+        }
+        let gait: Gait = serde_path_to_error::deserialize(value).map_err(|e| SimError::Parse {
+            what: "gait file".into(),
+            path: e.path().to_string(),
+            message: e.inner().to_string(),
+        })?;
+        gait.validate()?;
+        Ok(gait)
+    }
+
+    /// Reads and validates a gait file from disk.
+    pub fn from_file(path: &std::path::Path) -> Result<Gait> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Gait::from_json(&text)
+    }
+
+    /// The gait file text (pretty JSON).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a validated gait serializes")
+    }
+
+    /// Checks every field: robot, finite positive scalars, output names and shapes, state lengths.
+    pub fn validate(&self) -> Result<()> {
+        self.robot.validate().map_err(|e| prefix("robot", e))?;
+        let bad = |field: &str, value: String, expected: &str| SimError::InvalidField {
+            field: field.into(),
+            value,
+            expected: expected.into(),
+        };
+        for (name, v) in [
+            ("speed", self.speed),
+            ("step_length", self.step_length),
+            ("durations.fa", self.durations.fa),
+            ("durations.ua", self.durations.ua),
+            ("durations.oa", self.durations.oa),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(name, v.to_string(), "a finite number > 0"));
+            }
+        }
+        if !self.x0.is_finite() {
+            return Err(bad("x0", self.x0.to_string(), "a finite number"));
+        }
+        for d in Domain::ALL {
+            let key = format!("outputs.{}", d.name().to_lowercase());
+            let stored = self.outputs.get(d);
+            let skip = tracks_global_position(d) as usize;
+            let expected: Vec<&str> = output_names(d)[skip..].to_vec();
+            if stored.names != expected {
+                return Err(bad(
+                    &format!("{key}.names"),
+                    format!("{:?}", stored.names),
+                    &format!("{expected:?}"),
+                ));
+            }
+            stored.outputs.validate(d, &key)?;
+        }
+        for (name, v) in [
+            ("initial_state.q", &self.initial_state.q),
+            ("initial_state.dq", &self.initial_state.dq),
+        ] {
+            if v.len() != 9 {
+                return Err(bad(name, format!("{} values", v.len()), "9 values"));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(bad(
+                    &format!("{name}[{i}]"),
+                    v[i].to_string(),
+                    "a finite number",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Step period T = Δτ_F + Δτ_U + Δτ_O (s).
+    pub fn period(&self) -> f64 {
+        self.durations.fa + self.durations.ua + self.durations.oa
+    }
+
+    /// Nominal initial state (q, q̇).
+    pub fn initial(&self) -> (VectorQ, VectorQ) {
+        (
+            VectorQ::from_column_slice(&self.initial_state.q),
+            VectorQ::from_column_slice(&self.initial_state.dq),
+        )
+    }
+
+    /// x_d(t) = v t + x_0 with its derivatives.
+    pub fn desired_position(&self, t: f64) -> DesiredPosition {
+        DesiredPosition {
+            x: self.speed * t + self.x0,
+            dx: self.speed,
+            ddx: 0.0,
+        }
+    }
+}
+
+fn prefix(p: &str, e: SimError) -> SimError {
+    match e {
+        SimError::InvalidField {
+            field,
+            value,
+            expected,
+        } => SimError::InvalidField {
+            field: format!("{p}.{field}"),
+            value,
+            expected,
+        },
+        other => other,
+    }
+}

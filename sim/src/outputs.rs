@@ -1,0 +1,270 @@
+//! Virtual constraints: the controlled outputs h_c(q), the phase variable θ(q), the desired
+//! outputs h_d and the tracking errors y = h_c − h_d with their derivatives (Eqs. 6–11, SPEC §4).
+//!
+//! One correction to SPEC §4: FA's "sw ankle x" is measured from the stance toe
+//! (x_sw_ankle − x_st_toe), like θ. A world-frame x would make the Bézier coefficients differ at
+//! every step (the stance toe advances by the step length), so no single α could describe a
+//! periodic gait. The stance toe is fixed in every domain of a step, so velocities are unchanged.
+#![allow(non_snake_case)]
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::bezier::bezier;
+use crate::domain::Domain;
+use crate::error::{Result, SimError};
+use crate::kinematics::{cst, pitch_selector, Body, ContactPoint, Kinematics, Leg, VectorQ, NQ};
+use crate::robot::RobotModel;
+use crate::Scalar;
+
+/// Most outputs of any domain.
+pub const MAX_OUTPUTS: usize = 6;
+
+/// What one controlled output h_c,i(q) measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputKind {
+    /// A generalized coordinate q_j.
+    Coordinate(usize),
+    /// Swing-ankle x relative to the stance toe (m).
+    SwingAnkleX,
+    /// Swing-ankle height (m).
+    SwingAnkleZ,
+    /// Absolute pitch of a foot (rad).
+    FootPitch(Leg),
+}
+
+use OutputKind::{Coordinate, FootPitch, SwingAnkleX, SwingAnkleZ};
+
+const FA_OUTPUTS: [OutputKind; 6] = [
+    Coordinate(0),
+    Coordinate(1),
+    Coordinate(2),
+    SwingAnkleX,
+    SwingAnkleZ,
+    FootPitch(Leg::Swing),
+];
+const UA_OUTPUTS: [OutputKind; 6] = [
+    Coordinate(3),
+    Coordinate(4),
+    Coordinate(5),
+    Coordinate(6),
+    Coordinate(7),
+    Coordinate(8),
+];
+const OA_OUTPUTS: [OutputKind; 5] = [
+    Coordinate(0),
+    Coordinate(1),
+    Coordinate(2),
+    FootPitch(Leg::Swing),
+    FootPitch(Leg::Stance),
+];
+
+/// The controlled outputs h_c of a domain: FA Eq. (6), UA Eq. (9), OA Eq. (10).
+pub fn output_kinds(domain: Domain) -> &'static [OutputKind] {
+    match domain {
+        Domain::FA => &FA_OUTPUTS,
+        Domain::UA => &UA_OUTPUTS,
+        Domain::OA => &OA_OUTPUTS,
+    }
+}
+
+/// Names of a domain's outputs, as stored in gait files.
+pub fn output_names(domain: Domain) -> &'static [&'static str] {
+    match domain {
+        Domain::FA => &[
+            "x_b",
+            "z_b",
+            "theta_b",
+            "sw_ankle_x",
+            "sw_ankle_z",
+            "sw_foot_pitch",
+        ],
+        Domain::UA => &[
+            "st_hip", "st_knee", "st_ankle", "sw_hip", "sw_knee", "sw_ankle",
+        ],
+        Domain::OA => &["x_b", "z_b", "theta_b", "sw_foot_pitch", "st_foot_pitch"],
+    }
+}
+
+/// Whether output 0 of the domain is the global position x_b tracking x_d(t) (FA, OA).
+pub fn tracks_global_position(domain: Domain) -> bool {
+    !matches!(domain, Domain::UA)
+}
+
+/// The desired outputs of one domain: phase range and Bézier coefficients (Eqs. 7, 8, 11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainOutputs {
+    /// θ at the domain's nominal start, θ_d⁺ (m).
+    pub theta_plus: f64,
+    /// θ at the domain's nominal end, θ_d⁻ (m); ≠ θ_d⁺.
+    pub theta_minus: f64,
+    /// Bézier coefficients, one row of M + 1 per phase-based output (FA 5, UA 6, OA 4 rows),
+    /// in the order of [`output_names`] without x_b.
+    pub alpha: Vec<Vec<f64>>,
+}
+
+impl DomainOutputs {
+    /// Checks shapes and values for `domain`; `field` prefixes error names.
+    pub fn validate(&self, domain: Domain, field: &str) -> Result<()> {
+        let bad = |f: String, v: String, e: &str| SimError::InvalidField {
+            field: f,
+            value: v,
+            expected: e.to_string(),
+        };
+        let rows = output_kinds(domain).len() - tracks_global_position(domain) as usize;
+        if !(self.theta_plus.is_finite() && self.theta_minus.is_finite())
+            || self.theta_plus == self.theta_minus
+        {
+            return Err(bad(
+                format!("{field}.theta_minus"),
+                format!("{} (theta_plus {})", self.theta_minus, self.theta_plus),
+                "finite phase bounds with theta_minus ≠ theta_plus",
+            ));
+        }
+        if self.alpha.len() != rows {
+            return Err(bad(
+                format!("{field}.alpha"),
+                format!("{} rows", self.alpha.len()),
+                &format!("{rows} rows for {domain}"),
+            ));
+        }
+        let order = self.alpha[0].len();
+        for (i, row) in self.alpha.iter().enumerate() {
+            if row.is_empty() || row.len() != order {
+                return Err(bad(
+                    format!("{field}.alpha[{i}]"),
+                    format!("{} coefficients", row.len()),
+                    &format!("{order} coefficients like alpha[0], at least 1"),
+                ));
+            }
+            if let Some(k) = row.iter().position(|a| !a.is_finite()) {
+                return Err(bad(
+                    format!("{field}.alpha[{i}][{k}]"),
+                    row[k].to_string(),
+                    "a finite number",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Bézier order M.
+    pub fn order(&self) -> usize {
+        self.alpha[0].len() - 1
+    }
+}
+
+/// Desired global position and its derivatives at one time: (x_d, ẋ_d, ẍ_d).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DesiredPosition {
+    pub x: f64,
+    pub dx: f64,
+    pub ddx: f64,
+}
+
+/// Tracking errors of one domain at (t, q, q̇), with what the controller needs:
+/// ÿ = H q̈ + drift, H = ∂y/∂q, drift = ∂/∂q(H q̇) q̇ − ∂²h_d/∂t² (Eq. 13).
+#[derive(Clone, Copy, Debug)]
+pub struct OutputState<T: Scalar = f64> {
+    /// Number of outputs n (FA, UA 6; OA 5); rows past n are zero.
+    pub n: usize,
+    pub y: SVector<T, MAX_OUTPUTS>,
+    pub dy: SVector<T, MAX_OUTPUTS>,
+    pub H: SMatrix<T, MAX_OUTPUTS, NQ>,
+    pub drift: SVector<T, MAX_OUTPUTS>,
+    /// θ(q) (m) and the normalized phase s.
+    pub theta: T,
+    pub s: T,
+}
+
+/// Phase variable θ(q) = x_b − x_st_toe(q) with ∇θ and q̇ᵀ∇²θ q̇, from joint kinematics.
+fn phase<T: Scalar>(
+    model: &RobotModel,
+    kin: &Kinematics<T>,
+    q: &VectorQ<T>,
+) -> (T, SVector<T, NQ>, T) {
+    let toe = kin.contact(model, ContactPoint::StToe);
+    let mut grad = -toe.J.row(0).transpose();
+    grad[0] += T::one();
+    (q[0] - toe.p.x, grad, -toe.Jdot_qdot.x)
+}
+
+/// θ(q) = x_b − x_st_toe(q) (m), SPEC §4.
+pub fn phase_variable(model: &RobotModel, q: &VectorQ) -> f64 {
+    let kin = Kinematics::new(model, q, &VectorQ::zeros());
+    phase(model, &kin, q).0
+}
+
+/// Evaluates the tracking errors of `domain` at (q, q̇) given the desired global position
+/// (used by FA and OA only).
+pub fn evaluate_outputs<T: Scalar>(
+    model: &RobotModel,
+    domain: Domain,
+    desired: &DomainOutputs,
+    q: &VectorQ<T>,
+    dq: &VectorQ<T>,
+    xd: &DesiredPosition,
+) -> OutputState<T> {
+    let kin = Kinematics::new(model, q, dq);
+    let (theta, grad_theta, curv_theta) = phase(model, &kin, q);
+    let s_theta: T = cst(1.0 / (desired.theta_minus - desired.theta_plus));
+    let s = (theta - cst(desired.theta_plus)) * s_theta;
+    let ds = grad_theta.dot(dq) * s_theta;
+    let mut out = OutputState {
+        n: output_kinds(domain).len(),
+        y: SVector::zeros(),
+        dy: SVector::zeros(),
+        H: SMatrix::zeros(),
+        drift: SVector::zeros(),
+        theta,
+        s,
+    };
+    let ankle = kin.point(Body::Foot(Leg::Swing), [0.0, 0.0]);
+    let toe = kin.contact(model, ContactPoint::StToe);
+    let offset = tracks_global_position(domain) as usize;
+    for (i, kind) in output_kinds(domain).iter().enumerate() {
+        // h_c,i: value, gradient and q̇ᵀ∇²h q̇.
+        let (a, grad, curv) = match *kind {
+            Coordinate(j) => (q[j], unit(j), T::zero()),
+            SwingAnkleX => (
+                ankle.p.x - toe.p.x,
+                (ankle.J.row(0) - toe.J.row(0)).transpose(),
+                ankle.Jdot_qdot.x - toe.Jdot_qdot.x,
+            ),
+            SwingAnkleZ => (ankle.p.y, ankle.J.row(1).transpose(), ankle.Jdot_qdot.y),
+            FootPitch(leg) => {
+                let sel = pitch_selector(Body::Foot(leg));
+                let g = SVector::<T, NQ>::from_fn(|k, _| if sel[k] { T::one() } else { T::zero() });
+                (kin.pitch(Body::Foot(leg)), g, T::zero())
+            }
+        };
+        let (yd, dyd, Hd, driftd) = if i == 0 && offset == 1 {
+            (
+                cst::<T>(xd.x),
+                cst::<T>(xd.dx),
+                SVector::zeros(),
+                cst::<T>(xd.ddx),
+            )
+        } else {
+            let (phi, dphi, ddphi) = bezier(&desired.alpha[i - offset], s);
+            (
+                phi,
+                dphi * ds,
+                grad_theta * (dphi * s_theta),
+                ddphi * ds * ds + dphi * s_theta * curv_theta,
+            )
+        };
+        out.y[i] = a - yd;
+        out.dy[i] = grad.dot(dq) - dyd;
+        out.H.set_row(i, &(grad - Hd).transpose());
+        out.drift[i] = curv - driftd;
+    }
+    out
+}
+
+fn unit<T: Scalar>(j: usize) -> SVector<T, NQ> {
+    let mut e = SVector::<T, NQ>::zeros();
+    e[j] = T::one();
+    e
+}

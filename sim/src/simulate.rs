@@ -1,0 +1,760 @@
+//! The hybrid closed-loop simulator: FA → UA → OA → FA … under the controller of Eqs. (13)–(14),
+//! with guards located to ≤ 1e-9 s, the reset maps of Eq. (5), the relabel, and a check of every
+//! physical condition at every accepted integration step (SPEC §3–5).
+
+use serde::Serialize;
+
+use crate::controller::{control, ControlOutput, Gains};
+use crate::domain::{cone_margin, Domain};
+use crate::error::SimError;
+use crate::gait::{Gait, PerDomain};
+use crate::integrator::{dopri_step, next_step_size, State};
+use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
+use crate::outputs::DesiredPosition;
+use crate::reset::{relabel, reset_map, Impact};
+use crate::robot::RobotModel;
+
+/// Simulation settings; `Default` is what `gaitlab simulate` uses.
+#[derive(Clone, Debug)]
+pub struct SimOptions {
+    /// Steps to walk.
+    pub steps: usize,
+    /// PD gains per domain (default K_p = 225, K_d = 15 everywhere).
+    pub gains: PerDomain<Gains>,
+    /// Use the modified desired position x̄_d in OA (SPEC §4).
+    pub modified_xd: bool,
+    /// Integrator tolerances (absolute, relative) and largest step (s).
+    pub atol: f64,
+    pub rtol: f64,
+    pub max_step: f64,
+    /// A domain that lasts longer than this many times its nominal duration is a failure.
+    pub time_bound_factor: f64,
+    /// Fall: hip below this height (m) or torso pitch beyond this angle (rad).
+    pub fall_height: f64,
+    pub torso_limit: f64,
+    /// The normalized phase may leave [0, 1] by this much before it is a violation.
+    pub phase_margin: f64,
+    /// Tolerance of the contact checks: forces (N) and heights (m).
+    pub force_tolerance: f64,
+    pub height_tolerance: f64,
+    /// Impulses at the hip.
+    pub pushes: Vec<Push>,
+    /// Keep a trace row at every accepted step.
+    pub record_trace: bool,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            steps: 40,
+            gains: PerDomain {
+                fa: Gains::default(),
+                ua: Gains::default(),
+                oa: Gains::default(),
+            },
+            modified_xd: true,
+            atol: 1e-9,
+            rtol: 1e-9,
+            max_step: 0.02,
+            time_bound_factor: 3.0,
+            fall_height: 0.45,
+            torso_limit: 1.2,
+            phase_margin: 0.25,
+            force_tolerance: 1e-6,
+            height_tolerance: 1e-6,
+            pushes: Vec::new(),
+            record_trace: true,
+        }
+    }
+}
+
+/// An impulse (N·s) applied at the hip at time `time`, with the domain's contacts held.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Push {
+    pub time: f64,
+    pub impulse: [f64; 2],
+}
+
+/// What went wrong, where and when.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Violation {
+    pub kind: ViolationKind,
+    pub step: usize,
+    pub domain: Domain,
+    pub t: f64,
+    /// The offending value (N, m, N·m or 1) and what it was compared with.
+    pub value: f64,
+    pub limit: f64,
+    pub detail: String,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum ViolationKind {
+    NegativeNormalForce,
+    FrictionCone,
+    FootBelowGround,
+    TorqueLimit,
+    JointLimit,
+    PhaseOutOfRange,
+    InadmissibleImpact,
+}
+
+/// How a run ended.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub enum Termination {
+    Completed,
+    Fell {
+        step: usize,
+        t: f64,
+        reason: String,
+    },
+    GuardNotReached {
+        step: usize,
+        domain: Domain,
+        t: f64,
+    },
+    ModelFailure {
+        step: usize,
+        domain: Domain,
+        t: f64,
+        message: String,
+    },
+}
+
+/// One trace sample (SPEC §8's CSV row).
+#[derive(Clone, Debug)]
+pub struct TraceRow {
+    pub t: f64,
+    pub step: usize,
+    pub domain: Domain,
+    pub q: VectorQ,
+    pub dq: VectorQ,
+    pub ddq: VectorQ,
+    pub u: [f64; 6],
+    /// st heel x, z; st toe x, z; sw heel x, z; sw toe x, z (0 where not held).
+    pub lambda: [f64; 8],
+    pub y: Vec<f64>,
+    pub dy: Vec<f64>,
+}
+
+/// What happened in one step.
+#[derive(Clone, Debug, Serialize)]
+pub struct StepRecord {
+    pub step: usize,
+    pub t_start: f64,
+    /// Actual ends of FA, UA, OA (s).
+    pub switch_times: Vec<f64>,
+    /// Desired ends: the domain's actual start plus its nominal duration (s).
+    pub desired_switch_times: Vec<f64>,
+    /// Peak ∞-norm of the tracking error y in each domain walked (FA, UA, OA).
+    pub peak_error: Vec<f64>,
+    /// Peak |x_b − x_d| and |x_b − x̄_d| over the step (m).
+    pub peak_position_error: f64,
+    pub peak_modified_position_error: f64,
+    pub violations: Vec<Violation>,
+}
+
+/// The whole run.
+#[derive(Clone, Debug)]
+pub struct SimResult {
+    pub steps: Vec<StepRecord>,
+    pub trace: Vec<TraceRow>,
+    pub termination: Termination,
+    /// Final |x_b − x_d| and |x_b − x̄_d| (m).
+    pub final_position_error: f64,
+    pub final_modified_position_error: f64,
+}
+
+impl SimResult {
+    pub fn steps_completed(&self) -> usize {
+        match self.termination {
+            Termination::Completed => self.steps.len(),
+            _ => self.steps.len().saturating_sub(1),
+        }
+    }
+    pub fn violations(&self) -> impl Iterator<Item = &Violation> {
+        self.steps.iter().flat_map(|s| s.violations.iter())
+    }
+}
+
+/// The modified desired position of an OA phase (SPEC §4):
+/// x̄_d(t) = x_d(t) + (e₀ + ė₀ (t − t₀)) b(σ), σ = (t − t₀)/(T_O/2), b = 1 − 3σ² + 2σ³ on [0, 1].
+#[derive(Clone, Copy, Debug)]
+pub struct ModifiedPosition {
+    pub t0: f64,
+    pub e0: f64,
+    pub de0: f64,
+    pub half: f64,
+}
+
+impl ModifiedPosition {
+    pub fn apply(&self, base: DesiredPosition, t: f64) -> DesiredPosition {
+        let tau = t - self.t0;
+        let sigma = tau / self.half;
+        if sigma >= 1.0 {
+            return base;
+        }
+        let (b, db, ddb) = (
+            1.0 - 3.0 * sigma * sigma + 2.0 * sigma.powi(3),
+            (-6.0 * sigma + 6.0 * sigma * sigma) / self.half,
+            (-6.0 + 12.0 * sigma) / (self.half * self.half),
+        );
+        let e = self.e0 + self.de0 * tau;
+        DesiredPosition {
+            x: base.x + e * b,
+            dx: base.dx + self.de0 * b + e * db,
+            ddx: base.ddx + 2.0 * self.de0 * db + e * ddb,
+        }
+    }
+}
+
+/// Initial condition of a run.
+#[derive(Clone, Copy, Debug)]
+pub struct InitialCondition {
+    pub t: f64,
+    pub q: VectorQ,
+    pub dq: VectorQ,
+    /// The domain the first step starts in (FA for a whole step).
+    pub domain: Domain,
+}
+
+impl InitialCondition {
+    /// The gait's nominal initial state with the whole robot shifted forward by `dx` (m): a
+    /// global-position error of dx.
+    pub fn from_gait(gait: &Gait, dx: f64) -> Self {
+        let (mut q, dq) = gait.initial();
+        q[0] += dx;
+        InitialCondition {
+            t: 0.0,
+            q,
+            dq,
+            domain: Domain::FA,
+        }
+    }
+}
+
+struct Run<'a> {
+    model: &'a RobotModel,
+    gait: &'a Gait,
+    opts: &'a SimOptions,
+    steps: Vec<StepRecord>,
+    trace: Vec<TraceRow>,
+    pushes: Vec<Push>,
+}
+
+/// Where a domain ended.
+enum DomainEnd {
+    Guard { t: f64, x: State },
+    Stop(Termination),
+}
+
+fn split(x: &State) -> (VectorQ, VectorQ) {
+    (
+        x.fixed_rows::<9>(0).into_owned(),
+        x.fixed_rows::<9>(9).into_owned(),
+    )
+}
+
+fn join(q: &VectorQ, dq: &VectorQ) -> State {
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<9>(0).copy_from(q);
+    x.fixed_rows_mut::<9>(9).copy_from(dq);
+    x
+}
+
+/// Walks `opts.steps` steps of `gait` from `init`.
+pub fn simulate(gait: &Gait, init: &InitialCondition, opts: &SimOptions) -> SimResult {
+    let mut pushes = opts.pushes.clone();
+    pushes.sort_by(|a, b| a.time.total_cmp(&b.time));
+    let mut run = Run {
+        model: &gait.robot,
+        gait,
+        opts,
+        steps: Vec::new(),
+        trace: Vec::new(),
+        pushes,
+    };
+    let termination = run.walk(init);
+    let last = run.trace.last();
+    let (fe, fme) = last.map_or((0.0, 0.0), |r| {
+        let e = (r.q[0] - gait.desired_position(r.t).x).abs();
+        (
+            e,
+            if r.domain.eq(&Domain::UA) {
+                e
+            } else {
+                r.y.first().map_or(e, |y| y.abs())
+            },
+        )
+    });
+    SimResult {
+        steps: run.steps,
+        trace: run.trace,
+        termination,
+        final_position_error: fe,
+        final_modified_position_error: fme,
+    }
+}
+
+impl Run<'_> {
+    fn walk(&mut self, init: &InitialCondition) -> Termination {
+        let (mut t, mut x) = (init.t, join(&init.q, &init.dq));
+        for step in 0..self.opts.steps {
+            self.steps.push(StepRecord {
+                step,
+                t_start: t,
+                switch_times: Vec::new(),
+                desired_switch_times: Vec::new(),
+                peak_error: Vec::new(),
+                peak_position_error: 0.0,
+                peak_modified_position_error: 0.0,
+                violations: Vec::new(),
+            });
+            let first = if step == 0 { init.domain as usize } else { 0 };
+            for domain in Domain::ALL.into_iter().skip(first) {
+                let modified = (domain == Domain::OA && self.opts.modified_xd).then(|| {
+                    let (q, dq) = split(&x);
+                    let base = self.gait.desired_position(t);
+                    ModifiedPosition {
+                        t0: t,
+                        e0: q[0] - base.x,
+                        de0: dq[0] - base.dx,
+                        half: self.gait.durations.oa / 2.0,
+                    }
+                });
+                let nominal = *self.gait.durations.get(domain);
+                self.record().desired_switch_times.push(t + nominal);
+                self.record().peak_error.push(0.0);
+                match self.run_domain(step, domain, t, x, nominal, modified) {
+                    DomainEnd::Stop(term) => return term,
+                    DomainEnd::Guard { t: te, x: xe } => {
+                        self.record().switch_times.push(te);
+                        t = te;
+                        x = match self.switch(step, domain, t, xe, modified) {
+                            Ok(x) => x,
+                            Err(term) => return term,
+                        };
+                    }
+                }
+            }
+        }
+        Termination::Completed
+    }
+
+    fn record(&mut self) -> &mut StepRecord {
+        self.steps.last_mut().expect("a step is open")
+    }
+
+    fn desired(&self, t: f64, modified: Option<ModifiedPosition>) -> DesiredPosition {
+        let base = self.gait.desired_position(t);
+        modified.map_or(base, |m| m.apply(base, t))
+    }
+
+    fn evaluate(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<ControlOutput, SimError> {
+        let (q, dq) = split(x);
+        let desired = &self.gait.outputs.get(domain).outputs;
+        control(
+            self.model,
+            domain,
+            desired,
+            *self.opts.gains.get(domain),
+            &q,
+            &dq,
+            &self.desired(t, modified),
+        )
+    }
+
+    /// The guard of `domain` (SPEC §3): positive inside the domain, crossing zero downward at
+    /// the switch.
+    fn guard(&self, domain: Domain, x: &State, ctrl: &ControlOutput) -> f64 {
+        let (q, dq) = split(x);
+        let kin = Kinematics::new(self.model, &q, &dq);
+        match domain {
+            Domain::FA => ctrl.dynamics.lambda.as_slice()[1],
+            Domain::UA => kin.contact(self.model, ContactPoint::SwHeel).p.y,
+            Domain::OA => kin.contact(self.model, ContactPoint::SwToe).p.y,
+        }
+    }
+
+    fn failure(step: usize, domain: Domain, t: f64, e: SimError) -> Termination {
+        Termination::ModelFailure {
+            step,
+            domain,
+            t,
+            message: e.to_string(),
+        }
+    }
+
+    fn run_domain(
+        &mut self,
+        step: usize,
+        domain: Domain,
+        t0: f64,
+        x0: State,
+        nominal: f64,
+        modified: Option<ModifiedPosition>,
+    ) -> DomainEnd {
+        let opts = self.opts;
+        let t_limit = t0 + opts.time_bound_factor * nominal;
+        let (mut t, mut x) = (t0, x0);
+        let ctrl = match self.evaluate(domain, t, &x, modified) {
+            Ok(c) => c,
+            Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+        };
+        self.observe(step, domain, t, &x, &ctrl);
+        let mut g = self.guard(domain, &x, &ctrl);
+        let mut h = (nominal / 50.0).min(opts.max_step);
+        loop {
+            if t >= t_limit {
+                return DomainEnd::Stop(Termination::GuardNotReached { step, domain, t });
+            }
+            let push = self
+                .pushes
+                .first()
+                .copied()
+                .filter(|p| p.time >= t && p.time <= t + h);
+            let h_try = push.map_or(h, |p| p.time - t).min(t_limit - t).max(1e-12);
+            let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
+                let c = self.evaluate(domain, ts, xs, modified)?;
+                Ok(join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq))
+            };
+            let (xn, err) = match dopri_step(&mut rhs, t, &x, h_try, opts.atol, opts.rtol) {
+                Ok(r) => r,
+                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+            };
+            if !(err <= 1.0) {
+                h = next_step_size(h_try, if err.is_finite() { err } else { 1e10 });
+                if h < 1e-12 {
+                    let e = SimError::StepSizeUnderflow { t, h };
+                    return DomainEnd::Stop(Self::failure(step, domain, t, e));
+                }
+                continue;
+            }
+            let ctrl = match self.evaluate(domain, t + h_try, &xn, modified) {
+                Ok(c) => c,
+                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t + h_try, e)),
+            };
+            let gn = self.guard(domain, &xn, &ctrl);
+            if g > 0.0 && gn <= 0.0 {
+                return match self.locate(domain, t, &x, g, h_try, gn, modified) {
+                    Ok((te, xe)) => DomainEnd::Guard { t: te, x: xe },
+                    Err(e) => DomainEnd::Stop(Self::failure(step, domain, t, e)),
+                };
+            }
+            t += h_try;
+            x = xn;
+            g = gn;
+            h = next_step_size(h_try, err).min(opts.max_step);
+            if let Some(term) = self.observe(step, domain, t, &x, &ctrl) {
+                return DomainEnd::Stop(term);
+            }
+            if let Some(p) = push.filter(|p| (p.time - t).abs() < 1e-12) {
+                self.pushes.remove(0);
+                match self.apply_push(domain, &x, &p) {
+                    Ok(xp) => x = xp,
+                    Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+                }
+                match self.evaluate(domain, t, &x, modified) {
+                    Ok(c) => {
+                        self.observe(step, domain, t, &x, &c);
+                        g = self.guard(domain, &x, &c);
+                    }
+                    Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+                }
+            }
+        }
+    }
+
+    /// Finds the guard root inside an accepted step from (t, x) of size h (Illinois method on
+    /// re-integrated trial steps), to 1e-12 s.
+    #[allow(clippy::too_many_arguments)]
+    fn locate(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        g0: f64,
+        h: f64,
+        gh: f64,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<(f64, State), SimError> {
+        let opts = self.opts;
+        let at = |tau: f64| -> Result<(f64, State), SimError> {
+            let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
+                let c = self.evaluate(domain, ts, xs, modified)?;
+                Ok(join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq))
+            };
+            let (xs, _) = dopri_step(&mut rhs, t, x, tau, opts.atol, opts.rtol)?;
+            let c = self.evaluate(domain, t + tau, &xs, modified)?;
+            Ok((self.guard(domain, &xs, &c), xs))
+        };
+        let (mut a, mut fa, mut b, mut fb) = (0.0, g0, h, gh);
+        let mut best = (b, at(b)?.1);
+        let mut side = 0;
+        for _ in 0..200 {
+            if b - a < 1e-12 {
+                break;
+            }
+            let mut c = b - fb * (b - a) / (fb - fa);
+            if !(c > a && c < b) {
+                c = 0.5 * (a + b);
+            }
+            let (fc, xc) = at(c)?;
+            if fc <= 0.0 {
+                b = c;
+                fb = fc;
+                best = (c, xc);
+                if side == -1 {
+                    fa *= 0.5;
+                }
+                side = -1;
+            } else {
+                a = c;
+                fa = fc;
+                if side == 1 {
+                    fb *= 0.5;
+                }
+                side = 1;
+            }
+            if fc.abs() < 1e-13 {
+                best = (c, xc);
+                break;
+            }
+        }
+        Ok((t + best.0, best.1))
+    }
+
+    /// Applies a switch at (t, x⁻): reset map and relabel where they apply. Records the pre- and
+    /// post-switch trace rows.
+    fn switch(
+        &mut self,
+        step: usize,
+        domain: Domain,
+        t: f64,
+        x: State,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<State, Termination> {
+        let fail = |e| Self::failure(step, domain, t, e);
+        let ctrl = self.evaluate(domain, t, &x, modified).map_err(fail)?;
+        self.observe(step, domain, t, &x, &ctrl);
+        let impact = match domain {
+            Domain::FA => return Ok(x),
+            Domain::UA => Impact::HeelStrike,
+            Domain::OA => Impact::ToeStrike,
+        };
+        let (q, dq) = split(&x);
+        let out = reset_map(self.model, impact, &q, &dq).map_err(fail)?;
+        if !out.admissible() {
+            self.record().violations.push(Violation {
+                kind: ViolationKind::InadmissibleImpact,
+                step,
+                domain,
+                t,
+                value: out.cone_margin.min(out.release_velocity.unwrap_or(0.0)),
+                limit: 0.0,
+                detail: format!("{impact:?}: {:?}", out.violations),
+            });
+        }
+        Ok(match impact {
+            Impact::HeelStrike => join(&q, &out.dq_plus),
+            Impact::ToeStrike => join(&relabel(&q), &relabel(&out.dq_plus)),
+        })
+    }
+
+    /// Hip impulse with the domain's contacts held:
+    /// [M −Jᵀ; J 0][q̇⁺; δF] = [M q̇⁻ + J_hipᵀ P; 0].
+    fn apply_push(&self, domain: Domain, x: &State, p: &Push) -> Result<State, SimError> {
+        let (q, dq) = split(x);
+        let kin = Kinematics::new(self.model, &q, &dq);
+        let (m, _) = crate::dynamics::mass_matrix_and_bias(self.model, &kin);
+        let chol = crate::dynamics::cholesky(&m, domain)?;
+        let mut f = VectorQ::zeros();
+        f[0] = p.impulse[0];
+        f[1] = p.impulse[1];
+        let free = dq + chol.solve(&f);
+        let projected = crate::reset::project_onto_held(self.model, domain, &q, &free)
+            .ok_or_else(|| crate::dynamics::dependent_rows(domain))?;
+        Ok(join(&q, &projected))
+    }
+
+    /// Checks and records one accepted sample; returns a termination on a fall.
+    fn observe(
+        &mut self,
+        step: usize,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        ctrl: &ControlOutput,
+    ) -> Option<Termination> {
+        let (q, dq) = split(x);
+        let n = ctrl.outputs.n;
+        let yinf = ctrl.outputs.y.rows(0, n).amax();
+        let base = self.gait.desired_position(t);
+        let pos_err = (q[0] - base.x).abs();
+        let mod_err = if domain == Domain::UA {
+            pos_err
+        } else {
+            ctrl.outputs.y[0].abs()
+        };
+        {
+            let rec = self.record();
+            if let Some(peak) = rec.peak_error.last_mut() {
+                *peak = peak.max(yinf);
+            }
+            rec.peak_position_error = rec.peak_position_error.max(pos_err);
+            rec.peak_modified_position_error = rec.peak_modified_position_error.max(mod_err);
+        }
+        for v in self.check(step, domain, t, &q, &dq, ctrl) {
+            let rec = self.record();
+            match rec
+                .violations
+                .iter_mut()
+                .find(|w| w.kind == v.kind && w.domain == v.domain)
+            {
+                Some(w) if (v.value - v.limit).abs() > (w.value - w.limit).abs() => *w = v,
+                Some(_) => {}
+                None => rec.violations.push(v),
+            }
+        }
+        if self.opts.record_trace {
+            let mut lambda = [0.0; 8];
+            for (i, row) in domain.contacts().rows.iter().enumerate() {
+                let p = row.point as usize;
+                let a = matches!(row.axis, crate::domain::Axis::Z) as usize;
+                lambda[2 * p + a] = ctrl.dynamics.lambda.as_slice()[i];
+            }
+            self.trace.push(TraceRow {
+                t,
+                step,
+                domain,
+                q,
+                dq,
+                ddq: ctrl.dynamics.ddq,
+                u: ctrl.u.as_slice().try_into().expect("6 torques"),
+                lambda,
+                y: ctrl.outputs.y.as_slice()[..n].to_vec(),
+                dy: ctrl.outputs.dy.as_slice()[..n].to_vec(),
+            });
+        }
+        if q[1] < self.opts.fall_height {
+            return Some(Termination::Fell {
+                step,
+                t,
+                reason: format!("hip height {:.4} m below {} m", q[1], self.opts.fall_height),
+            });
+        }
+        if q[2].abs() > self.opts.torso_limit {
+            return Some(Termination::Fell {
+                step,
+                t,
+                reason: format!(
+                    "torso pitch {:.4} rad beyond ±{} rad",
+                    q[2], self.opts.torso_limit
+                ),
+            });
+        }
+        None
+    }
+
+    fn check(
+        &self,
+        step: usize,
+        domain: Domain,
+        t: f64,
+        q: &VectorQ,
+        dq: &VectorQ,
+        ctrl: &ControlOutput,
+    ) -> Vec<Violation> {
+        let m = self.model;
+        let opts = self.opts;
+        let mut out = Vec::new();
+        let mut push = |kind, value: f64, limit: f64, detail: String| {
+            out.push(Violation {
+                kind,
+                step,
+                domain,
+                t,
+                value,
+                limit,
+                detail,
+            })
+        };
+        let set = domain.contacts();
+        let lambda = ctrl.dynamics.lambda.as_slice();
+        for (i, row) in set.rows.iter().enumerate() {
+            // FA's heel normal force reaching 0 is its guard, not a violation.
+            let is_guard = domain == Domain::FA && i == 1;
+            if matches!(row.axis, crate::domain::Axis::Z)
+                && !is_guard
+                && lambda[i] < -opts.force_tolerance
+            {
+                push(
+                    ViolationKind::NegativeNormalForce,
+                    lambda[i],
+                    0.0,
+                    format!("{} normal force", row.point.name()),
+                );
+            }
+        }
+        let margin = if domain == Domain::FA {
+            // Whole-foot cone; the heel's own normal may vanish at the guard.
+            let normal = lambda[1] + lambda[2];
+            m.friction_coefficient * normal - lambda[0].abs()
+        } else {
+            cone_margin(set, lambda, m.friction_coefficient)
+        };
+        if margin < -opts.force_tolerance {
+            push(
+                ViolationKind::FrictionCone,
+                margin,
+                0.0,
+                "friction cone margin μλ_z − |λ_x|".into(),
+            );
+        }
+        let kin = Kinematics::new(m, q, dq);
+        for c in ContactPoint::ALL {
+            let held = set.rows.iter().any(|r| r.point == c);
+            let z = kin.contact(m, c).p.y;
+            if !held && z < -opts.height_tolerance {
+                push(
+                    ViolationKind::FootBelowGround,
+                    z,
+                    0.0,
+                    format!("{} height", c.name()),
+                );
+            }
+        }
+        for (i, (&u, lim)) in ctrl.u.iter().zip(m.torque_limits_u()).enumerate() {
+            if u.abs() > lim {
+                push(ViolationKind::TorqueLimit, u, lim, format!("u{i}"));
+            }
+        }
+        for (i, [lo, hi]) in m.joint_limits_q().iter().enumerate() {
+            let v = q[3 + i];
+            if v < *lo || v > *hi {
+                push(
+                    ViolationKind::JointLimit,
+                    v,
+                    if v < *lo { *lo } else { *hi },
+                    format!("q{}", 3 + i),
+                );
+            }
+        }
+        let s = ctrl.outputs.s;
+        if s < -opts.phase_margin || s > 1.0 + opts.phase_margin {
+            push(
+                ViolationKind::PhaseOutOfRange,
+                s,
+                if s < 0.0 { 0.0 } else { 1.0 },
+                "normalized phase s".into(),
+            );
+        }
+        out
+    }
+}
