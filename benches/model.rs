@@ -83,4 +83,51 @@ fn bench_derivatives(c: &mut Criterion) {
 }
 
 criterion_group!(benches, bench_model, bench_derivatives);
-criterion_main!(benches);
+
+fn bench_controller(c: &mut Criterion) {
+    use gaitlab::sim::controller::{control, Gains};
+    use gaitlab::sim::outputs::{
+        evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
+        DomainOutputs,
+    };
+    let m = RobotModel::planar7();
+    let (q, dq, _) = state();
+    let xd = DesiredPosition {
+        x: 0.0,
+        dx: 0.2,
+        ddx: 0.0,
+    };
+    for domain in Domain::ALL {
+        let theta = phase_variable(&m, &q);
+        let rows = output_names(domain).len() - tracks_global_position(domain) as usize;
+        let mut o = DomainOutputs {
+            theta_plus: theta - 0.05,
+            theta_minus: theta + 0.2,
+            alpha: vec![vec![0.0; 6]; rows],
+        };
+        let hc = evaluate_outputs(&m, domain, &o, &q, &dq, &xd).y;
+        let skip = tracks_global_position(domain) as usize;
+        for (i, row) in o.alpha.iter_mut().enumerate() {
+            for (k, a) in row.iter_mut().enumerate() {
+                *a = hc[i + skip] + 0.01 * k as f64;
+            }
+        }
+        c.bench_function(&format!("controller {domain} (u, q̈, λ)"), |b| {
+            b.iter(|| {
+                control(
+                    &m,
+                    domain,
+                    &o,
+                    Gains::default(),
+                    black_box(&q),
+                    black_box(&dq),
+                    &xd,
+                )
+                .unwrap()
+            })
+        });
+    }
+}
+
+criterion_group!(controller, bench_controller);
+criterion_main!(benches, controller);

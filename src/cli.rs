@@ -23,6 +23,41 @@ pub enum Command {
     /// Inspect, export and evaluate the robot model.
     #[command(subcommand)]
     Robot(RobotCommand),
+    /// Walk a gait under the paper's controller and report tracking, switching times and
+    /// violations (exit 1 when the robot falls or a violation occurs).
+    Simulate(SimulateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Gait file (gaitlab.gait/1).
+    pub gait: PathBuf,
+    /// Steps to walk.
+    #[arg(long, default_value_t = 40)]
+    pub steps: usize,
+    /// Global-position error at the start (m): the robot starts this far ahead of x_d.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub initial_error: f64,
+    /// JSON file {"q": [9 values], "dq": [9 values]} added to the nominal initial state.
+    #[arg(long, value_name = "FILE")]
+    pub state_offset: Option<PathBuf>,
+    /// Impulse at the hip, TIME:PX:PZ (s, N·s, N·s); repeatable.
+    #[arg(long, value_name = "T:PX:PZ", allow_hyphen_values = true)]
+    pub push: Vec<String>,
+    /// Track the original x_d in OA instead of the modified x̄_d.
+    #[arg(long)]
+    pub no_modified_xd: bool,
+    /// PD gains K_p, K_d for every domain.
+    #[arg(long, default_value_t = 225.0)]
+    pub kp: f64,
+    #[arg(long, default_value_t = 15.0)]
+    pub kd: f64,
+    /// Write the trace (SPEC §8 CSV) here.
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]

@@ -1,15 +1,19 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{load_robot, robot};
+use gaitlab::commands::{load_robot, robot, simulate};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
+    if let Command::Simulate(a) = &cli.command {
+        return simulate::run(cli.robot.as_deref(), a);
+    }
     let model = load_robot(cli.robot.as_deref())?;
     match cli.command {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
+        Command::Simulate(_) => unreachable!("handled above"),
     }
 }
 

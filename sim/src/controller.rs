@@ -74,7 +74,7 @@ pub fn control(
     } else {
         f64::INFINITY
     };
-    if !(condition <= MAX_DECOUPLING_CONDITION) {
+    if condition.is_nan() || condition > MAX_DECOUPLING_CONDITION {
         return Err(SimError::SingularDecoupling { domain, condition });
     }
     let u = svd

@@ -129,7 +129,7 @@ mod tests {
         for i in 0..9 {
             x[i] = 1.0;
         }
-        let (mut t, mut h) = (0.0, 1e-3);
+        let (mut t, mut h) = (0.0f64, 1e-3f64);
         while t < 2.0 {
             let h_try = h.min(2.0 - t);
             let (xn, err) = dopri_step(&mut f, t, &x, h_try, 1e-12, 1e-12).unwrap();

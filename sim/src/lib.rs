@@ -23,6 +23,7 @@ pub mod outputs;
 pub mod reset;
 pub mod robot;
 pub mod simulate;
+pub mod trace;
 pub mod urdf;
 
 pub use domain::Domain;

@@ -39,8 +39,6 @@ pub struct SimOptions {
     pub height_tolerance: f64,
     /// Impulses at the hip.
     pub pushes: Vec<Push>,
-    /// Keep a trace row at every accepted step.
-    pub record_trace: bool,
 }
 
 impl Default for SimOptions {
@@ -63,7 +61,6 @@ impl Default for SimOptions {
             force_tolerance: 1e-6,
             height_tolerance: 1e-6,
             pushes: Vec::new(),
-            record_trace: true,
         }
     }
 }
@@ -428,7 +425,7 @@ impl Run<'_> {
                 Ok(r) => r,
                 Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
             };
-            if !(err <= 1.0) {
+            if err.is_nan() || err > 1.0 {
                 h = next_step_size(h_try, if err.is_finite() { err } else { 1e10 });
                 if h < 1e-12 {
                     let e = SimError::StepSizeUnderflow { t, h };
@@ -622,7 +619,7 @@ impl Run<'_> {
                 None => rec.violations.push(v),
             }
         }
-        if self.opts.record_trace {
+        {
             let mut lambda = [0.0; 8];
             for (i, row) in domain.contacts().rows.iter().enumerate() {
                 let p = row.point as usize;

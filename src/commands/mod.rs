@@ -1,6 +1,7 @@
 //! One module per command group.
 
 pub mod robot;
+pub mod simulate;
 
 use std::path::Path;
 
