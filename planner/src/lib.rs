@@ -11,5 +11,10 @@
 //! Every model quantity and every derivative comes from `gaitlab-sim`, the same code the
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
-//! Status: the transcription and the solver are not implemented yet (issue "Direct-collocation
-//! gait planner"); this crate holds no planning code so far.
+//! Status: the NLP interface ([`nlp`]), the SQP solver ([`sqp`]) and a finite-difference checker
+//! ([`check`]) exist and are tested on problems with known optima; the collocation transcription
+//! of the gait problem is not written yet.
+
+pub mod check;
+pub mod nlp;
+pub mod sqp;

@@ -1,0 +1,37 @@
+//! The sparse nonlinear program the SQP solves:
+//!
+//! min f(x)  subject to  g_E(x) = 0,  g_I(x) ≥ 0,  lo ≤ x ≤ hi,
+//!
+//! with g = [g_E; g_I]. The Jacobian pattern is fixed (the solver builds its structure once); the
+//! Hessian of the Lagrangian σ f + Σ w_i g_i comes as a sum of small dense symmetric blocks, each
+//! over its own index set, which is how collocation problems are built (one block per point).
+
+use nalgebra::DMatrix;
+
+/// One dense symmetric block of a Hessian: `values` is |indices|×|indices|.
+#[derive(Clone, Debug)]
+pub struct HessianBlock {
+    pub indices: Vec<usize>,
+    pub values: DMatrix<f64>,
+}
+
+/// A problem for [`crate::sqp::solve`].
+pub trait Nlp {
+    /// Number of variables.
+    fn n(&self) -> usize;
+    /// Number of equality rows g_E (the first rows of g).
+    fn n_eq(&self) -> usize;
+    /// Number of inequality rows g_I ≥ 0 (after the equalities).
+    fn n_ineq(&self) -> usize;
+    /// Variable bounds (±∞ where there is none).
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>);
+    fn objective(&self, x: &[f64]) -> f64;
+    /// ∇f (dim n) into `grad`.
+    fn gradient(&self, x: &[f64], grad: &mut [f64]);
+    /// g(x) = [g_E; g_I] into `g`.
+    fn constraints(&self, x: &[f64], g: &mut [f64]);
+    /// Triplets (row, column, value) of ∂g/∂x; same pattern at every x (duplicates add up).
+    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>);
+    /// Blocks whose sum is ∇²(σ f + Σ_i w_i g_i) at x.
+    fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>);
+}

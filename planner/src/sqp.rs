@@ -1,0 +1,390 @@
+//! Sparse SQP with clarabel QP subproblems and an ℓ1 merit line search.
+//!
+//! At x_k the QP is
+//! min_d ½ dᵀ H d + ∇fᵀ d  s.t.  g_E + J_E d = 0,  g_I + J_I d ≥ 0,  lo ≤ x + d ≤ hi,
+//! written for clarabel as A d + s = b with s in the zero cone (equalities) and the non-negative
+//! cone (A = [J_E; −J_I; I; −I], b = [−g_E; g_I; hi − x; x − lo], finite bounds only).
+//! clarabel's multipliers z satisfy H d + ∇f + Aᵀ z = 0, so the Lagrangian is
+//! f + z_Eᵀ g_E − z_Iᵀ g_I (+ bound terms) and the Hessian weights are w = [z_E; −z_I].
+//! H is the exact Lagrangian Hessian with every dense block convexified (negative eigenvalues
+//! set to 0) plus a small proximal term, so the QP is convex; where the blocks are already
+//! convex it is exact. The step length comes from backtracking on
+//! φ(x) = f + ν (‖g_E‖₁ + ‖min(g_I, 0)‖₁), ν ≥ 1.1 ‖z‖∞.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
+    ZeroConeT,
+};
+
+use crate::nlp::{HessianBlock, Nlp};
+
+/// Settings of the SQP.
+#[derive(Clone, Debug)]
+pub struct SqpSettings {
+    pub max_iterations: usize,
+    /// Constraint violation tolerance (∞-norm, problem units).
+    pub tol_feasibility: f64,
+    /// First-order optimality tolerance, relative: ‖∇L‖∞ / max(1, ‖∇f‖∞).
+    pub tol_optimality: f64,
+    /// Proximal term added to every diagonal entry of H.
+    pub proximal: f64,
+    /// Armijo constant and the smallest step tried.
+    pub armijo: f64,
+    pub min_step: f64,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        SqpSettings {
+            max_iterations: 200,
+            tol_feasibility: 1e-6,
+            tol_optimality: 1e-4,
+            proximal: 1e-8,
+            armijo: 1e-4,
+            min_step: 1e-10,
+        }
+    }
+}
+
+/// How a solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SqpStatus {
+    Converged,
+    IterationLimit,
+    /// The QP's linearized constraints had no solution while x was infeasible.
+    LocallyInfeasible,
+    /// The QP solver failed or no step decreased the merit function.
+    NumericalFailure,
+}
+
+/// One line of the iteration log.
+#[derive(Clone, Copy, Debug)]
+pub struct IterationLog {
+    pub iteration: usize,
+    pub objective: f64,
+    pub violation: f64,
+    pub optimality: f64,
+    /// Step length α taken after this line's evaluation (0 on the last line).
+    pub step: f64,
+    /// Seconds spent evaluating the problem and in the QP.
+    pub eval_time: f64,
+    pub qp_time: f64,
+}
+
+/// The outcome: the best iterate found (the last accepted one), whatever the status.
+#[derive(Clone, Debug)]
+pub struct SqpResult {
+    pub status: SqpStatus,
+    pub x: Vec<f64>,
+    /// Multipliers w = [z_E; −z_I] of g (Lagrangian f + wᵀ g).
+    pub multipliers: Vec<f64>,
+    pub objective: f64,
+    pub violation: f64,
+    pub optimality: f64,
+    pub log: Vec<IterationLog>,
+}
+
+struct Point {
+    f: f64,
+    grad: Vec<f64>,
+    g: Vec<f64>,
+    jac: Vec<(usize, usize, f64)>,
+}
+
+fn evaluate(nlp: &dyn Nlp, x: &[f64]) -> Point {
+    let mut grad = vec![0.0; nlp.n()];
+    let mut g = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
+    let mut jac = Vec::new();
+    nlp.gradient(x, &mut grad);
+    nlp.constraints(x, &mut g);
+    nlp.jacobian(x, &mut jac);
+    Point {
+        f: nlp.objective(x),
+        grad,
+        g,
+        jac,
+    }
+}
+
+fn violation(nlp: &dyn Nlp, g: &[f64]) -> f64 {
+    let ne = nlp.n_eq();
+    g[..ne]
+        .iter()
+        .map(|v| v.abs())
+        .chain(g[ne..].iter().map(|v| (-v).max(0.0)))
+        .fold(0.0, f64::max)
+}
+
+fn infeasibility_l1(nlp: &dyn Nlp, g: &[f64]) -> f64 {
+    let ne = nlp.n_eq();
+    g[..ne].iter().map(|v| v.abs()).sum::<f64>()
+        + g[ne..].iter().map(|v| (-v).max(0.0)).sum::<f64>()
+}
+
+/// ∇f + Jᵀ w + (bound multipliers): the gradient of the Lagrangian.
+fn lagrangian_gradient(p: &Point, w: &[f64], bound_z: &[f64]) -> Vec<f64> {
+    let mut r = p.grad.clone();
+    for &(i, j, v) in &p.jac {
+        r[j] += v * w[i];
+    }
+    for (ri, zi) in r.iter_mut().zip(bound_z) {
+        *ri += zi;
+    }
+    r
+}
+
+fn inf_norm(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// Upper triangle of Σ convexified blocks + proximal·I, as triplets.
+fn convexified_hessian(n: usize, blocks: &[HessianBlock], proximal: f64) -> CscMatrix<f64> {
+    let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+    for b in blocks {
+        let eig = b.values.clone().symmetric_eigen();
+        let clipped = eig.eigenvalues.map(|l| l.max(0.0));
+        let psd = &eig.eigenvectors
+            * nalgebra::DMatrix::from_diagonal(&clipped)
+            * eig.eigenvectors.transpose();
+        for (a, &r) in b.indices.iter().enumerate() {
+            for (c, &s) in b.indices.iter().enumerate() {
+                if r <= s && psd[(a, c)] != 0.0 {
+                    rows.push(r);
+                    cols.push(s);
+                    vals.push(psd[(a, c)]);
+                }
+            }
+        }
+    }
+    for i in 0..n {
+        rows.push(i);
+        cols.push(i);
+        vals.push(proximal);
+    }
+    CscMatrix::new_from_triplets(n, n, rows, cols, vals)
+}
+
+struct QpOutcome {
+    d: Vec<f64>,
+    /// Multipliers of g (= [z_E; −z_I]) and of the variables' bounds (z_U − z_L per variable).
+    w: Vec<f64>,
+    bound_z: Vec<f64>,
+    status: SolverStatus,
+}
+
+fn solve_qp(
+    nlp: &dyn Nlp,
+    x: &[f64],
+    p: &Point,
+    hessian: &CscMatrix<f64>,
+    bounds: &(Vec<f64>, Vec<f64>),
+) -> QpOutcome {
+    let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
+    let (lo, hi) = bounds;
+    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    let mut b = Vec::with_capacity(ne + ni + 2 * n);
+    for &(i, j, v) in &p.jac {
+        ar.push(i);
+        ac.push(j);
+        av.push(if i < ne { v } else { -v });
+    }
+    b.extend(p.g[..ne].iter().map(|v| -v));
+    b.extend_from_slice(&p.g[ne..]);
+    let mut row = ne + ni;
+    let mut bound_rows = Vec::new();
+    for j in 0..n {
+        if hi[j].is_finite() {
+            ar.push(row);
+            ac.push(j);
+            av.push(1.0);
+            b.push(hi[j] - x[j]);
+            bound_rows.push((row, j, 1.0));
+            row += 1;
+        }
+        if lo[j].is_finite() {
+            ar.push(row);
+            ac.push(j);
+            av.push(-1.0);
+            b.push(x[j] - lo[j]);
+            bound_rows.push((row, j, -1.0));
+            row += 1;
+        }
+    }
+    let a = CscMatrix::new_from_triplets(row, n, ar, ac, av);
+    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(row - ne)];
+    let settings = DefaultSettings {
+        verbose: false,
+        max_iter: 200,
+        ..DefaultSettings::default()
+    };
+    let mut qp = match DefaultSolver::new(hessian, &p.grad, &a, &b, &cones, settings) {
+        Ok(s) => s,
+        Err(_) => {
+            return QpOutcome {
+                d: vec![0.0; n],
+                w: vec![0.0; ne + ni],
+                bound_z: vec![0.0; n],
+                status: SolverStatus::NumericalError,
+            }
+        }
+    };
+    qp.solve();
+    let z = &qp.solution.z;
+    let mut w = vec![0.0; ne + ni];
+    w[..ne].copy_from_slice(&z[..ne]);
+    for i in 0..ni {
+        w[ne + i] = -z[ne + i];
+    }
+    let mut bound_z = vec![0.0; n];
+    for &(r, j, sign) in &bound_rows {
+        bound_z[j] += sign * z[r];
+    }
+    QpOutcome {
+        d: qp.solution.x.clone(),
+        w,
+        bound_z,
+        status: qp.solution.status,
+    }
+}
+
+/// Solves `nlp` from `x0` (clamped into the bounds).
+pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
+    let n = nlp.n();
+    let bounds = nlp.bounds();
+    let mut x: Vec<f64> = (0..n)
+        .map(|j| x0[j].clamp(bounds.0[j], bounds.1[j]))
+        .collect();
+    let mut w = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
+    let mut bound_z = vec![0.0; n];
+    let mut nu: f64 = 1.0;
+    let mut log = Vec::new();
+    let mut blocks = Vec::new();
+    let mut t0 = Instant::now();
+    let mut p = evaluate(nlp, &x);
+    let mut have_multipliers = false;
+    for iteration in 0..settings.max_iterations {
+        let viol = violation(nlp, &p.g);
+        let grad_l = lagrangian_gradient(&p, &w, &bound_z);
+        let optimality = inf_norm(&grad_l) / inf_norm(&p.grad).max(1.0);
+        blocks.clear();
+        nlp.hessian(&x, 1.0, &w, &mut blocks);
+        let hessian = convexified_hessian(n, &blocks, settings.proximal);
+        let eval_time = t0.elapsed().as_secs_f64();
+        let entry = IterationLog {
+            iteration,
+            objective: p.f,
+            violation: viol,
+            optimality,
+            step: 0.0,
+            eval_time,
+            qp_time: 0.0,
+        };
+        if have_multipliers
+            && viol <= settings.tol_feasibility
+            && optimality <= settings.tol_optimality
+        {
+            log.push(entry);
+            return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
+        }
+        let tq = Instant::now();
+        let qp = solve_qp(nlp, &x, &p, &hessian, &bounds);
+        let qp_time = tq.elapsed().as_secs_f64();
+        match qp.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                log.push(IterationLog { qp_time, ..entry });
+                return finish(
+                    SqpStatus::LocallyInfeasible,
+                    x,
+                    w,
+                    &p,
+                    viol,
+                    optimality,
+                    log,
+                );
+            }
+            _ => {
+                log.push(IterationLog { qp_time, ..entry });
+                return finish(SqpStatus::NumericalFailure, x, w, &p, viol, optimality, log);
+            }
+        }
+        // First-order measure with the new multipliers at the current point.
+        let grad_new = lagrangian_gradient(&p, &qp.w, &qp.bound_z);
+        let optimality_new = inf_norm(&grad_new) / inf_norm(&p.grad).max(1.0);
+        let step_small = inf_norm(&qp.d) <= 1e-12 * (1.0 + inf_norm(&x));
+        if viol <= settings.tol_feasibility
+            && (optimality_new <= settings.tol_optimality || step_small)
+        {
+            log.push(IterationLog {
+                qp_time,
+                optimality: optimality_new,
+                ..entry
+            });
+            return finish(SqpStatus::Converged, x, qp.w, &p, viol, optimality_new, log);
+        }
+        nu = nu.max(1.1 * inf_norm(&qp.w));
+        let merit = |pt: &Point| pt.f + nu * infeasibility_l1(nlp, &pt.g);
+        let phi0 = merit(&p);
+        let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>()
+            - nu * infeasibility_l1(nlp, &p.g);
+        let mut alpha = 1.0;
+        let accepted = loop {
+            let trial: Vec<f64> = x
+                .iter()
+                .zip(&qp.d)
+                .enumerate()
+                .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
+                .collect();
+            let pt = evaluate(nlp, &trial);
+            if merit(&pt) <= phi0 + settings.armijo * alpha * slope.min(0.0) {
+                break Some((trial, pt));
+            }
+            alpha *= 0.5;
+            if alpha < settings.min_step {
+                break None;
+            }
+        };
+        log.push(IterationLog {
+            step: alpha,
+            qp_time,
+            ..entry
+        });
+        match accepted {
+            Some((trial, pt)) => {
+                x = trial;
+                p = pt;
+                w = qp.w;
+                bound_z = qp.bound_z;
+                have_multipliers = true;
+            }
+            None => return finish(SqpStatus::NumericalFailure, x, w, &p, viol, optimality, log),
+        }
+        t0 = Instant::now();
+    }
+    let viol = violation(nlp, &p.g);
+    let optimality = inf_norm(&lagrangian_gradient(&p, &w, &bound_z)) / inf_norm(&p.grad).max(1.0);
+    finish(SqpStatus::IterationLimit, x, w, &p, viol, optimality, log)
+}
+
+fn finish(
+    status: SqpStatus,
+    x: Vec<f64>,
+    w: Vec<f64>,
+    p: &Point,
+    violation: f64,
+    optimality: f64,
+    log: Vec<IterationLog>,
+) -> SqpResult {
+    SqpResult {
+        status,
+        x,
+        multipliers: w,
+        objective: p.f,
+        violation,
+        optimality,
+        log,
+    }
+}

@@ -1,0 +1,328 @@
+//! The SQP on problems with known optima, each problem's derivatives checked first.
+
+use gaitlab_planner::check::check_derivatives;
+use gaitlab_planner::nlp::{HessianBlock, Nlp};
+use gaitlab_planner::sqp::{solve, SqpSettings, SqpStatus};
+use nalgebra::DMatrix;
+
+/// Hock–Schittkowski 71: min x₁x₄(x₁+x₂+x₃) + x₃ s.t. x₁x₂x₃x₄ ≥ 25, Σx² = 40, 1 ≤ x ≤ 5.
+/// Optimum f* = 17.0140173 at (1, 4.7430, 3.8211, 1.3794). Non-convex Hessian.
+struct Hs71;
+
+impl Nlp for Hs71 {
+    fn n(&self) -> usize {
+        4
+    }
+    fn n_eq(&self) -> usize {
+        1
+    }
+    fn n_ineq(&self) -> usize {
+        1
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![1.0; 4], vec![5.0; 4])
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2]
+    }
+    fn gradient(&self, x: &[f64], g: &mut [f64]) {
+        g[0] = x[3] * (2.0 * x[0] + x[1] + x[2]);
+        g[1] = x[0] * x[3];
+        g[2] = x[0] * x[3] + 1.0;
+        g[3] = x[0] * (x[0] + x[1] + x[2]);
+    }
+    fn constraints(&self, x: &[f64], g: &mut [f64]) {
+        g[0] = x.iter().map(|v| v * v).sum::<f64>() - 40.0;
+        g[1] = x[0] * x[1] * x[2] * x[3] - 25.0;
+    }
+    fn jacobian(&self, x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
+        t.clear();
+        for j in 0..4 {
+            t.push((0, j, 2.0 * x[j]));
+            let p: f64 = (0..4).filter(|&k| k != j).map(|k| x[k]).product();
+            t.push((1, j, p));
+        }
+    }
+    fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
+        let mut h = DMatrix::zeros(4, 4);
+        let s = 2.0 * x[0] + x[1] + x[2];
+        let hf = [
+            [2.0 * x[3], x[3], x[3], s],
+            [x[3], 0.0, 0.0, x[0]],
+            [x[3], 0.0, 0.0, x[0]],
+            [s, x[0], x[0], 0.0],
+        ];
+        for i in 0..4 {
+            for j in 0..4 {
+                h[(i, j)] = sigma * hf[i][j];
+                if i == j {
+                    h[(i, j)] += 2.0 * w[0];
+                } else {
+                    let p: f64 = (0..4).filter(|&k| k != i && k != j).map(|k| x[k]).product();
+                    h[(i, j)] += w[1] * p;
+                }
+            }
+        }
+        blocks.push(HessianBlock {
+            indices: vec![0, 1, 2, 3],
+            values: h,
+        });
+    }
+}
+
+/// Hock–Schittkowski 35: a convex quadratic with one linear inequality; f* = 1/9 at (4/3, 7/9, 4/9).
+struct Hs35;
+
+impl Nlp for Hs35 {
+    fn n(&self) -> usize {
+        3
+    }
+    fn n_eq(&self) -> usize {
+        0
+    }
+    fn n_ineq(&self) -> usize {
+        1
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![0.0; 3], vec![f64::INFINITY; 3])
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        9.0 - 8.0 * x[0] - 6.0 * x[1] - 4.0 * x[2]
+            + 2.0 * x[0] * x[0]
+            + 2.0 * x[1] * x[1]
+            + x[2] * x[2]
+            + 2.0 * x[0] * x[1]
+            + 2.0 * x[0] * x[2]
+    }
+    fn gradient(&self, x: &[f64], g: &mut [f64]) {
+        g[0] = -8.0 + 4.0 * x[0] + 2.0 * x[1] + 2.0 * x[2];
+        g[1] = -6.0 + 4.0 * x[1] + 2.0 * x[0];
+        g[2] = -4.0 + 2.0 * x[2] + 2.0 * x[0];
+    }
+    fn constraints(&self, x: &[f64], g: &mut [f64]) {
+        g[0] = 3.0 - x[0] - x[1] - 2.0 * x[2];
+    }
+    fn jacobian(&self, _x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
+        t.clear();
+        t.extend([(0, 0, -1.0), (0, 1, -1.0), (0, 2, -2.0)]);
+    }
+    fn hessian(&self, _x: &[f64], sigma: f64, _w: &[f64], blocks: &mut Vec<HessianBlock>) {
+        let h =
+            DMatrix::from_row_slice(3, 3, &[4.0, 2.0, 2.0, 2.0, 4.0, 0.0, 2.0, 0.0, 2.0]) * sigma;
+        blocks.push(HessianBlock {
+            indices: vec![0, 1, 2],
+            values: h,
+        });
+    }
+}
+
+/// Minimum-effort double integrator: ẍ = u on [0, 1], x(0) = v(0) = 0, x(1) = 1, v(1) = 0,
+/// min ∫u² dt. Analytic optimum u = 6 − 12t, cost 12. Hermite–Simpson (separated form) with
+/// Simpson quadrature is exact for it: the state is cubic and u² quadratic.
+struct DoubleIntegrator {
+    intervals: usize,
+}
+
+impl DoubleIntegrator {
+    fn points(&self) -> usize {
+        2 * self.intervals + 1
+    }
+    fn h(&self) -> f64 {
+        1.0 / self.intervals as f64
+    }
+    /// Variables (x, v, u) per point, points in time order (nodes even, midpoints odd).
+    fn var(&self, point: usize, k: usize) -> usize {
+        3 * point + k
+    }
+    fn weights(&self) -> Vec<f64> {
+        let h = self.h();
+        (0..self.points())
+            .map(|p| {
+                if p % 2 == 1 {
+                    4.0 * h / 6.0
+                } else if p == 0 || p == self.points() - 1 {
+                    h / 6.0
+                } else {
+                    2.0 * h / 6.0
+                }
+            })
+            .collect()
+    }
+}
+
+impl Nlp for DoubleIntegrator {
+    fn n(&self) -> usize {
+        3 * self.points()
+    }
+    fn n_eq(&self) -> usize {
+        4 * self.intervals + 4
+    }
+    fn n_ineq(&self) -> usize {
+        0
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (
+            vec![f64::NEG_INFINITY; self.n()],
+            vec![f64::INFINITY; self.n()],
+        )
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        self.weights()
+            .iter()
+            .enumerate()
+            .map(|(p, w)| w * x[self.var(p, 2)].powi(2))
+            .sum()
+    }
+    fn gradient(&self, x: &[f64], g: &mut [f64]) {
+        g.iter_mut().for_each(|v| *v = 0.0);
+        for (p, w) in self.weights().iter().enumerate() {
+            g[self.var(p, 2)] = 2.0 * w * x[self.var(p, 2)];
+        }
+    }
+    fn constraints(&self, x: &[f64], g: &mut [f64]) {
+        let mut t = Vec::new();
+        self.jacobian(x, &mut t);
+        g.iter_mut().for_each(|v| *v = 0.0);
+        for (i, j, v) in t {
+            g[i] += v * x[j];
+        }
+        g[4 * self.intervals + 2] -= 1.0; // x(1) = 1
+    }
+    fn jacobian(&self, _x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
+        // All constraints are linear: g = A z − b.
+        t.clear();
+        let h = self.h();
+        for k in 0..self.intervals {
+            let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
+            // State s = (x, v) with ṡ = (v, u); rows 4k..4k+1 midpoint, 4k+2..4k+3 Simpson.
+            for (s, ds) in [(0usize, 1usize), (1, 2)] {
+                let r = 4 * k + s;
+                // s_c − (s_a + s_b)/2 − h/8 (ṡ_a − ṡ_b) = 0
+                t.push((r, self.var(c, s), 1.0));
+                t.push((r, self.var(a, s), -0.5));
+                t.push((r, self.var(b, s), -0.5));
+                t.push((r, self.var(a, ds), -h / 8.0));
+                t.push((r, self.var(b, ds), h / 8.0));
+                let r = 4 * k + 2 + s;
+                // s_b − s_a − h/6 (ṡ_a + 4 ṡ_c + ṡ_b) = 0
+                t.push((r, self.var(b, s), 1.0));
+                t.push((r, self.var(a, s), -1.0));
+                t.push((r, self.var(a, ds), -h / 6.0));
+                t.push((r, self.var(c, ds), -4.0 * h / 6.0));
+                t.push((r, self.var(b, ds), -h / 6.0));
+            }
+        }
+        let r = 4 * self.intervals;
+        let last = self.points() - 1;
+        t.push((r, self.var(0, 0), 1.0));
+        t.push((r + 1, self.var(0, 1), 1.0));
+        t.push((r + 2, self.var(last, 0), 1.0));
+        t.push((r + 3, self.var(last, 1), 1.0));
+    }
+    fn hessian(&self, _x: &[f64], sigma: f64, _w: &[f64], blocks: &mut Vec<HessianBlock>) {
+        for (p, w) in self.weights().iter().enumerate() {
+            blocks.push(HessianBlock {
+                indices: vec![self.var(p, 2)],
+                values: DMatrix::from_element(1, 1, 2.0 * w * sigma),
+            });
+        }
+    }
+}
+
+fn assert_derivatives(nlp: &dyn Nlp, x: &[f64], w: &[f64]) {
+    // h = 1e-6 on O(1)–O(100) functions: truncation ~1e-10, rounding ~1e-8; tolerance 1e-6.
+    let c = check_derivatives(nlp, x, w, 1e-6);
+    assert!(c.jacobian_max > 0.1 && c.hessian_max > 0.1, "{c:?}");
+    assert!(
+        c.gradient_error < 1e-6 && c.jacobian_error < 1e-6 && c.hessian_error < 1e-6,
+        "{c:?}"
+    );
+}
+
+#[test]
+fn hs71_converges_to_its_known_optimum() {
+    assert_derivatives(&Hs71, &[1.5, 4.0, 3.5, 1.2], &[0.3, -0.7]);
+    let r = solve(&Hs71, &[1.0, 5.0, 5.0, 1.0], &SqpSettings::default());
+    assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());
+    assert!(
+        (r.objective - 17.0140173).abs() < 1e-5,
+        "f = {}",
+        r.objective
+    );
+    for (x, e) in r.x.iter().zip([1.0, 4.7429994, 3.8211503, 1.3794082]) {
+        assert!((x - e).abs() < 1e-4, "{:?}", r.x);
+    }
+    assert!(r.violation <= 1e-6);
+    eprintln!("HS71: {} iterations", r.log.len());
+}
+
+#[test]
+fn hs35_converges_to_its_known_optimum() {
+    assert_derivatives(&Hs35, &[0.5, 0.5, 0.5], &[0.2]);
+    let r = solve(&Hs35, &[0.5, 0.5, 0.5], &SqpSettings::default());
+    assert_eq!(r.status, SqpStatus::Converged);
+    assert!(
+        (r.objective - 1.0 / 9.0).abs() < 1e-6,
+        "f = {}",
+        r.objective
+    );
+    for (x, e) in r.x.iter().zip([4.0 / 3.0, 7.0 / 9.0, 4.0 / 9.0]) {
+        assert!((x - e).abs() < 1e-4);
+    }
+    eprintln!("HS35: {} iterations", r.log.len());
+}
+
+#[test]
+fn minimum_effort_double_integrator_matches_the_analytic_answer() {
+    let p = DoubleIntegrator { intervals: 5 };
+    let x0 = vec![0.3; p.n()];
+    assert_derivatives(&p, &x0, &vec![0.1; p.n_eq()]);
+    let r = solve(&p, &vec![0.0; p.n()], &SqpSettings::default());
+    assert_eq!(r.status, SqpStatus::Converged);
+    assert!((r.objective - 12.0).abs() < 1e-6, "cost {}", r.objective);
+    for point in 0..p.points() {
+        let t = point as f64 * p.h() / 2.0;
+        assert!(
+            (r.x[p.var(point, 2)] - (6.0 - 12.0 * t)).abs() < 1e-5,
+            "u({t})"
+        );
+    }
+}
+
+#[test]
+fn an_infeasible_problem_is_reported_as_such() {
+    // HS35 with an added bound that contradicts its inequality: x ≥ 2 and x₁ + x₂ + 2x₃ ≤ 3.
+    struct Impossible;
+    impl Nlp for Impossible {
+        fn n(&self) -> usize {
+            3
+        }
+        fn n_eq(&self) -> usize {
+            0
+        }
+        fn n_ineq(&self) -> usize {
+            1
+        }
+        fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+            (vec![2.0; 3], vec![f64::INFINITY; 3])
+        }
+        fn objective(&self, x: &[f64]) -> f64 {
+            Hs35.objective(x)
+        }
+        fn gradient(&self, x: &[f64], g: &mut [f64]) {
+            Hs35.gradient(x, g)
+        }
+        fn constraints(&self, x: &[f64], g: &mut [f64]) {
+            Hs35.constraints(x, g)
+        }
+        fn jacobian(&self, x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
+            Hs35.jacobian(x, t)
+        }
+        fn hessian(&self, x: &[f64], s: f64, w: &[f64], b: &mut Vec<HessianBlock>) {
+            Hs35.hessian(x, s, w, b)
+        }
+    }
+    let r = solve(&Impossible, &[2.0; 3], &SqpSettings::default());
+    assert_eq!(r.status, SqpStatus::LocallyInfeasible);
+    assert!(r.violation > 1.0);
+}
