@@ -55,13 +55,13 @@ fn bench_derivatives(c: &mut Criterion) {
     z[point::LAMBDA.start + 1] = 150.0;
     for domain in Domain::ALL {
         c.bench_function(&format!("point residual Jacobian {domain}"), |b| {
-            b.iter(|| point_residual_jacobian(&m, domain, black_box(&z)))
+            b.iter(|| point_residual_jacobian(&m, domain.contacts(), black_box(&z)))
         });
     }
     let w = PointResiduals::from_element(0.5);
     let v = PointVariables::from_element(0.1);
     c.bench_function("point residual HVP OA", |b| {
-        b.iter(|| point_residual_hvp(&m, Domain::OA, black_box(&z), &w, &v))
+        b.iter(|| point_residual_hvp(&m, Domain::OA.contacts(), black_box(&z), &w, &v))
     });
     c.bench_function("contact derivatives (one point)", |b| {
         b.iter(|| {

@@ -11,7 +11,7 @@ use nalgebra::Vector2;
 use nalgebra::{Const, SMatrix, SVector, U1};
 use num_dual::{Dual64, DualSVec64};
 
-use crate::domain::{Axis, Domain};
+use crate::domain::{Axis, ContactSet};
 use crate::dynamics::{actuate, held_rows, inverse_dynamics, mass_matrix_and_bias, MatrixQ};
 use crate::error::{Result, SimError};
 use crate::kinematics::{
@@ -48,23 +48,23 @@ pub type PointJacobian = SMatrix<f64, { point::NR }, { point::NZ }>;
 fn held_padded<T: Scalar>(
     model: &RobotModel,
     kin: &Kinematics<T>,
-    domain: Domain,
+    set: &ContactSet,
 ) -> (SMatrix<T, 4, NQ>, SVector<T, 4>) {
     let mut J = SMatrix::<T, 4, NQ>::zeros();
     let mut b = SVector::<T, 4>::zeros();
-    match domain {
-        Domain::FA => {
-            let (j, jb) = held_rows::<T, 3>(model, kin, domain.contacts());
-            J.fixed_rows_mut::<3>(0).copy_from(&j);
-            b.fixed_rows_mut::<3>(0).copy_from(&jb);
-        }
-        Domain::UA => {
-            let (j, jb) = held_rows::<T, 2>(model, kin, domain.contacts());
+    match set.rows.len() {
+        2 => {
+            let (j, jb) = held_rows::<T, 2>(model, kin, set);
             J.fixed_rows_mut::<2>(0).copy_from(&j);
             b.fixed_rows_mut::<2>(0).copy_from(&jb);
         }
-        Domain::OA => {
-            let (j, jb) = held_rows::<T, 4>(model, kin, domain.contacts());
+        3 => {
+            let (j, jb) = held_rows::<T, 3>(model, kin, set);
+            J.fixed_rows_mut::<3>(0).copy_from(&j);
+            b.fixed_rows_mut::<3>(0).copy_from(&jb);
+        }
+        _ => {
+            let (j, jb) = held_rows::<T, 4>(model, kin, set);
             J.copy_from(&j);
             b.copy_from(&jb);
         }
@@ -94,12 +94,12 @@ fn split<T: Scalar>(z: &PointVariables<T>) -> Parts<T> {
 /// The residuals r(z) of one collocation point of `domain` (Eqs. 2–3), generic in the scalar.
 pub fn point_residuals<T: Scalar>(
     model: &RobotModel,
-    domain: Domain,
+    set: &ContactSet,
     z: &PointVariables<T>,
 ) -> PointResiduals<T> {
     let (q, dq, ddq, u, lambda) = split(z);
     let kin = Kinematics::new(model, &q, &dq);
-    let (J, jdq) = held_padded(model, &kin, domain);
+    let (J, jdq) = held_padded(model, &kin, set);
     let dynamics = inverse_dynamics(model, &kin, &ddq) - actuate(&u) - J.transpose() * lambda;
     let contact = J * ddq + jdq;
     let mut r = PointResiduals::<T>::zeros();
@@ -152,7 +152,7 @@ fn chain_tails<T: Scalar>(chain: Chain<T>, ddq: &VectorQ<T>) -> ChainTails<T> {
 /// the pitch-inertia terms are constant in (q, q̇). Contact rows and −J_hᵀλ follow the same rules.
 pub fn residual_jacobian<T: Scalar>(
     model: &RobotModel,
-    domain: Domain,
+    set: &ContactSet,
     z: &PointVariables<T>,
 ) -> SMatrix<T, { point::NR }, { point::NZ }> {
     let (q, dq, ddq, _, lambda) = split(z);
@@ -182,7 +182,7 @@ pub fn residual_jacobian<T: Scalar>(
     for i in 0..6 {
         jac[(3 + i, point::U.start + i)] = -T::one();
     }
-    for (r, row) in domain.contacts().rows.iter().enumerate() {
+    for (r, row) in set.rows.iter().enumerate() {
         let c = row.point;
         let t = chain_tails(kin.chain(Body::Foot(c.leg()), c.local(model)), &ddq);
         let e = match row.axis {
@@ -209,12 +209,12 @@ pub fn residual_jacobian<T: Scalar>(
 /// r(z) and its exact Jacobian ∂r/∂z (13×37), see [`residual_jacobian`].
 pub fn point_residual_jacobian(
     model: &RobotModel,
-    domain: Domain,
+    set: &ContactSet,
     z: &PointVariables,
 ) -> (PointResiduals, PointJacobian) {
     (
-        point_residuals(model, domain, z),
-        residual_jacobian(model, domain, z),
+        point_residuals(model, set, z),
+        residual_jacobian(model, set, z),
     )
 }
 
@@ -223,14 +223,14 @@ pub fn point_residual_jacobian(
 /// (∂r/∂z)ᵀ w along v, by one dual number through [`residual_jacobian`].
 pub fn point_residual_hvp(
     model: &RobotModel,
-    domain: Domain,
+    set: &ContactSet,
     z: &PointVariables,
     w: &PointResiduals,
     v: &PointVariables,
 ) -> PointVariables {
     let zd: PointVariables<Dual64> = PointVariables::from_fn(|i, _| Dual64::new(z[i], v[i]));
     let wd: PointResiduals<Dual64> = w.map(Dual64::from_re);
-    let grad = residual_jacobian(model, domain, &zd).transpose() * wd;
+    let grad = residual_jacobian(model, set, &zd).transpose() * wd;
     grad.map(|g| g.eps)
 }
 

@@ -157,10 +157,10 @@ impl DomainOutputs {
 
 /// Desired global position and its derivatives at one time: (x_d, ẋ_d, ẍ_d).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DesiredPosition {
-    pub x: f64,
-    pub dx: f64,
-    pub ddx: f64,
+pub struct DesiredPosition<T = f64> {
+    pub x: T,
+    pub dx: T,
+    pub ddx: T,
 }
 
 /// Tracking errors of one domain at (t, q, q̇), with what the controller needs:
@@ -206,10 +206,30 @@ pub fn evaluate_outputs<T: Scalar>(
     dq: &VectorQ<T>,
     xd: &DesiredPosition,
 ) -> OutputState<T> {
+    let xd = DesiredPosition {
+        x: cst(xd.x),
+        dx: cst(xd.dx),
+        ddx: cst(xd.ddx),
+    };
+    let range = (cst(desired.theta_plus), cst(desired.theta_minus));
+    outputs_at(model, domain, &desired.alpha, range, q, dq, &xd)
+}
+
+/// [`evaluate_outputs`] with the phase range (θ⁺, θ⁻) and the desired position in the scalar
+/// type too, so the planner differentiates through them.
+pub fn outputs_at<T: Scalar>(
+    model: &RobotModel,
+    domain: Domain,
+    alpha: &[Vec<f64>],
+    (theta_plus, theta_minus): (T, T),
+    q: &VectorQ<T>,
+    dq: &VectorQ<T>,
+    xd: &DesiredPosition<T>,
+) -> OutputState<T> {
     let kin = Kinematics::new(model, q, dq);
     let (theta, grad_theta, curv_theta) = phase(model, &kin, q);
-    let s_theta: T = cst(1.0 / (desired.theta_minus - desired.theta_plus));
-    let s = (theta - cst(desired.theta_plus)) * s_theta;
+    let s_theta = T::one() / (theta_minus - theta_plus);
+    let s = (theta - theta_plus) * s_theta;
     let ds = grad_theta.dot(dq) * s_theta;
     let mut out = OutputState {
         n: output_kinds(domain).len(),
@@ -240,14 +260,9 @@ pub fn evaluate_outputs<T: Scalar>(
             }
         };
         let (yd, dyd, Hd, driftd) = if i == 0 && offset == 1 {
-            (
-                cst::<T>(xd.x),
-                cst::<T>(xd.dx),
-                SVector::zeros(),
-                cst::<T>(xd.ddx),
-            )
+            (xd.x, xd.dx, SVector::zeros(), xd.ddx)
         } else {
-            let (phi, dphi, ddphi) = bezier(&desired.alpha[i - offset], s);
+            let (phi, dphi, ddphi) = bezier(&alpha[i - offset], s);
             (
                 phi,
                 dphi * ds,

@@ -113,11 +113,16 @@ fn point_residual_jacobian_matches_differences_in_every_domain() {
     let mut r = rng(12);
     for domain in Domain::ALL {
         let z = random_point(&m, domain, &mut r);
-        let (res, jac) = point_residual_jacobian(&m, domain, &z);
-        assert!((res - point_residuals(&m, domain, &z)).abs().max() < 1e-12);
+        let (res, jac) = point_residual_jacobian(&m, domain.contacts(), &z);
+        assert!(
+            (res - point_residuals(&m, domain.contacts(), &z))
+                .abs()
+                .max()
+                < 1e-12
+        );
         let f = |x: &DVector<f64>| {
             let z = PointVariables::from_column_slice(x.as_slice());
-            DVector::from_column_slice(point_residuals(&m, domain, &z).as_slice())
+            DVector::from_column_slice(point_residuals(&m, domain.contacts(), &z).as_slice())
         };
         let fd = fd_jacobian(f, &DVector::from_column_slice(z.as_slice()), H);
         let exact = DMatrix::from_column_slice(point::NR, point::NZ, jac.as_slice());
@@ -145,10 +150,15 @@ fn point_residual_hvp_matches_differences_of_the_gradient() {
         let z = random_point(&m, domain, &mut r);
         let w = random_vector::<{ point::NR }>(&mut r, 1.0);
         let v = random_vector::<{ point::NZ }>(&mut r, 1.0);
-        let hv = point_residual_hvp(&m, domain, &z, &w, &v);
+        let hv = point_residual_hvp(&m, domain.contacts(), &z, &w, &v);
         assert!(hv.norm() > 1e-3, "{domain}: Hv is zero");
         // ∇(wᵀr) = (∂r/∂z)ᵀ w, exact; difference it along v. h = 1e-5: rounding ~1e-16·1e3/1e-5.
-        let grad = |z: &PointVariables| point_residual_jacobian(&m, domain, z).1.transpose() * w;
+        let grad = |z: &PointVariables| {
+            point_residual_jacobian(&m, domain.contacts(), z)
+                .1
+                .transpose()
+                * w
+        };
         let h = 1e-5;
         let fd = (grad(&(z + v * h)) - grad(&(z - v * h))) / (2.0 * h);
         for i in 0..point::NZ {
@@ -161,7 +171,7 @@ fn point_residual_hvp_matches_differences_of_the_gradient() {
         }
         // The Hessian is symmetric: aᵀ(H v) = vᵀ(H a).
         let a = random_vector::<{ point::NZ }>(&mut r, 1.0);
-        let ha = point_residual_hvp(&m, domain, &z, &w, &a);
+        let ha = point_residual_hvp(&m, domain.contacts(), &z, &w, &a);
         assert!((a.dot(&hv) - v.dot(&ha)).abs() < 1e-9 * (1.0 + a.dot(&hv).abs()));
     }
 }
