@@ -15,6 +15,9 @@
 //! ([`check`]) exist and are tested on problems with known optima; the collocation transcription
 //! of the gait problem is not written yet.
 
+pub mod bfgs;
 pub mod check;
+pub mod layout;
 pub mod nlp;
+pub mod problem;
 pub mod sqp;

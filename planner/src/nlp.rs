@@ -32,6 +32,13 @@ pub trait Nlp {
     fn constraints(&self, x: &[f64], g: &mut [f64]);
     /// Triplets (row, column, value) of ∂g/∂x; same pattern at every x (duplicates add up).
     fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>);
-    /// Blocks whose sum is ∇²(σ f + Σ_i w_i g_i) at x.
+    /// Blocks whose sum is ∇²(σ f + Σ_i w_i g_i) at x, leaving out the rows that have a
+    /// quasi-Newton element (see [`Nlp::quasi_newton_elements`]).
     fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>);
+    /// For each row of g, the element whose curvature the solver approximates by damped BFGS
+    /// (rows of one element share one dense block over their variables), or `None` when the
+    /// row's curvature is in [`Nlp::hessian`] (or it is linear).
+    fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
+        vec![None; self.n_eq() + self.n_ineq()]
+    }
 }

@@ -19,6 +19,7 @@ use clarabel::solver::{
     ZeroConeT,
 };
 
+use crate::bfgs::PartitionedBfgs;
 use crate::nlp::{HessianBlock, Nlp};
 
 /// Settings of the SQP.
@@ -265,12 +266,15 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let mut t0 = Instant::now();
     let mut p = evaluate(nlp, &x);
     let mut have_multipliers = false;
+    let elements = nlp.quasi_newton_elements();
+    let mut bfgs = PartitionedBfgs::new(&elements, &p.jac);
     for iteration in 0..settings.max_iterations {
         let viol = violation(nlp, &p.g);
         let grad_l = lagrangian_gradient(&p, &w, &bound_z);
         let optimality = inf_norm(&grad_l) / inf_norm(&p.grad).max(1.0);
         blocks.clear();
         nlp.hessian(&x, 1.0, &w, &mut blocks);
+        bfgs.blocks(&mut blocks);
         let hessian = convexified_hessian(n, &blocks, settings.proximal);
         let eval_time = t0.elapsed().as_secs_f64();
         let entry = IterationLog {
@@ -354,6 +358,10 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         });
         match accepted {
             Some((trial, pt)) => {
+                if !bfgs.is_empty() {
+                    let step: Vec<f64> = trial.iter().zip(&x).map(|(a, b)| a - b).collect();
+                    bfgs.update(&step, &qp.w, &p.jac, &pt.jac, &elements);
+                }
                 x = trial;
                 p = pt;
                 w = qp.w;

@@ -1,0 +1,122 @@
+//! Partitioned damped BFGS: one dense approximation per element of the Lagrangian's
+//! constraint part (Griewank–Toint partial separability). Each block stays PSD (Powell damping),
+//! and the sum keeps the problem's sparsity, which clarabel needs as an explicit matrix.
+
+use std::collections::BTreeSet;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::nlp::HessianBlock;
+
+/// The quasi-Newton state of every element.
+#[derive(Clone, Debug)]
+pub struct PartitionedBfgs {
+    /// Rows of g in each element, and each element's variables (sorted).
+    rows: Vec<Vec<usize>>,
+    vars: Vec<Vec<usize>>,
+    /// B_e, or None before the first update.
+    blocks: Vec<Option<DMatrix<f64>>>,
+}
+
+impl PartitionedBfgs {
+    /// Builds the elements from the row → element map and the Jacobian pattern.
+    pub fn new(elements: &[Option<usize>], jacobian: &[(usize, usize, f64)]) -> Self {
+        let count = elements.iter().flatten().map(|e| e + 1).max().unwrap_or(0);
+        let mut rows = vec![Vec::new(); count];
+        let mut vars: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); count];
+        for (r, e) in elements.iter().enumerate() {
+            if let Some(e) = e {
+                rows[*e].push(r);
+            }
+        }
+        for &(r, c, _) in jacobian {
+            if let Some(e) = elements[r] {
+                vars[e].insert(c);
+            }
+        }
+        PartitionedBfgs {
+            rows,
+            vars: vars.into_iter().map(|s| s.into_iter().collect()).collect(),
+            blocks: vec![None; count],
+        }
+    }
+
+    /// Updates every element with the step s = x⁺ − x and the change of its Lagrangian
+    /// gradient Σ_{i∈e} w_i (∇g_i(x⁺) − ∇g_i(x)), with the new multipliers w for both.
+    pub fn update(
+        &mut self,
+        step: &[f64],
+        w: &[f64],
+        jac_old: &[(usize, usize, f64)],
+        jac_new: &[(usize, usize, f64)],
+        elements: &[Option<usize>],
+    ) {
+        let count = self.blocks.len();
+        let mut y: Vec<DVector<f64>> = self.vars.iter().map(|v| DVector::zeros(v.len())).collect();
+        let position = |e: usize, c: usize, vars: &Vec<Vec<usize>>| vars[e].binary_search(&c).ok();
+        for (jac, sign) in [(jac_new, 1.0), (jac_old, -1.0)] {
+            for &(r, c, v) in jac {
+                if let Some(e) = elements[r] {
+                    if let Some(k) = position(e, c, &self.vars) {
+                        y[e][k] += sign * w[r] * v;
+                    }
+                }
+            }
+        }
+        for e in 0..count {
+            let s =
+                DVector::from_iterator(self.vars[e].len(), self.vars[e].iter().map(|&j| step[j]));
+            let ss = s.dot(&s);
+            if ss < 1e-24 {
+                continue;
+            }
+            let ye = &y[e];
+            let b = self.blocks[e].get_or_insert_with(|| {
+                let scale = (ye.norm() / ss.sqrt()).max(1e-6);
+                DMatrix::identity(s.len(), s.len()) * scale
+            });
+            let bs = &*b * &s;
+            let sbs = s.dot(&bs);
+            let sy = s.dot(ye);
+            // Powell damping keeps B positive definite.
+            let r = if sy >= 0.2 * sbs {
+                ye.clone()
+            } else {
+                let theta = 0.8 * sbs / (sbs - sy);
+                ye * theta + &bs * (1.0 - theta)
+            };
+            let sr = s.dot(&r);
+            if sbs <= 0.0 || sr <= 0.0 {
+                continue;
+            }
+            *b -= &bs * bs.transpose() / sbs;
+            *b += &r * r.transpose() / sr;
+        }
+    }
+
+    /// The current approximations as Hessian blocks.
+    pub fn blocks(&self, out: &mut Vec<HessianBlock>) {
+        for (b, vars) in self.blocks.iter().zip(&self.vars) {
+            if let Some(b) = b {
+                out.push(HessianBlock {
+                    indices: vars.clone(),
+                    values: b.clone(),
+                });
+            }
+        }
+    }
+
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.blocks.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.blocks.is_empty()
+    }
+
+    /// Rows of each element.
+    pub fn element_rows(&self) -> &[Vec<usize>] {
+        &self.rows
+    }
+}

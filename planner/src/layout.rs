@@ -1,0 +1,157 @@
+//! The decision-vector index map of the gait problem.
+//!
+//! x = [ for each domain d in FA, UA, OA:
+//!         for each collocation point p = 0..2N (nodes even, Hermite–Simpson midpoints odd):
+//!           q (9), q̇ (9), q̈ (9), u (6), λ (n_h,d: the domain's held rows, SPEC §3 order)
+//!         α_d (rows_d × (M+1), row-major: output i, coefficient k), θ_d⁺, θ_d⁻, T_d
+//!       L, δF_heel (4: st toe x, z, sw heel x, z), δF_toe (3: sw heel x, z, sw toe z) ]
+
+use gaitlab_sim::outputs::{output_kinds, tracks_global_position};
+use gaitlab_sim::Domain;
+
+/// Offsets within one point's block.
+pub const Q: usize = 0;
+pub const DQ: usize = 9;
+pub const DDQ: usize = 18;
+pub const U: usize = 27;
+pub const LAMBDA: usize = 33;
+
+/// Where one domain's variables are.
+#[derive(Clone, Debug)]
+pub struct DomainLayout {
+    pub domain: Domain,
+    /// Held contact rows n_h.
+    pub n_rows: usize,
+    /// Offset of each point's block (stride 33 + n_h).
+    pub points: Vec<usize>,
+    /// Offset of α, its number of rows (phase-based outputs) and of coefficients per row.
+    pub alpha: usize,
+    pub alpha_rows: usize,
+    pub alpha_len: usize,
+    pub theta_plus: usize,
+    pub theta_minus: usize,
+    pub duration: usize,
+}
+
+impl DomainLayout {
+    /// Index of α_{i,k}.
+    pub fn alpha_index(&self, row: usize, k: usize) -> usize {
+        self.alpha + row * self.alpha_len + k
+    }
+    /// Index of q (i = 0..9) at point p; likewise the other parts.
+    pub fn q(&self, p: usize, i: usize) -> usize {
+        self.points[p] + Q + i
+    }
+    pub fn dq(&self, p: usize, i: usize) -> usize {
+        self.points[p] + DQ + i
+    }
+    pub fn ddq(&self, p: usize, i: usize) -> usize {
+        self.points[p] + DDQ + i
+    }
+    pub fn u(&self, p: usize, i: usize) -> usize {
+        self.points[p] + U + i
+    }
+    pub fn lambda(&self, p: usize, i: usize) -> usize {
+        self.points[p] + LAMBDA + i
+    }
+    pub fn last(&self) -> usize {
+        self.points.len() - 1
+    }
+}
+
+/// The whole index map.
+#[derive(Clone, Debug)]
+pub struct Layout {
+    pub intervals: usize,
+    pub order: usize,
+    pub domains: Vec<DomainLayout>,
+    pub step_length: usize,
+    pub impulse_heel: usize,
+    pub impulse_toe: usize,
+    pub n: usize,
+}
+
+impl Layout {
+    /// The layout for `intervals` Hermite–Simpson intervals per domain and Bézier order `order`.
+    pub fn new(intervals: usize, order: usize) -> Layout {
+        let mut next = 0;
+        let mut domains = Vec::new();
+        for domain in Domain::ALL {
+            let n_rows = domain.n_rows();
+            let points = (0..=2 * intervals)
+                .map(|_| {
+                    let at = next;
+                    next += LAMBDA + n_rows;
+                    at
+                })
+                .collect();
+            let alpha_rows = output_kinds(domain).len() - tracks_global_position(domain) as usize;
+            let alpha = next;
+            next += alpha_rows * (order + 1);
+            domains.push(DomainLayout {
+                domain,
+                n_rows,
+                points,
+                alpha,
+                alpha_rows,
+                alpha_len: order + 1,
+                theta_plus: next,
+                theta_minus: next + 1,
+                duration: next + 2,
+            });
+            next += 3;
+        }
+        let step_length = next;
+        let impulse_heel = next + 1;
+        let impulse_toe = next + 5;
+        Layout {
+            intervals,
+            order,
+            domains,
+            step_length,
+            impulse_heel,
+            impulse_toe,
+            n: next + 8,
+        }
+    }
+
+    pub fn domain(&self, d: Domain) -> &DomainLayout {
+        &self.domains[d as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_index_is_used_once() {
+        let l = Layout::new(3, 4);
+        let mut seen = vec![0u32; l.n];
+        for d in &l.domains {
+            for p in 0..d.points.len() {
+                for i in 0..LAMBDA + d.n_rows {
+                    seen[d.points[p] + i] += 1;
+                }
+            }
+            for r in 0..d.alpha_rows {
+                for k in 0..=l.order {
+                    seen[d.alpha_index(r, k)] += 1;
+                }
+            }
+            for i in [d.theta_plus, d.theta_minus, d.duration] {
+                seen[i] += 1;
+            }
+        }
+        seen[l.step_length] += 1;
+        for i in 0..4 {
+            seen[l.impulse_heel + i] += 1;
+        }
+        for i in 0..3 {
+            seen[l.impulse_toe + i] += 1;
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        assert_eq!(l.domain(Domain::UA).alpha_rows, 6);
+        assert_eq!(l.domain(Domain::OA).alpha_rows, 4);
+    }
+}

@@ -1,0 +1,749 @@
+//! The gait problem of SPEC §7 as a sparse NLP: Hermite–Simpson collocation of FA → UA → OA.
+//!
+//! Equality rows, in this order:
+//! 1. dynamics and held-contact acceleration at every point (Eqs. 2–3), `r(z_p) = 0`;
+//! 2. Hermite–Simpson defects per interval (separated form, h = T_d/N):
+//!    `s_c = (s_a + s_b)/2 + h/8 (ṡ_a − ṡ_b)`, `s_b − s_a = h/6 (ṡ_a + 4ṡ_c + ṡ_b)` for s = q, q̇;
+//! 3. FA → UA continuity of (q, q̇);
+//! 4. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
+//! 5. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, and Eq. (5) with the toe-strike
+//!    rows for `q̇⁺ = relabel(q̇_F,0)`;
+//! 6. the stance toe at x = 0 at the start of the step;
+//! 7. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
+//! 8. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
+//! 9. virtual constraints with x_d(t) = v t + x_0: FA and OA y = 0 at nodes, ÿ = 0 at midpoints;
+//!    UA y = 0 at every point; ẏ = 0 at every domain start (impact invariance, Eq. 12).
+//!
+//! Inequality rows (≥ 0): friction cones at every point (FA's whole-foot cone), clearance of every
+//! free foot point (the swing toe ≥ 0.03 m at the end of FA), admissible impacts (impulses in
+//! their cones, the released toe separating). Bounds: joint and torque limits, normal forces ≥ 0,
+//! durations and step length.
+//!
+//! Redundant rows left out (SPEC §7 notes 1–3): contact positions and velocities at domain starts
+//! already implied by a guard, an impact row or a contact held in the previous domain; the speed
+//! row L = vT (implied by x_b = x_d at both ends and periodicity); the FA heel's normal-force bound
+//! at the FA → UA guard; clearance rows of points that are on the ground by construction.
+#![allow(non_snake_case)]
+
+use gaitlab_sim::derivatives::{
+    contact_derivatives, point, point_residual_jacobian, PointVariables,
+};
+use gaitlab_sim::domain::{ContactSet, TOE_STRIKE_CONTACTS};
+use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
+use gaitlab_sim::outputs::{outputs_at, tracks_global_position, DesiredPosition};
+use gaitlab_sim::{Domain, RobotModel, VectorQ};
+use nalgebra::DMatrix;
+use num_dual::DualSVec64;
+
+use crate::layout::{DomainLayout, Layout, LAMBDA};
+use crate::nlp::{HessianBlock, Nlp};
+
+/// Problem data of one gait optimization (immutable).
+#[derive(Clone, Debug)]
+pub struct GaitProblem {
+    pub model: RobotModel,
+    /// v (m/s) and x_0 (m) of x_d(t) = v t + x_0.
+    pub speed: f64,
+    pub x0: f64,
+    pub layout: Layout,
+    /// [lower, upper] of T_F, T_U, T_O (s) and of L (m).
+    pub duration_bounds: [[f64; 2]; 3],
+    pub step_length_bounds: [f64; 2],
+    /// Swing-toe height at the end of FA (m).
+    pub toe_clearance: f64,
+    n_eq: usize,
+    n_ineq: usize,
+    elements: Vec<Option<usize>>,
+}
+
+/// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
+struct Rows<'a> {
+    g: &'a mut Vec<f64>,
+    jac: Option<&'a mut Vec<(usize, usize, f64)>>,
+    elements: Vec<Option<usize>>,
+    element: Option<usize>,
+    next_element: usize,
+}
+
+impl Rows<'_> {
+    fn push(&mut self, value: f64, entries: &[(usize, f64)]) {
+        let r = self.g.len();
+        self.g.push(value);
+        if let Some(j) = self.jac.as_mut() {
+            j.extend(entries.iter().map(|&(c, v)| (r, c, v)));
+        }
+        self.elements.push(self.element);
+    }
+    /// Following rows form one new nonlinear element.
+    fn nonlinear(&mut self) {
+        self.element = Some(self.next_element);
+        self.next_element += 1;
+    }
+    /// Following rows are linear.
+    fn linear(&mut self) {
+        self.element = None;
+    }
+}
+
+/// Relabel permutation of q (SPEC §1).
+fn relabel_index(i: usize) -> usize {
+    match i {
+        3..=5 => i + 3,
+        6..=8 => i - 3,
+        _ => i,
+    }
+}
+
+/// Simpson weight of point p (in units of the interval length h).
+fn simpson_weight(p: usize, last: usize) -> f64 {
+    if p % 2 == 1 {
+        4.0 / 6.0
+    } else if p == 0 || p == last {
+        1.0 / 6.0
+    } else {
+        2.0 / 6.0
+    }
+}
+
+impl GaitProblem {
+    /// P1 of SPEC §7 with `intervals` per domain and Bézier `order`, at speed `speed` and x_0.
+    pub fn new(
+        model: RobotModel,
+        speed: f64,
+        x0: f64,
+        intervals: usize,
+        order: usize,
+    ) -> GaitProblem {
+        let mut p = GaitProblem {
+            model,
+            speed,
+            x0,
+            layout: Layout::new(intervals, order),
+            duration_bounds: [[0.2, 1.5], [0.05, 0.6], [0.05, 0.6]],
+            step_length_bounds: [0.1, 0.6],
+            toe_clearance: 0.03,
+            n_eq: 0,
+            n_ineq: 0,
+            elements: Vec::new(),
+        };
+        let x = vec![0.1; p.layout.n];
+        let mut g = Vec::new();
+        let (n_eq, elements) = p.rows(&x, &mut g, None);
+        p.n_eq = n_eq;
+        p.n_ineq = g.len() - n_eq;
+        p.elements = elements;
+        p
+    }
+
+    fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {
+        let mut z = PointVariables::zeros();
+        let o = d.points[p];
+        for j in 0..LAMBDA + d.n_rows {
+            z[j] = x[o + j];
+        }
+        z
+    }
+
+    fn q_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
+        VectorQ::from_column_slice(&x[d.points[p]..d.points[p] + 9])
+    }
+
+    fn dq_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
+        VectorQ::from_column_slice(&x[d.points[p] + 9..d.points[p] + 18])
+    }
+
+    /// Evaluates every row; returns the number of equality rows and the element ids.
+    fn rows(
+        &self,
+        x: &[f64],
+        g: &mut Vec<f64>,
+        jac: Option<&mut Vec<(usize, usize, f64)>>,
+    ) -> (usize, Vec<Option<usize>>) {
+        g.clear();
+        let mut rows = Rows {
+            g,
+            jac,
+            elements: Vec::new(),
+            element: None,
+            next_element: 0,
+        };
+        self.dynamics_rows(x, &mut rows);
+        self.collocation_rows(x, &mut rows);
+        self.junction_rows(&mut rows, x);
+        self.heel_strike_rows(x, &mut rows);
+        self.toe_strike_rows(x, &mut rows);
+        self.kinematic_equality_rows(x, &mut rows);
+        self.output_rows(x, &mut rows);
+        let n_eq = rows.g.len();
+        self.friction_rows(x, &mut rows);
+        self.clearance_rows(x, &mut rows);
+        self.impact_admissibility_rows(x, &mut rows);
+        (n_eq, rows.elements)
+    }
+
+    fn dynamics_rows(&self, x: &[f64], rows: &mut Rows) {
+        for d in &self.layout.domains {
+            for p in 0..d.points.len() {
+                let z = self.z_at(x, d, p);
+                let (r, jac) = point_residual_jacobian(&self.model, d.domain.contacts(), &z);
+                rows.nonlinear();
+                let width = LAMBDA + d.n_rows;
+                for i in 0..9 + d.n_rows {
+                    let entries: Vec<(usize, f64)> =
+                        (0..width).map(|j| (d.points[p] + j, jac[(i, j)])).collect();
+                    rows.push(r[i], &entries);
+                }
+            }
+        }
+    }
+
+    fn collocation_rows(&self, x: &[f64], rows: &mut Rows) {
+        let n = self.layout.intervals as f64;
+        for d in &self.layout.domains {
+            let t = x[d.duration];
+            for k in 0..self.layout.intervals {
+                let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
+                rows.nonlinear();
+                for (state, rate) in [(0usize, 9usize), (9, 18)] {
+                    for i in 0..9 {
+                        let idx = |p: usize, part: usize| d.points[p] + part + i;
+                        let (sa, sb, sc) = (x[idx(a, state)], x[idx(b, state)], x[idx(c, state)]);
+                        let (fa, fb, fc) = (x[idx(a, rate)], x[idx(b, rate)], x[idx(c, rate)]);
+                        let h8 = t / (8.0 * n);
+                        rows.push(
+                            sc - 0.5 * (sa + sb) - h8 * (fa - fb),
+                            &[
+                                (idx(c, state), 1.0),
+                                (idx(a, state), -0.5),
+                                (idx(b, state), -0.5),
+                                (idx(a, rate), -h8),
+                                (idx(b, rate), h8),
+                                (d.duration, -(fa - fb) / (8.0 * n)),
+                            ],
+                        );
+                        let h6 = t / (6.0 * n);
+                        rows.push(
+                            sb - sa - h6 * (fa + 4.0 * fc + fb),
+                            &[
+                                (idx(b, state), 1.0),
+                                (idx(a, state), -1.0),
+                                (idx(a, rate), -h6),
+                                (idx(c, rate), -4.0 * h6),
+                                (idx(b, rate), -h6),
+                                (d.duration, -(fa + 4.0 * fc + fb) / (6.0 * n)),
+                            ],
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    fn junction_rows(&self, rows: &mut Rows, x: &[f64]) {
+        let (f, u) = (
+            self.layout.domain(Domain::FA),
+            self.layout.domain(Domain::UA),
+        );
+        rows.linear();
+        for i in 0..18 {
+            let (cu, cf) = (u.points[0] + i, f.points[f.last()] + i);
+            rows.push(x[cu] - x[cf], &[(cu, 1.0), (cf, -1.0)]);
+        }
+    }
+
+    /// M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0 and J q̇⁺ = 0 for held rows `set`. `dq_plus_column(i)` is the
+    /// variable holding component i of q̇⁺; q, q̇⁻ are those of point `pre` of domain `d`.
+    #[allow(clippy::too_many_arguments)]
+    fn impact_rows(
+        &self,
+        x: &[f64],
+        rows: &mut Rows,
+        set: &ContactSet,
+        d: &DomainLayout,
+        pre: usize,
+        dq_plus_column: &dyn Fn(usize) -> usize,
+        impulse: usize,
+    ) {
+        let nf = set.rows.len();
+        let q = self.q_at(x, d, pre);
+        let dqm = self.dq_at(x, d, pre);
+        let dqp = VectorQ::from_fn(|i, _| x[dq_plus_column(i)]);
+        let mut z1 = PointVariables::zeros();
+        let mut z0 = PointVariables::zeros();
+        let mut z2 = PointVariables::zeros();
+        for i in 0..9 {
+            z0[i] = q[i];
+            z1[i] = q[i];
+            z2[i] = q[i];
+            z1[point::DDQ.start + i] = dqp[i] - dqm[i];
+            z2[point::DDQ.start + i] = dqp[i];
+        }
+        for k in 0..nf {
+            z1[point::LAMBDA.start + k] = x[impulse + k];
+        }
+        let (r1, j1) = point_residual_jacobian(&self.model, set, &z1);
+        let (r0, j0) = point_residual_jacobian(&self.model, set, &z0);
+        let (r2, j2) = point_residual_jacobian(&self.model, set, &z2);
+        rows.nonlinear();
+        for i in 0..9 {
+            let mut e = Vec::with_capacity(27 + nf);
+            for j in 0..9 {
+                e.push((d.q(pre, j), j1[(i, j)] - j0[(i, j)]));
+                e.push((dq_plus_column(j), j1[(i, 18 + j)]));
+                e.push((d.dq(pre, j), -j1[(i, 18 + j)]));
+            }
+            for k in 0..nf {
+                e.push((impulse + k, j1[(i, 33 + k)]));
+            }
+            rows.push(r1[i] - r0[i], &e);
+        }
+        for r in 0..nf {
+            let mut e = Vec::with_capacity(18);
+            for j in 0..9 {
+                e.push((d.q(pre, j), j2[(9 + r, j)]));
+                e.push((dq_plus_column(j), j2[(9 + r, 18 + j)]));
+            }
+            rows.push(r2[9 + r], &e);
+        }
+    }
+
+    fn heel_strike_rows(&self, x: &[f64], rows: &mut Rows) {
+        let (u, o) = (
+            self.layout.domain(Domain::UA),
+            self.layout.domain(Domain::OA),
+        );
+        rows.linear();
+        for i in 0..9 {
+            let (co, cu) = (o.q(0, i), u.q(u.last(), i));
+            rows.push(x[co] - x[cu], &[(co, 1.0), (cu, -1.0)]);
+        }
+        let plus = |i: usize| o.dq(0, i);
+        self.impact_rows(
+            x,
+            rows,
+            Domain::OA.contacts(),
+            u,
+            u.last(),
+            &plus,
+            self.layout.impulse_heel,
+        );
+    }
+
+    fn toe_strike_rows(&self, x: &[f64], rows: &mut Rows) {
+        let (o, f) = (
+            self.layout.domain(Domain::OA),
+            self.layout.domain(Domain::FA),
+        );
+        let l = self.layout.step_length;
+        rows.linear();
+        for i in 0..9 {
+            let (cf, co) = (f.q(0, i), o.q(o.last(), relabel_index(i)));
+            let shift = if i == 0 { x[l] } else { 0.0 };
+            let mut e = vec![(cf, 1.0), (co, -1.0)];
+            if i == 0 {
+                e.push((l, 1.0));
+            }
+            rows.push(x[cf] - x[co] + shift, &e);
+        }
+        let plus = |i: usize| f.dq(0, relabel_index(i));
+        self.impact_rows(
+            x,
+            rows,
+            &TOE_STRIKE_CONTACTS,
+            o,
+            o.last(),
+            &plus,
+            self.layout.impulse_toe,
+        );
+    }
+
+    /// A contact point's height or x at point p as a row (value − offset).
+    fn point_row(
+        &self,
+        x: &[f64],
+        rows: &mut Rows,
+        d: &DomainLayout,
+        p: usize,
+        c: ContactPoint,
+        axis: usize,
+        offset: f64,
+    ) {
+        let q = self.q_at(x, d, p);
+        let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros()).contact(&self.model, c);
+        let e: Vec<(usize, f64)> = (0..9).map(|j| (d.q(p, j), pk.J[(axis, j)])).collect();
+        rows.push(pk.p[axis] - offset, &e);
+    }
+
+    fn kinematic_equality_rows(&self, x: &[f64], rows: &mut Rows) {
+        let f = self.layout.domain(Domain::FA);
+        rows.nonlinear();
+        self.point_row(x, rows, f, 0, ContactPoint::StToe, 0, 0.0);
+        for d in &self.layout.domains {
+            for (p, var) in [(0, d.theta_plus), (d.last(), d.theta_minus)] {
+                // θ_var − θ(q) with θ = x_b − x_st_toe.
+                let q = self.q_at(x, d, p);
+                let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros())
+                    .contact(&self.model, ContactPoint::StToe);
+                let mut e = vec![(var, 1.0)];
+                for j in 0..9 {
+                    let dtheta = if j == 0 { 1.0 } else { 0.0 } - pk.J[(0, j)];
+                    e.push((d.q(p, j), -dtheta));
+                }
+                rows.nonlinear();
+                rows.push(x[var] - (q[0] - pk.p.x), &e);
+            }
+        }
+        rows.linear();
+        let heel_z = f.lambda(f.last(), 1);
+        rows.push(x[heel_z], &[(heel_z, 1.0)]);
+        let u = self.layout.domain(Domain::UA);
+        rows.nonlinear();
+        self.point_row(x, rows, u, u.last(), ContactPoint::SwHeel, 1, 0.0);
+        let o = self.layout.domain(Domain::OA);
+        rows.nonlinear();
+        self.point_row(x, rows, o, o.last(), ContactPoint::SwToe, 1, 0.0);
+    }
+
+    /// Time of point p of domain d: t = Σ_{d' < d} T_d' + p/(2N) T_d.
+    fn time_coefficients(&self, d: Domain, p: usize) -> Vec<(usize, f64)> {
+        let n = self.layout.intervals as f64;
+        Domain::ALL
+            .iter()
+            .take(d as usize + 1)
+            .map(|&k| {
+                let c = if k == d { p as f64 / (2.0 * n) } else { 1.0 };
+                (self.layout.domain(k).duration, c)
+            })
+            .collect()
+    }
+
+    fn output_rows(&self, x: &[f64], rows: &mut Rows) {
+        type D = DualSVec64<30>;
+        for d in &self.layout.domains {
+            let dom = d.domain;
+            let alpha: Vec<Vec<f64>> = (0..d.alpha_rows)
+                .map(|r| (0..d.alpha_len).map(|k| x[d.alpha_index(r, k)]).collect())
+                .collect();
+            let skip = tracks_global_position(dom) as usize;
+            let n_out = d.alpha_rows + skip;
+            for p in 0..d.points.len() {
+                let tc = self.time_coefficients(dom, p);
+                let t: f64 = tc.iter().map(|&(i, c)| c * x[i]).sum();
+                let var = |i: usize, dir: usize| D::from_re(x[i]).derivative(dir);
+                let q: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.q(p, i), i));
+                let dq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.dq(p, i), 9 + i));
+                let ddq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.ddq(p, i), 18 + i));
+                let range = (var(d.theta_plus, 27), var(d.theta_minus, 28));
+                let td = D::from_re(t).derivative(29);
+                let xd = DesiredPosition {
+                    x: td * self.speed + D::from_re(self.x0),
+                    dx: D::from_re(self.speed),
+                    ddx: D::from_re(0.0),
+                };
+                let out = outputs_at(&self.model, dom, &alpha, range, &q, &dq, &xd);
+                let ddy = out.H * ddq + out.drift;
+                // ∂/∂α_{i,k}: the outputs are affine in α, so differences with unit α are exact.
+                let f64_out = |a: &[Vec<f64>]| {
+                    let xd = DesiredPosition {
+                        x: self.speed * t + self.x0,
+                        dx: self.speed,
+                        ddx: 0.0,
+                    };
+                    let o = outputs_at(
+                        &self.model,
+                        dom,
+                        a,
+                        (x[d.theta_plus], x[d.theta_minus]),
+                        &self.q_at(x, d, p),
+                        &self.dq_at(x, d, p),
+                        &xd,
+                    );
+                    let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
+                    (o.y, o.dy, o.H * ddq + o.drift)
+                };
+                let zero = vec![vec![0.0; d.alpha_len]; d.alpha_rows];
+                let base = f64_out(&zero);
+                let unit: Vec<_> = (0..d.alpha_len)
+                    .map(|k| {
+                        let a: Vec<Vec<f64>> = (0..d.alpha_rows)
+                            .map(|_| {
+                                (0..d.alpha_len)
+                                    .map(|j| if j == k { 1.0 } else { 0.0 })
+                                    .collect()
+                            })
+                            .collect();
+                        f64_out(&a)
+                    })
+                    .collect();
+                rows.nonlinear();
+                let node_or_all = dom == Domain::UA || p % 2 == 0;
+                // (kind 0: y, 1: ẏ, 2: ÿ)
+                let mut kinds = Vec::new();
+                if node_or_all {
+                    kinds.push(0);
+                } else {
+                    kinds.push(2);
+                }
+                if p == 0 {
+                    kinds.push(1);
+                }
+                for kind in kinds {
+                    for i in 0..n_out {
+                        let v = match kind {
+                            0 => out.y[i],
+                            1 => out.dy[i],
+                            _ => ddy[i],
+                        };
+                        let eps = v.eps.unwrap_generic(nalgebra::Const::<30>, nalgebra::U1);
+                        let mut e = Vec::with_capacity(40);
+                        for j in 0..9 {
+                            e.push((d.q(p, j), eps[j]));
+                            e.push((d.dq(p, j), eps[9 + j]));
+                            e.push((d.ddq(p, j), eps[18 + j]));
+                        }
+                        e.push((d.theta_plus, eps[27]));
+                        e.push((d.theta_minus, eps[28]));
+                        for &(ti, c) in &tc {
+                            e.push((ti, eps[29] * c));
+                        }
+                        if i >= skip {
+                            for k in 0..d.alpha_len {
+                                let pick = |o: &(_, _, _)| -> f64 {
+                                    let (y, dy, ddy): &(
+                                        nalgebra::SVector<f64, 6>,
+                                        nalgebra::SVector<f64, 6>,
+                                        nalgebra::SVector<f64, 6>,
+                                    ) = o;
+                                    match kind {
+                                        0 => y[i],
+                                        1 => dy[i],
+                                        _ => ddy[i],
+                                    }
+                                };
+                                e.push((d.alpha_index(i - skip, k), pick(&unit[k]) - pick(&base)));
+                            }
+                        }
+                        rows.push(v.re, &e);
+                    }
+                }
+            }
+        }
+    }
+
+    fn friction_rows(&self, x: &[f64], rows: &mut Rows) {
+        let mu = self.model.friction_coefficient;
+        rows.linear();
+        for d in &self.layout.domains {
+            let cones: &[(usize, &[usize])] = match d.domain {
+                Domain::FA => &[(0, &[1, 2])],
+                Domain::UA => &[(0, &[1])],
+                Domain::OA => &[(0, &[1]), (2, &[3])],
+            };
+            for p in 0..d.points.len() {
+                for &(tx, normals) in cones {
+                    let n: f64 = normals.iter().map(|&k| x[d.lambda(p, k)]).sum();
+                    for sign in [1.0, -1.0] {
+                        let mut e: Vec<(usize, f64)> =
+                            normals.iter().map(|&k| (d.lambda(p, k), mu)).collect();
+                        e.push((d.lambda(p, tx), -sign));
+                        rows.push(mu * n - sign * x[d.lambda(p, tx)], &e);
+                    }
+                }
+            }
+        }
+    }
+
+    fn clearance_rows(&self, x: &[f64], rows: &mut Rows) {
+        use ContactPoint::{StHeel, SwHeel, SwToe};
+        for d in &self.layout.domains {
+            let last = d.last();
+            for p in 0..d.points.len() {
+                let points: Vec<ContactPoint> = match d.domain {
+                    Domain::FA => [SwHeel, SwToe]
+                        .into_iter()
+                        .filter(|&c| !(p == 0 && c == SwToe))
+                        .collect(),
+                    Domain::UA => [StHeel, SwHeel, SwToe]
+                        .into_iter()
+                        .filter(|&c| !(p == 0 && c == StHeel) && !(p == last && c == SwHeel))
+                        .collect(),
+                    Domain::OA => [StHeel, SwToe]
+                        .into_iter()
+                        .filter(|&c| !(p == last && c == SwToe))
+                        .collect(),
+                };
+                rows.nonlinear();
+                for c in points {
+                    let offset = if d.domain == Domain::FA && p == last && c == SwToe {
+                        self.toe_clearance
+                    } else {
+                        0.0
+                    };
+                    self.point_row(x, rows, d, p, c, 1, offset);
+                }
+            }
+        }
+    }
+
+    fn impact_admissibility_rows(&self, x: &[f64], rows: &mut Rows) {
+        let mu = self.model.friction_coefficient;
+        let (h, t) = (self.layout.impulse_heel, self.layout.impulse_toe);
+        rows.linear();
+        for (tx, nz) in [(h, h + 1), (h + 2, h + 3)] {
+            for sign in [1.0, -1.0] {
+                rows.push(mu * x[nz] - sign * x[tx], &[(nz, mu), (tx, -sign)]);
+            }
+        }
+        for sign in [1.0, -1.0] {
+            rows.push(
+                mu * (x[t + 1] + x[t + 2]) - sign * x[t],
+                &[(t + 1, mu), (t + 2, mu), (t, -sign)],
+            );
+        }
+        // The released stance toe separates: its normal velocity after the toe strike ≥ 0.
+        let (o, f) = (
+            self.layout.domain(Domain::OA),
+            self.layout.domain(Domain::FA),
+        );
+        let q = self.q_at(x, o, o.last());
+        let dqp = VectorQ::from_fn(|i, _| x[f.dq(0, relabel_index(i))]);
+        let cd = contact_derivatives(
+            &self.model,
+            ContactPoint::StToe,
+            &q,
+            &dqp,
+            &VectorQ::zeros(),
+        );
+        let mut e = Vec::with_capacity(18);
+        for j in 0..9 {
+            e.push((o.q(o.last(), j), cd.dv_dq[(1, j)]));
+            e.push((f.dq(0, relabel_index(j)), cd.J[(1, j)]));
+        }
+        rows.nonlinear();
+        rows.push(cd.v[1], &e);
+    }
+
+    /// The cost ∫‖u‖²dt / L (Simpson per interval), J = Σ_p c_p T_d ‖u_p‖² / L, c_p = w_p / N.
+    fn cost_terms(&self) -> Vec<(usize, usize, f64)> {
+        let n = self.layout.intervals as f64;
+        let mut out = Vec::new();
+        for d in &self.layout.domains {
+            for p in 0..d.points.len() {
+                out.push((
+                    d.points[p] + 27,
+                    d.duration,
+                    simpson_weight(p, d.last()) / n,
+                ));
+            }
+        }
+        out
+    }
+}
+
+impl Nlp for GaitProblem {
+    fn n(&self) -> usize {
+        self.layout.n
+    }
+    fn n_eq(&self) -> usize {
+        self.n_eq
+    }
+    fn n_ineq(&self) -> usize {
+        self.n_ineq
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        let n = self.layout.n;
+        let (mut lo, mut hi) = (vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]);
+        let joints = self.model.joint_limits_q();
+        let torques = self.model.torque_limits_u();
+        for d in &self.layout.domains {
+            let normals: &[usize] = match d.domain {
+                Domain::FA => &[1, 2],
+                Domain::UA => &[1],
+                Domain::OA => &[1, 3],
+            };
+            for p in 0..d.points.len() {
+                for i in 0..6 {
+                    lo[d.q(p, 3 + i)] = joints[i][0];
+                    hi[d.q(p, 3 + i)] = joints[i][1];
+                    lo[d.u(p, i)] = -torques[i];
+                    hi[d.u(p, i)] = torques[i];
+                }
+                for &k in normals {
+                    // The FA heel's normal force is fixed by its guard row at the last point.
+                    if !(d.domain == Domain::FA && p == d.last() && k == 1) {
+                        lo[d.lambda(p, k)] = 0.0;
+                    }
+                }
+            }
+            let [a, b] = self.duration_bounds[d.domain as usize];
+            lo[d.duration] = a;
+            hi[d.duration] = b;
+        }
+        lo[self.layout.step_length] = self.step_length_bounds[0];
+        hi[self.layout.step_length] = self.step_length_bounds[1];
+        lo[self.layout.impulse_toe + 1] = 0.0;
+        lo[self.layout.impulse_toe + 2] = 0.0;
+        (lo, hi)
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        let l = x[self.layout.step_length];
+        self.cost_terms()
+            .iter()
+            .map(|&(u, t, c)| c * x[t] * (0..6).map(|i| x[u + i] * x[u + i]).sum::<f64>() / l)
+            .sum()
+    }
+    fn gradient(&self, x: &[f64], g: &mut [f64]) {
+        g.iter_mut().for_each(|v| *v = 0.0);
+        let li = self.layout.step_length;
+        let l = x[li];
+        for (u, t, c) in self.cost_terms() {
+            let uu: f64 = (0..6).map(|i| x[u + i] * x[u + i]).sum();
+            for i in 0..6 {
+                g[u + i] += 2.0 * c * x[t] * x[u + i] / l;
+            }
+            g[t] += c * uu / l;
+            g[li] -= c * x[t] * uu / (l * l);
+        }
+    }
+    fn constraints(&self, x: &[f64], g: &mut [f64]) {
+        let mut v = Vec::with_capacity(g.len());
+        self.rows(x, &mut v, None);
+        g.copy_from_slice(&v);
+    }
+    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
+        triplets.clear();
+        let mut v = Vec::new();
+        self.rows(x, &mut v, Some(triplets));
+    }
+    /// The exact Hessian of the cost; the constraints' curvature comes from the quasi-Newton
+    /// elements.
+    fn hessian(&self, x: &[f64], sigma: f64, _w: &[f64], blocks: &mut Vec<HessianBlock>) {
+        let li = self.layout.step_length;
+        let l = x[li];
+        for (u, t, c) in self.cost_terms() {
+            let T = x[t];
+            let uu: f64 = (0..6).map(|i| x[u + i] * x[u + i]).sum();
+            let mut h = DMatrix::zeros(8, 8);
+            for i in 0..6 {
+                h[(i, i)] = 2.0 * c * T / l;
+                h[(i, 6)] = 2.0 * c * x[u + i] / l;
+                h[(i, 7)] = -2.0 * c * T * x[u + i] / (l * l);
+                h[(6, i)] = h[(i, 6)];
+                h[(7, i)] = h[(i, 7)];
+            }
+            h[(6, 7)] = -c * uu / (l * l);
+            h[(7, 6)] = h[(6, 7)];
+            h[(7, 7)] = 2.0 * c * T * uu / (l * l * l);
+            let mut indices: Vec<usize> = (0..6).map(|i| u + i).collect();
+            indices.push(t);
+            indices.push(li);
+            blocks.push(HessianBlock {
+                indices,
+                values: h * sigma,
+            });
+        }
+    }
+    fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
+        self.elements.clone()
+    }
+}

@@ -1,0 +1,65 @@
+//! The gait problem's derivatives against central differences, every row block at once.
+
+use gaitlab_planner::check::check_derivatives;
+use gaitlab_planner::nlp::Nlp;
+use gaitlab_planner::problem::GaitProblem;
+use gaitlab_sim::RobotModel;
+
+/// A point away from every singularity: joints mid-range, hip 0.8 m up, distinct phase bounds.
+fn probe(p: &GaitProblem) -> Vec<f64> {
+    let mut state = 12345u64;
+    let mut rand = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    };
+    let mut x: Vec<f64> = (0..p.n()).map(|_| 0.3 * rand()).collect();
+    for d in &p.layout.domains {
+        for k in 0..d.points.len() {
+            x[d.q(k, 1)] = 0.8 + 0.02 * rand();
+            x[d.q(k, 4)] = 0.5 + 0.1 * rand();
+            x[d.q(k, 7)] = 0.5 + 0.1 * rand();
+            for i in 0..6 {
+                x[d.u(k, i)] = 20.0 * rand();
+            }
+        }
+        x[d.theta_plus] = -0.1;
+        x[d.theta_minus] = 0.2;
+        x[d.duration] = 0.3 + 0.05 * rand();
+    }
+    x[p.layout.step_length] = 0.3;
+    x
+}
+
+#[test]
+fn every_constraint_block_matches_central_differences() {
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    let x = probe(&p);
+    let w: Vec<f64> = (0..p.n_eq() + p.n_ineq())
+        .map(|i| ((i % 7) as f64 - 3.0) * 0.1)
+        .collect();
+    // h = 1e-6: rows are O(1)–O(100) with smooth trigonometric dependence, so truncation is
+    // ~1e-10 and rounding ~1e-8 relative; 1e-6 leaves a margin.
+    let c = check_derivatives(&p, &x, &w, 1e-6);
+    assert!(c.jacobian_max > 1.0, "{c:?}");
+    assert!(c.gradient_error < 1e-6, "{c:?}");
+    assert!(c.jacobian_error < 1e-6, "{c:?}");
+    // The cost's Hessian is exact; the constraints' curvature is the solver's quasi-Newton part.
+    let c = check_derivatives(&p, &x, &vec![0.0; w.len()], 1e-6);
+    assert!(c.hessian_max > 1e-3 && c.hessian_error < 1e-6, "{c:?}");
+}
+
+#[test]
+fn p1_has_the_expected_size_and_few_degrees_of_freedom() {
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let (n, m) = (p.n(), p.n_eq());
+    eprintln!(
+        "P1: {n} variables, {m} equalities, {} inequalities",
+        p.n_ineq()
+    );
+    assert!(n > m, "more variables than equalities");
+    assert!(n - m < 200, "{} degrees of freedom", n - m);
+    let elements = p.quasi_newton_elements();
+    assert_eq!(elements.len(), p.n_eq() + p.n_ineq());
+}
