@@ -20,7 +20,11 @@ pub struct PartitionedBfgs {
 
 impl PartitionedBfgs {
     /// Builds the elements from the row → element map and the Jacobian pattern.
-    pub fn new(elements: &[Option<usize>], jacobian: &[(usize, usize, f64)]) -> Self {
+    pub fn new(
+        elements: &[Option<usize>],
+        jacobian: &[(usize, usize, f64)],
+        column: impl Fn(usize) -> bool,
+    ) -> Self {
         let count = elements.iter().flatten().map(|e| e + 1).max().unwrap_or(0);
         let mut rows = vec![Vec::new(); count];
         let mut vars: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); count];
@@ -31,7 +35,9 @@ impl PartitionedBfgs {
         }
         for &(r, c, _) in jacobian {
             if let Some(e) = elements[r] {
-                vars[e].insert(c);
+                if column(c) {
+                    vars[e].insert(c);
+                }
             }
         }
         PartitionedBfgs {
@@ -67,7 +73,8 @@ impl PartitionedBfgs {
             let s =
                 DVector::from_iterator(self.vars[e].len(), self.vars[e].iter().map(|&j| step[j]));
             let ss = s.dot(&s);
-            if ss < 1e-24 {
+            // A negligible step carries no curvature information, only rounding.
+            if ss < 1e-16 {
                 continue;
             }
             let ye = &y[e];

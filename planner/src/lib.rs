@@ -20,4 +20,5 @@ pub mod check;
 pub mod layout;
 pub mod nlp;
 pub mod problem;
+pub mod seed;
 pub mod sqp;

@@ -41,4 +41,10 @@ pub trait Nlp {
     fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
         vec![None; self.n_eq() + self.n_ineq()]
     }
+    /// Whether the quasi-Newton blocks include variable `j` (default: every variable the
+    /// element's rows touch). A problem leaves out variables in which its rows are affine and
+    /// whose cross-curvature it accepts to lose, to keep the QP sparse.
+    fn quasi_newton_column(&self, _j: usize) -> bool {
+        true
+    }
 }

@@ -746,4 +746,13 @@ impl Nlp for GaitProblem {
     fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
         self.elements.clone()
     }
+    /// The outputs are affine in α; leaving α out of the quasi-Newton blocks loses only the
+    /// α–q cross curvature and keeps each point's block from coupling the whole domain.
+    fn quasi_newton_column(&self, j: usize) -> bool {
+        !self
+            .layout
+            .domains
+            .iter()
+            .any(|d| j >= d.alpha && j < d.alpha + d.alpha_rows * d.alpha_len)
+    }
 }

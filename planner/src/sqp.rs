@@ -30,8 +30,16 @@ pub struct SqpSettings {
     pub tol_feasibility: f64,
     /// First-order optimality tolerance, relative: ‖∇L‖∞ / max(1, ‖∇f‖∞).
     pub tol_optimality: f64,
-    /// Proximal term added to every diagonal entry of H.
+    /// Proximal term added to every diagonal entry of H: the smallest used, and the largest the
+    /// solver raises it to when a QP fails (near-degenerate problems).
     pub proximal: f64,
+    pub max_proximal: f64,
+    /// Merit values compared against: the largest of the last `nonmonotone` iterates (1 is the
+    /// classic monotone Armijo test; more lets full steps through near feasibility).
+    pub nonmonotone: usize,
+    /// Approximate the curvature of the rows that [`Nlp::quasi_newton_elements`] names by
+    /// partitioned damped BFGS; without it those rows contribute no curvature (Gauss–Newton-like).
+    pub quasi_newton: bool,
     /// Armijo constant and the smallest step tried.
     pub armijo: f64,
     pub min_step: f64,
@@ -43,7 +51,10 @@ impl Default for SqpSettings {
             max_iterations: 200,
             tol_feasibility: 1e-6,
             tol_optimality: 1e-4,
-            proximal: 1e-8,
+            proximal: 1e-6,
+            max_proximal: 1e2,
+            nonmonotone: 1,
+            quasi_newton: true,
             armijo: 1e-4,
             min_step: 1e-10,
         }
@@ -251,6 +262,36 @@ fn solve_qp(
     }
 }
 
+/// Second-order correction: the minimum-norm d_c with J_E(x) d_c = −g_E(x + d), so that
+/// x + d + d_c removes the second-order constraint error of a full step (against the Maratos
+/// effect of the ℓ1 merit function). `None` if the projection fails.
+fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<Vec<f64>> {
+    let (n, ne) = (nlp.n(), nlp.n_eq());
+    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    for &(i, j, v) in &p.jac {
+        if i < ne {
+            ar.push(i);
+            ac.push(j);
+            av.push(v);
+        }
+    }
+    let a = CscMatrix::new_from_triplets(ne, n, ar, ac, av);
+    let identity = CscMatrix::identity(n);
+    let b: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
+    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne)];
+    let settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], &a, &b, &cones, settings).ok()?;
+    qp.solve();
+    matches!(
+        qp.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    )
+    .then(|| qp.solution.x.clone())
+}
+
 /// Solves `nlp` from `x0` (clamped into the bounds).
 pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let n = nlp.n();
@@ -261,13 +302,20 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let mut w = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
     let mut bound_z = vec![0.0; n];
     let mut nu: f64 = 1.0;
+    let mut proximal = settings.proximal;
+    let mut history: Vec<(f64, f64)> = Vec::new();
     let mut log = Vec::new();
     let mut blocks = Vec::new();
     let mut t0 = Instant::now();
     let mut p = evaluate(nlp, &x);
+    let mut qp_total = 0.0;
     let mut have_multipliers = false;
-    let elements = nlp.quasi_newton_elements();
-    let mut bfgs = PartitionedBfgs::new(&elements, &p.jac);
+    let elements = if settings.quasi_newton {
+        nlp.quasi_newton_elements()
+    } else {
+        vec![None; nlp.n_eq() + nlp.n_ineq()]
+    };
+    let mut bfgs = PartitionedBfgs::new(&elements, &p.jac, |j| nlp.quasi_newton_column(j));
     for iteration in 0..settings.max_iterations {
         let viol = violation(nlp, &p.g);
         let grad_l = lagrangian_gradient(&p, &w, &bound_z);
@@ -275,7 +323,6 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         blocks.clear();
         nlp.hessian(&x, 1.0, &w, &mut blocks);
         bfgs.blocks(&mut blocks);
-        let hessian = convexified_hessian(n, &blocks, settings.proximal);
         let eval_time = t0.elapsed().as_secs_f64();
         let entry = IterationLog {
             iteration,
@@ -294,8 +341,23 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
             return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
         }
         let tq = Instant::now();
-        let qp = solve_qp(nlp, &x, &p, &hessian, &bounds);
+        let qp = loop {
+            let hessian = convexified_hessian(n, &blocks, proximal);
+            let qp = solve_qp(nlp, &x, &p, &hessian, &bounds);
+            let failed = matches!(
+                qp.status,
+                SolverStatus::NumericalError
+                    | SolverStatus::InsufficientProgress
+                    | SolverStatus::MaxIterations
+            );
+            if failed && proximal < settings.max_proximal {
+                proximal = (proximal * 100.0).min(settings.max_proximal);
+                continue;
+            }
+            break qp;
+        };
         let qp_time = tq.elapsed().as_secs_f64();
+        qp_total = qp_time;
         match qp.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
@@ -331,24 +393,56 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         }
         nu = nu.max(1.1 * inf_norm(&qp.w));
         let merit = |pt: &Point| pt.f + nu * infeasibility_l1(nlp, &pt.g);
-        let phi0 = merit(&p);
+        history.push((p.f, infeasibility_l1(nlp, &p.g)));
+        if history.len() > settings.nonmonotone.max(1) {
+            history.remove(0);
+        }
+        let phi0 = history
+            .iter()
+            .map(|&(f, inf)| f + nu * inf)
+            .fold(f64::NEG_INFINITY, f64::max);
         let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>()
             - nu * infeasibility_l1(nlp, &p.g);
         let mut alpha = 1.0;
-        let accepted = loop {
-            let trial: Vec<f64> = x
-                .iter()
-                .zip(&qp.d)
+        let clamp = |v: Vec<f64>| -> Vec<f64> {
+            v.into_iter()
                 .enumerate()
-                .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
-                .collect();
-            let pt = evaluate(nlp, &trial);
-            if merit(&pt) <= phi0 + settings.armijo * alpha * slope.min(0.0) {
-                break Some((trial, pt));
+                .map(|(j, xi)| xi.clamp(bounds.0[j], bounds.1[j]))
+                .collect()
+        };
+        let full: Vec<f64> = clamp(x.iter().zip(&qp.d).map(|(xi, di)| xi + di).collect());
+        let full_point = evaluate(nlp, &full);
+        let mut corrected = None;
+        if merit(&full_point) > phi0 + settings.armijo * slope.min(0.0) {
+            if let Some(dc) = second_order_correction(nlp, &p, &full_point.g) {
+                let trial = clamp(full.iter().zip(&dc).map(|(a, b)| a + b).collect());
+                let pt = evaluate(nlp, &trial);
+                if merit(&pt) <= phi0 + settings.armijo * slope.min(0.0) {
+                    corrected = Some((trial, pt));
+                }
             }
-            alpha *= 0.5;
-            if alpha < settings.min_step {
-                break None;
+        } else {
+            corrected = Some((full, full_point));
+        }
+        let accepted = if corrected.is_some() {
+            corrected
+        } else {
+            alpha = 0.5;
+            loop {
+                let trial: Vec<f64> = x
+                    .iter()
+                    .zip(&qp.d)
+                    .enumerate()
+                    .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
+                    .collect();
+                let pt = evaluate(nlp, &trial);
+                if merit(&pt) <= phi0 + settings.armijo * alpha * slope.min(0.0) {
+                    break Some((trial, pt));
+                }
+                alpha *= 0.5;
+                if alpha < settings.min_step {
+                    break None;
+                }
             }
         };
         log.push(IterationLog {
@@ -358,6 +452,9 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         });
         match accepted {
             Some((trial, pt)) => {
+                if alpha == 1.0 {
+                    proximal = (proximal / 10.0).max(settings.proximal);
+                }
                 if !bfgs.is_empty() {
                     let step: Vec<f64> = trial.iter().zip(&x).map(|(a, b)| a - b).collect();
                     bfgs.update(&step, &qp.w, &p.jac, &pt.jac, &elements);

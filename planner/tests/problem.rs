@@ -63,3 +63,53 @@ fn p1_has_the_expected_size_and_few_degrees_of_freedom() {
     let elements = p.quasi_newton_elements();
     assert_eq!(elements.len(), p.n_eq() + p.n_ineq());
 }
+
+#[test]
+fn the_seed_is_a_kinematically_consistent_walk() {
+    use gaitlab_planner::seed::{seed, SeedShape};
+    use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
+    use gaitlab_sim::{Domain, VectorQ};
+    let model = RobotModel::planar7();
+    let p = GaitProblem::new(model.clone(), 0.2, -0.14, 10, 5);
+    let x = seed(&p, &SeedShape::default());
+    assert!(x.iter().all(|v| v.is_finite()));
+    let (lo, hi) = p.bounds();
+    let joints_inside = p.layout.domains.iter().all(|d| {
+        (0..d.points.len())
+            .all(|k| (3..9).all(|i| x[d.q(k, i)] >= lo[d.q(k, i)] && x[d.q(k, i)] <= hi[d.q(k, i)]))
+    });
+    assert!(joints_inside, "joint angles within limits");
+    let q = |d: Domain, k: usize| {
+        let dl = p.layout.domain(d);
+        VectorQ::from_column_slice(&x[dl.points[k]..dl.points[k] + 9])
+    };
+    let at = |d: Domain, k: usize, c: ContactPoint| {
+        let qq = q(d, k);
+        Kinematics::new(&model, &qq, &VectorQ::zeros())
+            .contact(&model, c)
+            .p
+    };
+    // FA starts flat with the stance toe at the origin; the hip is at x_0.
+    assert!(at(Domain::FA, 0, ContactPoint::StToe).norm() < 1e-9);
+    assert!(at(Domain::FA, 0, ContactPoint::StHeel).y.abs() < 1e-9);
+    assert!((q(Domain::FA, 0)[0] + 0.14).abs() < 1e-12);
+    // The swing heel lands at the end of UA, the swing toe at the end of OA, at x = L.
+    let (u_last, o_last) = (
+        p.layout.domain(Domain::UA).last(),
+        p.layout.domain(Domain::OA).last(),
+    );
+    assert!(at(Domain::UA, u_last, ContactPoint::SwHeel).y.abs() < 1e-9);
+    let toe = at(Domain::OA, o_last, ContactPoint::SwToe);
+    assert!(
+        toe.y.abs() < 1e-9 && (toe.x - x[p.layout.step_length]).abs() < 1e-9,
+        "{toe:?}"
+    );
+    // Least-squares torques of a slow walk stay well inside the limits.
+    let umax = p
+        .layout
+        .domains
+        .iter()
+        .flat_map(|d| (0..d.points.len()).flat_map(move |k| (0..6).map(move |i| d.u(k, i))))
+        .fold(0.0f64, |m, i| m.max(x[i].abs()));
+    assert!(umax < 100.0, "max |u| = {umax}");
+}

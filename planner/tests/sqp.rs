@@ -277,7 +277,12 @@ fn minimum_effort_double_integrator_matches_the_analytic_answer() {
     let p = DoubleIntegrator { intervals: 5 };
     let x0 = vec![0.3; p.n()];
     assert_derivatives(&p, &x0, &vec![0.1; p.n_eq()]);
-    let r = solve(&p, &vec![0.0; p.n()], &SqpSettings::default());
+    // Solved tightly: the point is that the transcription is exact, not the default tolerance.
+    let settings = SqpSettings {
+        tol_optimality: 1e-10,
+        ..SqpSettings::default()
+    };
+    let r = solve(&p, &vec![0.0; p.n()], &settings);
     assert_eq!(r.status, SqpStatus::Converged);
     assert!((r.objective - 12.0).abs() < 1e-6, "cost {}", r.objective);
     for point in 0..p.points() {

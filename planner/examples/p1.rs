@@ -1,0 +1,48 @@
+//! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
+//! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]`
+
+use gaitlab_planner::nlp::Nlp;
+use gaitlab_planner::problem::GaitProblem;
+use gaitlab_planner::seed::{seed, SeedShape};
+use gaitlab_planner::sqp::{solve, SqpSettings};
+use gaitlab_sim::RobotModel;
+
+fn main() {
+    let arg = |i: usize| std::env::args().nth(i);
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let x = seed(&p, &SeedShape::default());
+    let mut g = vec![0.0; p.n_eq() + p.n_ineq()];
+    p.constraints(&x, &mut g);
+    let eq = g[..p.n_eq()].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let ineq = g[p.n_eq()..].iter().fold(0.0f64, |a, v| a.max(-v));
+    println!(
+        "P1: {} variables, {} equalities, {} inequalities",
+        p.n(),
+        p.n_eq(),
+        p.n_ineq()
+    );
+    println!(
+        "seed: cost {:.1}, max |g_E| {eq:.3e}, max g_I violation {ineq:.3e}",
+        p.objective(&x)
+    );
+    let settings = SqpSettings {
+        max_iterations: arg(1).map_or(60, |s| s.parse().expect("ITERATIONS")),
+        proximal: arg(2).map_or(1e-2, |s| s.parse().expect("PROXIMAL")),
+        quasi_newton: arg(3).is_none_or(|s| s != "plain"),
+        ..SqpSettings::default()
+    };
+    let t = std::time::Instant::now();
+    let r = solve(&p, &x, &settings);
+    for l in &r.log {
+        println!(
+            "{:3} f {:10.4} viol {:9.2e} opt {:9.2e} step {:8.2e} eval {:.3}s qp {:.3}s",
+            l.iteration, l.objective, l.violation, l.optimality, l.step, l.eval_time, l.qp_time
+        );
+    }
+    println!(
+        "{:?} in {:.2}s, f = {}",
+        r.status,
+        t.elapsed().as_secs_f64(),
+        r.objective
+    );
+}

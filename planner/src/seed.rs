@@ -1,0 +1,317 @@
+//! The automatic initial guess, so `gaitlab plan` needs none from the user.
+//!
+//! A kinematic walk: the hip at x_d(t) = v t + x_0 and a constant height, torso upright; the
+//! stance foot flat in FA, then rolling on its toe through UA and OA; the swing foot leaves with
+//! its toe at x = −L and the previous stance foot's pitch, moves on a smooth lifted path to a heel
+//! strike at x = L − (toe − heel), and rotates flat about its heel in OA. Legs follow by two-link
+//! inverse kinematics, q̇ and q̈ by central differences in time, u and λ by least squares on the
+//! dynamics, α by a least-squares Bézier fit of h_c against the phase, impulses by the reset maps.
+#![allow(non_snake_case)]
+
+use gaitlab_sim::bezier::bernstein_basis;
+use gaitlab_sim::dynamics::{actuation_matrix, held_rows, mass_matrix_and_bias};
+use gaitlab_sim::kinematics::VectorQ;
+use gaitlab_sim::outputs::{
+    evaluate_outputs, phase_variable, tracks_global_position, DesiredPosition, DomainOutputs,
+};
+use gaitlab_sim::reset::{reset_map, Impact};
+use gaitlab_sim::{Domain, Kinematics, RobotModel};
+use nalgebra::{DMatrix, DVector, Vector2};
+
+use crate::layout::LAMBDA;
+use crate::problem::GaitProblem;
+
+/// Shape parameters of the seed walk.
+#[derive(Clone, Copy, Debug)]
+pub struct SeedShape {
+    /// Nominal durations of FA, UA, OA (s).
+    pub durations: [f64; 3],
+    /// Hip height (m).
+    pub hip_height: f64,
+    /// Stance-foot pitch at the end of the step (rad, heel up) and the swing foot's pitch at heel
+    /// strike (rad, toe up: negative).
+    pub toe_off_pitch: f64,
+    pub landing_pitch: f64,
+    /// Swing-ankle lift at mid-swing (m).
+    pub lift: f64,
+}
+
+impl Default for SeedShape {
+    fn default() -> Self {
+        SeedShape {
+            durations: [0.45, 0.2, 0.15],
+            hip_height: 0.80,
+            toe_off_pitch: 0.45,
+            landing_pitch: -0.25,
+            lift: 0.05,
+        }
+    }
+}
+
+/// A foot pose: ankle position and pitch.
+#[derive(Clone, Copy, Debug)]
+struct FootPose {
+    ankle: Vector2<f64>,
+    pitch: f64,
+}
+
+fn rotate(phi: f64, r: [f64; 2]) -> Vector2<f64> {
+    Vector2::new(
+        r[0] * phi.cos() + r[1] * phi.sin(),
+        -r[0] * phi.sin() + r[1] * phi.cos(),
+    )
+}
+
+/// The foot pose with contact point `at` (foot-frame `local`) at `world` and pitch `pitch`.
+fn pose_about(world: Vector2<f64>, local: [f64; 2], pitch: f64) -> FootPose {
+    FootPose {
+        ankle: world - rotate(pitch, local),
+        pitch,
+    }
+}
+
+fn smoothstep(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
+}
+
+struct Walk<'a> {
+    model: &'a RobotModel,
+    shape: SeedShape,
+    speed: f64,
+    x0: f64,
+    step: f64,
+}
+
+impl Walk<'_> {
+    fn period(&self) -> f64 {
+        self.shape.durations.iter().sum()
+    }
+
+    /// Stance-foot pitch: 0 in FA, rising as σ² over UA + OA to the toe-off pitch.
+    fn stance_pitch(&self, t: f64, domain: Domain) -> f64 {
+        if domain == Domain::FA {
+            return 0.0;
+        }
+        let [tf, tu, to] = self.shape.durations;
+        let s = (t - tf) / (tu + to);
+        self.shape.toe_off_pitch * s * s
+    }
+
+    fn stance(&self, t: f64, domain: Domain) -> FootPose {
+        pose_about(
+            Vector2::zeros(),
+            self.model.foot.toe,
+            self.stance_pitch(t, domain),
+        )
+    }
+
+    /// The swing foot in `domain` (each domain's formula, extended past its ends so that
+    /// differences at a domain's first and last points stay inside it).
+    fn swing(&self, t: f64, domain: Domain) -> FootPose {
+        let [tf, tu, _] = self.shape.durations;
+        let heel_world = Vector2::new(
+            self.step - (self.model.foot.toe[0] - self.model.foot.heel[0]),
+            0.0,
+        );
+        let landing = pose_about(heel_world, self.model.foot.heel, self.shape.landing_pitch);
+        if domain == Domain::OA {
+            // OA: rotate flat about the heel.
+            let s = smoothstep((t - tf - tu) / self.shape.durations[2]);
+            return pose_about(
+                heel_world,
+                self.model.foot.heel,
+                self.shape.landing_pitch * (1.0 - s),
+            );
+        }
+        let start = pose_about(
+            Vector2::new(-self.step, 0.0),
+            self.model.foot.toe,
+            self.shape.toe_off_pitch,
+        );
+        let s = t / (tf + tu);
+        let b = smoothstep(s);
+        let ankle = start.ankle * (1.0 - b)
+            + landing.ankle * b
+            + Vector2::new(0.0, self.shape.lift * (std::f64::consts::PI * s).sin());
+        FootPose {
+            ankle,
+            pitch: start.pitch * (1.0 - b) + landing.pitch * b,
+        }
+    }
+
+    /// Joint angles of a leg reaching `pose` from the hip, knee bent (≥ 0).
+    fn leg(&self, hip: Vector2<f64>, torso: f64, pose: FootPose) -> [f64; 3] {
+        let (l1, l2) = (self.model.thigh.length, self.model.shank.length);
+        let d = pose.ankle - hip;
+        let r = d.norm().min(l1 + l2 - 1e-6);
+        let knee = ((r * r - l1 * l1 - l2 * l2) / (2.0 * l1 * l2))
+            .clamp(-1.0, 1.0)
+            .acos();
+        let beta = (-d.x).atan2(-d.y);
+        let thigh = beta - (l2 * knee.sin()).atan2(l1 + l2 * knee.cos());
+        [thigh - torso, knee, pose.pitch - thigh - knee]
+    }
+
+    fn q(&self, t: f64, domain: Domain) -> VectorQ {
+        let hip = Vector2::new(self.x0 + self.speed * t, self.shape.hip_height);
+        let st = self.leg(hip, 0.0, self.stance(t, domain));
+        let sw = self.leg(hip, 0.0, self.swing(t, domain));
+        VectorQ::from_column_slice(&[hip.x, hip.y, 0.0, st[0], st[1], st[2], sw[0], sw[1], sw[2]])
+    }
+
+    /// (q, q̇, q̈) at t by central differences of the analytic walk.
+    fn state(&self, t: f64, domain: Domain) -> (VectorQ, VectorQ, VectorQ) {
+        let h = 1e-4;
+        let (qm, q, qp) = (
+            self.q(t - h, domain),
+            self.q(t, domain),
+            self.q(t + h, domain),
+        );
+        (q, (qp - qm) / (2.0 * h), (qp - q * 2.0 + qm) / (h * h))
+    }
+}
+
+/// Torques and contact forces that best satisfy M q̈ + c = B u + J_hᵀ λ (least squares).
+fn forces(model: &RobotModel, d: Domain, q: &VectorQ, dq: &VectorQ, ddq: &VectorQ) -> DVector<f64> {
+    let kin = Kinematics::new(model, q, dq);
+    let (M, c) = mass_matrix_and_bias(model, &kin);
+    let rhs = M * ddq + c;
+    let nh = d.n_rows();
+    let mut A = DMatrix::zeros(9, 6 + nh);
+    A.view_mut((0, 0), (9, 6))
+        .copy_from(&actuation_matrix::<f64>());
+    let jt: DMatrix<f64> = match d {
+        Domain::FA => DMatrix::from_iterator(
+            3,
+            9,
+            held_rows::<f64, 3>(model, &kin, d.contacts())
+                .0
+                .iter()
+                .copied(),
+        ),
+        Domain::UA => DMatrix::from_iterator(
+            2,
+            9,
+            held_rows::<f64, 2>(model, &kin, d.contacts())
+                .0
+                .iter()
+                .copied(),
+        ),
+        Domain::OA => DMatrix::from_iterator(
+            4,
+            9,
+            held_rows::<f64, 4>(model, &kin, d.contacts())
+                .0
+                .iter()
+                .copied(),
+        ),
+    }
+    .transpose();
+    A.view_mut((0, 6), (9, nh)).copy_from(&jt);
+    let b = DVector::from_column_slice(rhs.as_slice());
+    A.svd(true, true)
+        .solve(&b, 1e-9)
+        .unwrap_or_else(|_| DVector::zeros(6 + nh))
+}
+
+/// The seed decision vector for `problem`.
+pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
+    let model = &problem.model;
+    let l = &problem.layout;
+    let walk = Walk {
+        model,
+        shape: *shape,
+        speed: problem.speed,
+        x0: problem.x0,
+        step: 0.0,
+    };
+    let step = problem.speed * walk.period();
+    let walk = Walk { step, ..walk };
+    let mut x = vec![0.0; l.n];
+    let n = l.intervals as f64;
+    let mut t0 = 0.0;
+    for d in &l.domains {
+        let duration = shape.durations[d.domain as usize];
+        let times: Vec<f64> = (0..d.points.len())
+            .map(|p| t0 + duration * p as f64 / (2.0 * n))
+            .collect();
+        let states: Vec<_> = times.iter().map(|&t| walk.state(t, d.domain)).collect();
+        for (p, (q, dq, ddq)) in states.iter().enumerate() {
+            let o = d.points[p];
+            x[o..o + 9].copy_from_slice(q.as_slice());
+            x[o + 9..o + 18].copy_from_slice(dq.as_slice());
+            x[o + 18..o + 27].copy_from_slice(ddq.as_slice());
+            let f = forces(model, d.domain, q, dq, ddq);
+            x[o + 27..o + LAMBDA + d.n_rows].copy_from_slice(f.as_slice());
+        }
+        let (theta_plus, theta_minus) = (
+            phase_variable(model, &states[0].0),
+            phase_variable(model, &states[d.last()].0),
+        );
+        x[d.theta_plus] = theta_plus;
+        x[d.theta_minus] = theta_minus;
+        x[d.duration] = duration;
+        fit_alpha(problem, d.domain, &states, theta_plus, theta_minus, &mut x);
+        t0 += duration;
+    }
+    x[l.step_length] = step;
+    let (u, o) = (l.domain(Domain::UA), l.domain(Domain::OA));
+    let qu = VectorQ::from_column_slice(&x[u.points[u.last()]..u.points[u.last()] + 9]);
+    let dqu = VectorQ::from_column_slice(&x[u.points[u.last()] + 9..u.points[u.last()] + 18]);
+    if let Ok(r) = reset_map(model, Impact::HeelStrike, &qu, &dqu) {
+        x[l.impulse_heel..l.impulse_heel + 4].copy_from_slice(r.impulse.as_slice());
+    }
+    let qo = VectorQ::from_column_slice(&x[o.points[o.last()]..o.points[o.last()] + 9]);
+    let dqo = VectorQ::from_column_slice(&x[o.points[o.last()] + 9..o.points[o.last()] + 18]);
+    if let Ok(r) = reset_map(model, Impact::ToeStrike, &qo, &dqo) {
+        x[l.impulse_toe..l.impulse_toe + 3].copy_from_slice(r.impulse.as_slice());
+    }
+    x
+}
+
+/// Least-squares Bézier coefficients of each phase-based output over the domain's points.
+fn fit_alpha(
+    problem: &GaitProblem,
+    d: Domain,
+    states: &[(VectorQ, VectorQ, VectorQ)],
+    tp: f64,
+    tm: f64,
+    x: &mut [f64],
+) {
+    let dl = problem.layout.domain(d);
+    let model = &problem.model;
+    let probe = DomainOutputs {
+        theta_plus: tp,
+        theta_minus: tm,
+        alpha: vec![vec![0.0; dl.alpha_len]; dl.alpha_rows],
+    };
+    let xd = DesiredPosition {
+        x: 0.0,
+        dx: 0.0,
+        ddx: 0.0,
+    };
+    let skip = tracks_global_position(d) as usize;
+    let rows = states.len();
+    let mut B = DMatrix::zeros(rows, dl.alpha_len);
+    let mut H = DMatrix::zeros(rows, dl.alpha_rows);
+    for (p, (q, dq, _)) in states.iter().enumerate() {
+        let out = evaluate_outputs(model, d, &probe, q, dq, &xd);
+        let s = out.s;
+        for (k, b) in bernstein_basis(problem.layout.order, s).iter().enumerate() {
+            B[(p, k)] = *b;
+        }
+        for i in 0..dl.alpha_rows {
+            H[(p, i)] = out.y[i + skip];
+        }
+    }
+    let svd = B.svd(true, true);
+    for i in 0..dl.alpha_rows {
+        let a = svd
+            .solve(&H.column(i).into_owned(), 1e-12)
+            .unwrap_or_else(|_| DVector::zeros(dl.alpha_len));
+        for k in 0..dl.alpha_len {
+            x[dl.alpha_index(i, k)] = a[k];
+        }
+    }
+}
