@@ -179,6 +179,19 @@ fn convexified_hessian(n: usize, blocks: &[HessianBlock], proximal: f64) -> CscM
     CscMatrix::new_from_triplets(n, n, rows, cols, vals)
 }
 
+/// dᵀ H d for H stored as its upper triangle.
+fn quadratic_form(h: &CscMatrix<f64>, d: &[f64]) -> f64 {
+    let mut sum = 0.0;
+    for j in 0..h.n {
+        for k in h.colptr[j]..h.colptr[j + 1] {
+            let i = h.rowval[k];
+            let v = h.nzval[k] * d[i] * d[j];
+            sum += if i == j { v } else { 2.0 * v };
+        }
+    }
+    sum
+}
+
 struct QpOutcome {
     d: Vec<f64>,
     /// Multipliers of g (= [z_E; −z_I]) and of the variables' bounds (z_U − z_L per variable).
@@ -308,7 +321,6 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let mut blocks = Vec::new();
     let mut t0 = Instant::now();
     let mut p = evaluate(nlp, &x);
-    let mut qp_total = 0.0;
     let mut have_multipliers = false;
     let elements = if settings.quasi_newton {
         nlp.quasi_newton_elements()
@@ -341,7 +353,7 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
             return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
         }
         let tq = Instant::now();
-        let qp = loop {
+        let (qp, hessian) = loop {
             let hessian = convexified_hessian(n, &blocks, proximal);
             let qp = solve_qp(nlp, &x, &p, &hessian, &bounds);
             let failed = matches!(
@@ -354,10 +366,9 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
                 proximal = (proximal * 100.0).min(settings.max_proximal);
                 continue;
             }
-            break qp;
+            break (qp, hessian);
         };
         let qp_time = tq.elapsed().as_secs_f64();
-        qp_total = qp_time;
         match qp.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
@@ -391,7 +402,14 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
             });
             return finish(SqpStatus::Converged, x, qp.w, &p, viol, optimality_new, log);
         }
-        nu = nu.max(1.1 * inf_norm(&qp.w));
+        // Penalty: at least what descent needs (Nocedal & Wright 18.36, ρ = 0.1) and what
+        // exactness needs near a solution (ν > ‖w‖∞).
+        let infeasibility = infeasibility_l1(nlp, &p.g);
+        if infeasibility > 0.0 {
+            let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
+            let need = (gd + 0.5 * quadratic_form(&hessian, &qp.d)) / (0.9 * infeasibility);
+            nu = nu.max(need).max(1.1 * inf_norm(&qp.w));
+        }
         let merit = |pt: &Point| pt.f + nu * infeasibility_l1(nlp, &pt.g);
         history.push((p.f, infeasibility_l1(nlp, &p.g)));
         if history.len() > settings.nonmonotone.max(1) {
@@ -445,9 +463,12 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
                 }
             }
         };
+        // Evaluation time: everything in this iteration but the QP (line search included).
+        let eval_time = t0.elapsed().as_secs_f64() - qp_time;
         log.push(IterationLog {
             step: alpha,
             qp_time,
+            eval_time,
             ..entry
         });
         match accepted {
