@@ -10,7 +10,12 @@ use gaitlab_sim::RobotModel;
 fn main() {
     let arg = |i: usize| std::env::args().nth(i);
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
-    let x = seed(&p, &SeedShape::default());
+    let x = if arg(4).as_deref() == Some("simulated") {
+        gaitlab_planner::seed::simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14))
+            .unwrap_or_else(|e| panic!("the seed gait does not walk: {e}"))
+    } else {
+        seed(&p, &SeedShape::for_speed(0.2, -0.14))
+    };
     let mut g = vec![0.0; p.n_eq() + p.n_ineq()];
     p.constraints(&x, &mut g);
     let eq = g[..p.n_eq()].iter().fold(0.0f64, |a, v| a.max(v.abs()));
@@ -24,6 +29,21 @@ fn main() {
     println!(
         "seed: cost {:.1}, max |g_E| {eq:.3e}, max g_I violation {ineq:.3e}",
         p.objective(&x)
+    );
+    let worst = |lo: usize, hi: usize, abs: bool| {
+        (lo..hi).fold((0, 0.0f64), |a, i| {
+            let v = if abs { g[i].abs() } else { -g[i] };
+            if v > a.1 {
+                (i, v)
+            } else {
+                a
+            }
+        })
+    };
+    println!(
+        "worst equality row {:?}, worst inequality row {:?}",
+        worst(0, p.n_eq(), true),
+        worst(p.n_eq(), g.len(), false)
     );
     let settings = SqpSettings {
         max_iterations: arg(1).map_or(60, |s| s.parse().expect("ITERATIONS")),

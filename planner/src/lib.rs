@@ -21,4 +21,5 @@ pub mod layout;
 pub mod nlp;
 pub mod problem;
 pub mod seed;
+pub mod solution;
 pub mod sqp;

@@ -24,7 +24,9 @@ use crate::problem::GaitProblem;
 /// Shape parameters of the seed walk.
 #[derive(Clone, Copy, Debug)]
 pub struct SeedShape {
-    /// Nominal durations of FA, UA, OA (s).
+    /// Nominal durations of FA, UA, OA (s). FA should last about as long as the hip needs to
+    /// come over the stance toe: at constant speed the centre of pressure stays under the centre
+    /// of mass, so the heel unloads (the FA → UA guard) only then. See [`SeedShape::for_speed`].
     pub durations: [f64; 3],
     /// Hip height (m).
     pub hip_height: f64,
@@ -36,10 +38,21 @@ pub struct SeedShape {
     pub lift: f64,
 }
 
+impl SeedShape {
+    /// The default shape with T_F = 0.88 · (−x_0 / v) (clamped to [0.2, 1.5] s): the hip then
+    /// reaches the stance toe shortly after FA ends. With P1's v = 0.2 m/s, x_0 = −0.14 m this is
+    /// 0.62 s; simulated, that seed walks a whole step (T_F 0.611 s, T_U 0.159 s, T_O 0.120 s).
+    pub fn for_speed(speed: f64, x0: f64) -> SeedShape {
+        let mut s = SeedShape::default();
+        s.durations[0] = (0.88 * (-x0 / speed)).clamp(0.2, 1.5);
+        s
+    }
+}
+
 impl Default for SeedShape {
     fn default() -> Self {
         SeedShape {
-            durations: [0.45, 0.2, 0.15],
+            durations: [0.62, 0.15, 0.15],
             hip_height: 0.80,
             toe_off_pitch: 0.45,
             landing_pitch: -0.25,
@@ -256,18 +269,25 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
         t0 += duration;
     }
     x[l.step_length] = step;
-    let (u, o) = (l.domain(Domain::UA), l.domain(Domain::OA));
-    let qu = VectorQ::from_column_slice(&x[u.points[u.last()]..u.points[u.last()] + 9]);
-    let dqu = VectorQ::from_column_slice(&x[u.points[u.last()] + 9..u.points[u.last()] + 18]);
-    if let Ok(r) = reset_map(model, Impact::HeelStrike, &qu, &dqu) {
-        x[l.impulse_heel..l.impulse_heel + 4].copy_from_slice(r.impulse.as_slice());
-    }
-    let qo = VectorQ::from_column_slice(&x[o.points[o.last()]..o.points[o.last()] + 9]);
-    let dqo = VectorQ::from_column_slice(&x[o.points[o.last()] + 9..o.points[o.last()] + 18]);
-    if let Ok(r) = reset_map(model, Impact::ToeStrike, &qo, &dqo) {
-        x[l.impulse_toe..l.impulse_toe + 3].copy_from_slice(r.impulse.as_slice());
-    }
+    set_impulses(problem, &mut x);
     x
+}
+
+/// Impulses of both impacts from the reset maps at the pre-impact points of `x`.
+fn set_impulses(problem: &GaitProblem, x: &mut [f64]) {
+    let l = &problem.layout;
+    for (d, impact, at) in [
+        (Domain::UA, Impact::HeelStrike, l.impulse_heel),
+        (Domain::OA, Impact::ToeStrike, l.impulse_toe),
+    ] {
+        let dl = l.domain(d);
+        let o = dl.points[dl.last()];
+        let q = VectorQ::from_column_slice(&x[o..o + 9]);
+        let dq = VectorQ::from_column_slice(&x[o + 9..o + 18]);
+        if let Ok(r) = reset_map(&problem.model, impact, &q, &dq) {
+            x[at..at + r.impulse.as_slice().len()].copy_from_slice(r.impulse.as_slice());
+        }
+    }
 }
 
 /// Least-squares Bézier coefficients of each phase-based output over the domain's points.
@@ -314,4 +334,80 @@ fn fit_alpha(
             x[dl.alpha_index(i, k)] = a[k];
         }
     }
+}
+
+/// A dynamically consistent seed: the kinematic seed's gait walked for one step by the
+/// simulator (closed loop, with the modified x̄_d in OA), resampled at the collocation times. Dynamics,
+/// contact forces and the underactuated zero dynamics of UA then hold up to interpolation;
+/// periodicity and impact invariance are left to the optimizer. `Err` says why that step could
+/// not be walked (a fall, a guard not reached or a model failure).
+pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f64>, String> {
+    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+    let mut x = seed(problem, shape);
+    let gait = crate::solution::to_gait(problem, &x);
+    let opts = SimOptions {
+        steps: 1,
+        max_step: 1e-3,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+    if run.termination != Termination::Completed {
+        return Err(format!(
+            "{:?} after {} trace rows",
+            run.termination,
+            run.trace.len()
+        ));
+    }
+    let l = &problem.layout;
+    let n = l.intervals as f64;
+    for d in &l.domains {
+        let rows: Vec<_> = run
+            .trace
+            .iter()
+            .filter(|r| r.step == 0 && r.domain == d.domain)
+            .collect();
+        let (t0, t1) = match (rows.first(), rows.last()) {
+            (Some(a), Some(b)) => (a.t, b.t),
+            _ => return Err(format!("no trace rows in {}", d.domain)),
+        };
+        x[d.duration] = t1 - t0;
+        for p in 0..d.points.len() {
+            let t = t0 + (t1 - t0) * p as f64 / (2.0 * n);
+            let k = rows.partition_point(|r| r.t < t).clamp(1, rows.len() - 1);
+            let (a, b) = (rows[k - 1], rows[k]);
+            let w = if b.t > a.t {
+                ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            let lerp = |u: f64, v: f64| u + w * (v - u);
+            let o = d.points[p];
+            for i in 0..9 {
+                x[o + i] = lerp(a.q[i], b.q[i]);
+                x[o + 9 + i] = lerp(a.dq[i], b.dq[i]);
+                x[o + 18 + i] = lerp(a.ddq[i], b.ddq[i]);
+            }
+            for i in 0..6 {
+                x[o + 27 + i] = lerp(a.u[i], b.u[i]);
+            }
+            for (r, row) in d.domain.contacts().rows.iter().enumerate() {
+                let c =
+                    2 * row.point as usize + (row.axis == gaitlab_sim::domain::Axis::Z) as usize;
+                x[o + LAMBDA + r] = lerp(a.lambda[c], b.lambda[c]);
+            }
+        }
+        let first = VectorQ::from_column_slice(&x[d.points[0]..d.points[0] + 9]);
+        let last = VectorQ::from_column_slice(&x[d.points[d.last()]..d.points[d.last()] + 9]);
+        x[d.theta_plus] = phase_variable(&problem.model, &first);
+        x[d.theta_minus] = phase_variable(&problem.model, &last);
+    }
+    let o = l.domain(Domain::OA);
+    let q_end = VectorQ::from_column_slice(&x[o.points[o.last()]..o.points[o.last()] + 9]);
+    let kin = Kinematics::new(&problem.model, &q_end, &VectorQ::zeros());
+    x[l.step_length] = kin
+        .contact(&problem.model, gaitlab_sim::ContactPoint::SwToe)
+        .p
+        .x;
+    set_impulses(problem, &mut x);
+    Ok(x)
 }

@@ -113,3 +113,39 @@ fn the_seed_is_a_kinematically_consistent_walk() {
         .fold(0.0f64, |m, i| m.max(x[i].abs()));
     assert!(umax < 100.0, "max |u| = {umax}");
 }
+
+/// Largest dynamics-row residual (rows 0..9 of each point) in `domain`.
+fn dynamics_residual(p: &GaitProblem, x: &[f64], domain: gaitlab_sim::Domain) -> f64 {
+    use gaitlab_sim::derivatives::{point_residuals, PointVariables};
+    let d = p.layout.domain(domain);
+    (0..d.points.len())
+        .map(|k| {
+            let mut z = PointVariables::zeros();
+            for j in 0..33 + d.n_rows {
+                z[j] = x[d.points[k] + j];
+            }
+            let r = point_residuals(&p.model, domain.contacts(), &z);
+            r.rows(0, 9).amax()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_breaks() {
+    use gaitlab_planner::seed::{seed, simulated_seed, SeedShape};
+    use gaitlab_sim::Domain;
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let shape = SeedShape::for_speed(0.2, -0.14);
+    let kinematic = seed(&p, &shape);
+    let simulated = simulated_seed(&p, &shape).expect("the seed gait walks one step");
+    let (k, s) = (
+        dynamics_residual(&p, &kinematic, Domain::UA),
+        dynamics_residual(&p, &simulated, Domain::UA),
+    );
+    eprintln!("UA dynamics residual: kinematic seed {k:.3e}, simulated seed {s:.3e}");
+    assert!(
+        k > 1.0,
+        "the kinematic seed violates UA's zero dynamics: {k}"
+    );
+    assert!(s < 0.05 * k, "simulated {s} vs kinematic {k}");
+}

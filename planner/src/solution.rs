@@ -1,0 +1,51 @@
+//! From a decision vector to a gait file (SPEC §8).
+
+use gaitlab_sim::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab_sim::outputs::{output_names, tracks_global_position, DomainOutputs};
+use gaitlab_sim::Domain;
+
+use crate::problem::GaitProblem;
+
+/// The gait that decision vector `x` of `problem` describes: durations, step length, phase
+/// ranges, Bézier coefficients and the state at the start of FA.
+pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
+    let l = &problem.layout;
+    let outputs = |d: Domain| {
+        let dl = l.domain(d);
+        StoredOutputs {
+            names: output_names(d)[tracks_global_position(d) as usize..]
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            outputs: DomainOutputs {
+                theta_plus: x[dl.theta_plus],
+                theta_minus: x[dl.theta_minus],
+                alpha: (0..dl.alpha_rows)
+                    .map(|r| (0..dl.alpha_len).map(|k| x[dl.alpha_index(r, k)]).collect())
+                    .collect(),
+            },
+        }
+    };
+    let f = l.domain(Domain::FA);
+    Gait {
+        schema: GAIT_SCHEMA.into(),
+        robot: problem.model.clone(),
+        speed: problem.speed,
+        x0: problem.x0,
+        step_length: x[l.step_length],
+        durations: PerDomain {
+            fa: x[f.duration],
+            ua: x[l.domain(Domain::UA).duration],
+            oa: x[l.domain(Domain::OA).duration],
+        },
+        outputs: PerDomain {
+            fa: outputs(Domain::FA),
+            ua: outputs(Domain::UA),
+            oa: outputs(Domain::OA),
+        },
+        initial_state: StoredState {
+            q: x[f.points[0]..f.points[0] + 9].to_vec(),
+            dq: x[f.points[0] + 9..f.points[0] + 18].to_vec(),
+        },
+    }
+}
