@@ -47,6 +47,10 @@ pub struct SimulateArgs {
     /// Track the original x_d in OA instead of the modified x̄_d.
     #[arg(long)]
     pub no_modified_xd: bool,
+    /// In OA, choose torques by a QP that also keeps them within limits and the contact forces
+    /// in their friction cones (default: the minimum-norm solution).
+    #[arg(long)]
+    pub torque_qp: bool,
     /// PD gains K_p, K_d for every domain.
     #[arg(long, default_value_t = 225.0)]
     pub kp: f64,

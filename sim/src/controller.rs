@@ -46,12 +46,47 @@ pub struct ControlOutput {
     pub condition: f64,
 }
 
+/// How the torques are chosen among those that give ÿ = v.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TorqueSolver {
+    /// Minimum-norm solution of A u = rhs (the paper's choice; unique in FA and UA).
+    #[default]
+    MinimumNorm,
+    /// In OA, min ‖u‖² s.t. A u = rhs, |u| ≤ limits and contact forces in their friction cones
+    /// (clarabel). FA and UA have a square A, so u is unique there and this equals MinimumNorm.
+    Qp,
+}
+
 /// Evaluates the controller of `domain` at (q, q̇) and the closed-loop dynamics it produces.
 pub fn control(
     model: &RobotModel,
     domain: Domain,
     desired: &DomainOutputs,
     gains: Gains,
+    q: &VectorQ,
+    dq: &VectorQ,
+    xd: &DesiredPosition,
+) -> Result<ControlOutput> {
+    control_with(
+        model,
+        domain,
+        desired,
+        gains,
+        TorqueSolver::MinimumNorm,
+        q,
+        dq,
+        xd,
+    )
+}
+
+/// [`control`] with a choice of torque solver.
+#[allow(clippy::too_many_arguments)]
+pub fn control_with(
+    model: &RobotModel,
+    domain: Domain,
+    desired: &DomainOutputs,
+    gains: Gains,
+    solver: TorqueSolver,
     q: &VectorQ,
     dq: &VectorQ,
     xd: &DesiredPosition,
@@ -80,7 +115,10 @@ pub fn control(
     let u = svd
         .solve(&rhs, 0.0)
         .map_err(|_| SimError::SingularDecoupling { domain, condition })?;
-    let u = VectorU::from_column_slice(u.as_slice());
+    let mut u = VectorU::from_column_slice(u.as_slice());
+    if solver == TorqueSolver::Qp && A.nrows() < NU {
+        u = torque_qp(model, domain, q, dq, &A, &rhs)?;
+    }
     let dynamics = constrained_dynamics(model, domain, q, dq, &u)?;
     Ok(ControlOutput {
         u,
@@ -88,4 +126,123 @@ pub fn control(
         outputs: out,
         condition,
     })
+}
+
+/// min ‖u‖² s.t. A u = rhs, |u| ≤ limits, λ(u) in the domain's cones, with the contact forces
+/// affine in u: λ = λ₀ + G u, G = −Λ J M⁻¹ B, λ₀ = Λ (J M⁻¹ c − J̇ q̇), Λ = (J M⁻¹ Jᵀ)⁻¹.
+fn torque_qp(
+    model: &RobotModel,
+    domain: Domain,
+    q: &VectorQ,
+    dq: &VectorQ,
+    A: &DMatrix<f64>,
+    rhs: &DVector<f64>,
+) -> Result<VectorU> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+    };
+    let kin = crate::kinematics::Kinematics::new(model, q, dq);
+    let (M, c) = crate::dynamics::mass_matrix_and_bias(model, &kin);
+    let set = domain.contacts();
+    let (J, jdq) = held_dynamic(model, &kin, set);
+    let M = DMatrix::from_column_slice(9, 9, M.as_slice());
+    let chol = M.cholesky().ok_or_else(|| SimError::Singular {
+        what: "mass matrix",
+        domain,
+        detail: "M(q) is not positive definite".into(),
+    })?;
+    let MinvJt = chol.solve(&J.transpose());
+    let Lambda = (&J * &MinvJt)
+        .try_inverse()
+        .ok_or_else(|| crate::dynamics::dependent_rows(domain))?;
+    let B =
+        DMatrix::from_column_slice(9, NU, crate::dynamics::actuation_matrix::<f64>().as_slice());
+    let c = DVector::from_column_slice(c.as_slice());
+    let G = -(&Lambda * &J * chol.solve(&B));
+    let lambda0 = &Lambda * (&J * chol.solve(&c) - jdq);
+    // Rows of "row · u ≤ bound": torque limits, then −(cone expressions) ≤ their value at u = 0.
+    let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
+    for (i, lim) in model.torque_limits_u().iter().enumerate() {
+        let mut e = DVector::zeros(NU);
+        e[i] = 1.0;
+        rows.push((e.clone(), *lim));
+        rows.push((-e, *lim));
+    }
+    let mu = model.friction_coefficient;
+    let g = |k: usize| G.row(k).transpose();
+    for cone in set.cones {
+        let (x, normals): (usize, Vec<usize>) = match *cone {
+            crate::domain::Cone::Point { x, z } => (x, vec![z]),
+            crate::domain::Cone::FlatFoot { x, heel_z, toe_z } => (x, vec![heel_z, toe_z]),
+        };
+        for &z in &normals {
+            rows.push((-g(z), lambda0[z]));
+        }
+        let gn: DVector<f64> = normals
+            .iter()
+            .map(|&z| g(z))
+            .fold(DVector::zeros(NU), |a, b| a + b);
+        let ln: f64 = normals.iter().map(|&z| lambda0[z]).sum();
+        for sign in [1.0, -1.0] {
+            rows.push((-(&gn * mu - g(x) * sign), mu * ln - sign * lambda0[x]));
+        }
+    }
+    let n_eq = A.nrows();
+    let (mut ri, mut ci, mut vi) = (Vec::new(), Vec::new(), Vec::new());
+    let mut b = Vec::new();
+    for i in 0..n_eq {
+        for j in 0..NU {
+            ri.push(i);
+            ci.push(j);
+            vi.push(A[(i, j)]);
+        }
+        b.push(rhs[i]);
+    }
+    for (k, (row, bound)) in rows.iter().enumerate() {
+        for j in 0..NU {
+            ri.push(n_eq + k);
+            ci.push(j);
+            vi.push(row[j]);
+        }
+        b.push(*bound);
+    }
+    let a = CscMatrix::new_from_triplets(n_eq + rows.len(), NU, ri, ci, vi);
+    let p =
+        CscMatrix::new_from_triplets(NU, NU, (0..NU).collect(), (0..NU).collect(), vec![2.0; NU]);
+    let cones = [ZeroConeT(n_eq), NonnegativeConeT(rows.len())];
+    let settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let infeasible = || SimError::TorqueQpInfeasible { domain };
+    let mut solver =
+        DefaultSolver::new(&p, &[0.0; NU], &a, &b, &cones, settings).map_err(|_| infeasible())?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            Ok(VectorU::from_column_slice(&solver.solution.x))
+        }
+        _ => Err(infeasible()),
+    }
+}
+
+/// Held rows of a contact set as dynamic matrices (J: n_h×9, J̇q̇: n_h).
+fn held_dynamic(
+    model: &RobotModel,
+    kin: &crate::kinematics::Kinematics,
+    set: &crate::domain::ContactSet,
+) -> (DMatrix<f64>, DVector<f64>) {
+    let n = set.rows.len();
+    let mut J = DMatrix::zeros(n, 9);
+    let mut b = DVector::zeros(n);
+    for (i, r) in set.rows.iter().enumerate() {
+        let pk = kin.contact(model, r.point);
+        let k = (r.axis == crate::domain::Axis::Z) as usize;
+        for j in 0..9 {
+            J[(i, j)] = pk.J[(k, j)];
+        }
+        b[i] = pk.Jdot_qdot[k];
+    }
+    (J, b)
 }

@@ -37,6 +37,9 @@ pub enum SimError {
     /// The decoupling matrix A = (∂h/∂q) M⁻¹ B̄ is singular (or nearly): the controller is undefined.
     #[error("singular decoupling matrix in domain {domain}: condition number {condition:.3e}")]
     SingularDecoupling { domain: Domain, condition: f64 },
+    /// No torque gives ÿ = v within the torque limits and the friction cones.
+    #[error("torque QP infeasible in domain {domain}: no torque tracks the outputs within limits and friction cones")]
+    TorqueQpInfeasible { domain: Domain },
     /// The integrator could not meet its tolerance with any step (the dynamics blew up).
     #[error("integration step size underflow at t = {t} s (step {h:e} s)")]
     StepSizeUnderflow { t: f64, h: f64 },

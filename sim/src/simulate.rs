@@ -4,7 +4,7 @@
 
 use serde::Serialize;
 
-use crate::controller::{control, ControlOutput, Gains};
+use crate::controller::{control_with, ControlOutput, Gains, TorqueSolver};
 use crate::domain::{cone_margin, Domain};
 use crate::error::SimError;
 use crate::gait::{Gait, PerDomain};
@@ -23,6 +23,8 @@ pub struct SimOptions {
     pub gains: PerDomain<Gains>,
     /// Use the modified desired position x̄_d in OA (SPEC §4).
     pub modified_xd: bool,
+    /// How OA's over-actuated torques are chosen.
+    pub torque_solver: TorqueSolver,
     /// Integrator tolerances (absolute, relative) and largest step (s).
     pub atol: f64,
     pub rtol: f64,
@@ -51,6 +53,7 @@ impl Default for SimOptions {
                 oa: Gains::default(),
             },
             modified_xd: true,
+            torque_solver: TorqueSolver::MinimumNorm,
             atol: 1e-9,
             rtol: 1e-9,
             max_step: 0.02,
@@ -356,11 +359,12 @@ impl Run<'_> {
     ) -> Result<ControlOutput, SimError> {
         let (q, dq) = split(x);
         let desired = &self.gait.outputs.get(domain).outputs;
-        control(
+        control_with(
             self.model,
             domain,
             desired,
             *self.opts.gains.get(domain),
+            self.opts.torque_solver,
             &q,
             &dq,
             &self.desired(t, modified),

@@ -319,3 +319,152 @@ fn heel_strike_of_a_rigid_pendulum_is_located_to_a_nanosecond() {
     assert!((post.dq - expected.dq_plus).abs().max() < 1e-12);
     assert_eq!(post.q, pre.q);
 }
+
+/// Leg joint angles (hip, knee ≥ 0, ankle) reaching a foot whose point `local` is at `world` with
+/// pitch `pitch`, from a hip at `hip` with the torso upright.
+fn leg_ik(m: &RobotModel, hip: [f64; 2], world: [f64; 2], local: [f64; 2], pitch: f64) -> [f64; 3] {
+    let r = |phi: f64, v: [f64; 2]| {
+        [
+            v[0] * phi.cos() + v[1] * phi.sin(),
+            -v[0] * phi.sin() + v[1] * phi.cos(),
+        ]
+    };
+    let off = r(pitch, local);
+    let ankle = [world[0] - off[0], world[1] - off[1]];
+    let (l1, l2) = (m.thigh.length, m.shank.length);
+    let d = [ankle[0] - hip[0], ankle[1] - hip[1]];
+    let dist = (d[0] * d[0] + d[1] * d[1]).sqrt();
+    let knee = ((dist * dist - l1 * l1 - l2 * l2) / (2.0 * l1 * l2))
+        .clamp(-1.0, 1.0)
+        .acos();
+    let thigh = (-d[0]).atan2(-d[1]) - (l2 * knee.sin()).atan2(l1 + l2 * knee.cos());
+    [thigh, knee, pitch - thigh - knee]
+}
+
+/// Double support: the stance foot rolling on its toe at the origin, the swing heel down ahead.
+fn oa_case(m: &RobotModel) -> (VectorQ, VectorQ, DomainOutputs, DesiredPosition) {
+    let hip = [0.07, 0.80];
+    let st = leg_ik(m, hip, [0.0, 0.0], m.foot.toe, 0.35);
+    let sw = leg_ik(m, hip, [0.14, 0.0], m.foot.heel, -0.2);
+    let q0 = VectorQ::from_column_slice(&[
+        hip[0], hip[1], 0.0, st[0], st[1], st[2], sw[0], sw[1], sw[2],
+    ]);
+    let kin = Kinematics::new(m, &q0, &VectorQ::zeros());
+    assert!(
+        kin.contact(m, ContactPoint::StToe).p.norm() < 1e-9
+            && kin.contact(m, ContactPoint::SwHeel).p.y.abs() < 1e-9
+    );
+    // At rest, on the desired outputs: a static double support with the weight on both feet.
+    let outputs = outputs_near(m, Domain::OA, &q0, 0.0, 0.0);
+    let xd = DesiredPosition {
+        x: q0[0],
+        dx: 0.0,
+        ddx: 0.0,
+    };
+    (q0, VectorQ::zeros(), outputs, xd)
+}
+
+#[test]
+fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
+    use gaitlab_sim::controller::{control_with, Gains, TorqueSolver};
+    let m = RobotModel::planar7();
+    let (q, dq, o, xd) = oa_case(&m);
+    let mn = control_with(
+        &m,
+        Domain::OA,
+        &o,
+        Gains::default(),
+        TorqueSolver::MinimumNorm,
+        &q,
+        &dq,
+        &xd,
+    )
+    .unwrap();
+    let qp = control_with(
+        &m,
+        Domain::OA,
+        &o,
+        Gains::default(),
+        TorqueSolver::Qp,
+        &q,
+        &dq,
+        &xd,
+    )
+    .unwrap();
+    let limits = m.torque_limits_u();
+    assert!(
+        mn.u.iter().zip(limits).all(|(u, l)| u.abs() < 0.9 * l),
+        "no limit binds: {:?}",
+        mn.u
+    );
+    let margin = gaitlab_sim::domain::cone_margin(
+        Domain::OA.contacts(),
+        mn.dynamics.lambda.as_slice(),
+        m.friction_coefficient,
+    );
+    assert!(margin > 1.0, "no cone binds: {margin}");
+    // clarabel's default tolerances are 1e-8 relative; torques are O(10–100) N·m.
+    assert!((qp.u - mn.u).abs().max() < 1e-5, "{:?} vs {:?}", qp.u, mn.u);
+}
+
+#[test]
+fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
+    use gaitlab_sim::controller::{control_with, Gains, TorqueSolver};
+    let (q, dq, o, xd) = oa_case(&RobotModel::planar7());
+    let base = control_with(
+        &RobotModel::planar7(),
+        Domain::OA,
+        &o,
+        Gains::default(),
+        TorqueSolver::MinimumNorm,
+        &q,
+        &dq,
+        &xd,
+    )
+    .unwrap();
+    let peak = base.u.amax();
+    let mut binding = 0;
+    for shrink in [0.99, 0.97, 0.95, 0.9, 0.8] {
+        let mut m = RobotModel::planar7();
+        let l = shrink * peak;
+        m.torque_limits = gaitlab_sim::robot::PerJoint {
+            hip: l,
+            knee: l,
+            ankle: l,
+        };
+        match control_with(
+            &m,
+            Domain::OA,
+            &o,
+            Gains::default(),
+            TorqueSolver::Qp,
+            &q,
+            &dq,
+            &xd,
+        ) {
+            Ok(c) => {
+                assert!(c.u.amax() <= l * (1.0 + 1e-6), "limit {l}: {:?}", c.u);
+                assert!(
+                    c.u.norm() >= base.u.norm() - 1e-6,
+                    "the minimum-norm solution is the unconstrained optimum"
+                );
+                // Still ÿ = −K_p y − K_d ẏ: the QP only moves u along A's null space.
+                let ddy = c.outputs.H * c.dynamics.ddq + c.outputs.drift;
+                for i in 0..c.outputs.n {
+                    let v = -225.0 * c.outputs.y[i] - 15.0 * c.outputs.dy[i];
+                    assert!(
+                        (ddy[i] - v).abs() < 1e-5 * (1.0 + v.abs()),
+                        "output {i}: {} vs {v}",
+                        ddy[i]
+                    );
+                }
+                binding += 1;
+            }
+            Err(e) => assert!(
+                matches!(e, gaitlab_sim::SimError::TorqueQpInfeasible { .. }),
+                "{e}"
+            ),
+        }
+    }
+    assert!(binding > 0, "some tightened limit is feasible and binds");
+}

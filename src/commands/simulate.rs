@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use gaitlab_sim::controller::Gains;
+use gaitlab_sim::controller::{Gains, TorqueSolver};
 use gaitlab_sim::gait::{Gait, PerDomain};
 use gaitlab_sim::simulate::{simulate, InitialCondition, Push, SimOptions, SimResult, Termination};
 use gaitlab_sim::trace::trace_csv;
@@ -93,6 +93,11 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             oa: gains,
         },
         modified_xd: !args.no_modified_xd,
+        torque_solver: if args.torque_qp {
+            TorqueSolver::Qp
+        } else {
+            TorqueSolver::MinimumNorm
+        },
         pushes: args
             .push
             .iter()
