@@ -468,3 +468,67 @@ fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
     }
     assert!(binding > 0, "some tightened limit is feasible and binds");
 }
+
+#[test]
+fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
+    use gaitlab_sim::simulate::Push;
+    let m = RobotModel::planar7();
+    let q0 = configuration(&m, 0.05, [-0.25, 0.3], 0.0, [0.35, 0.5, -0.3]);
+    let gait = gait_with(
+        &m,
+        Domain::FA,
+        outputs_near(&m, Domain::FA, &q0, 0.0, 0.0),
+        &q0,
+        q0[0],
+        0.0,
+    );
+    let init = InitialCondition {
+        t: 0.0,
+        q: q0,
+        dq: VectorQ::zeros(),
+        domain: Domain::FA,
+    };
+    let push = Push {
+        time: 0.1,
+        impulse: [4.0, -2.0],
+    };
+    let opts = SimOptions {
+        steps: 1,
+        pushes: vec![push],
+        ..SimOptions::default()
+    };
+    let r = simulate(&gait, &init, &opts);
+    let k = r
+        .trace
+        .windows(2)
+        .position(|w| w[0].t == push.time && w[1].t == push.time)
+        .expect("pre- and post-push rows");
+    let (pre, post) = (&r.trace[k], &r.trace[k + 1]);
+    assert_eq!(pre.q, post.q);
+    let kin = Kinematics::new(&m, &post.q, &post.dq);
+    let (M, _) = mass_matrix_and_bias(&m, &kin);
+    let mut force = M * (post.dq - pre.dq);
+    force[0] -= push.impulse[0];
+    force[1] -= push.impulse[1];
+    // What is left must be a contact impulse J_hᵀ δF; and the held rows stay at rest.
+    let rows = Domain::FA.contacts().rows;
+    let jt = nalgebra::DMatrix::from_fn(9, rows.len(), |i, j| {
+        let r = rows[j];
+        kin.contact(&m, r.point).J[((r.axis == Axis::Z) as usize, i)]
+    });
+    let impulse = jt
+        .clone()
+        .svd(true, true)
+        .solve(
+            &nalgebra::DVector::from_column_slice(force.as_slice()),
+            1e-12,
+        )
+        .unwrap();
+    let residual = &jt * &impulse - nalgebra::DVector::from_column_slice(force.as_slice());
+    assert!(residual.amax() < 1e-9, "{residual}");
+    for r in rows {
+        let v = kin.contact(&m, r.point).velocity(&post.dq)[(r.axis == Axis::Z) as usize];
+        assert!(v.abs() < 1e-10, "{:?} moves at {v}", r.point);
+    }
+    assert!(post.dq[0] - pre.dq[0] > 0.01, "the hip is pushed forward");
+}
