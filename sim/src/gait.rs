@@ -72,37 +72,14 @@ pub struct Gait {
 impl Gait {
     /// Parses and validates a gait file; errors name the field.
     pub fn from_json(text: &str) -> Result<Gait> {
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| SimError::Parse {
-            what: "gait file".into(),
-            path: ".".into(),
-            message: e.to_string(),
-        })?;
-        match value.get("schema") {
-            Some(serde_json::Value::String(s)) if s == GAIT_SCHEMA => {}
-            other => {
-                return Err(SimError::InvalidField {
-                    field: "schema".into(),
-                    value: other.map_or("nothing".into(), |v| v.to_string()),
-                    expected: format!("\"{GAIT_SCHEMA}\""),
-                })
-            }
-        }
-        let gait: Gait = serde_path_to_error::deserialize(value).map_err(|e| SimError::Parse {
-            what: "gait file".into(),
-            path: e.path().to_string(),
-            message: e.inner().to_string(),
-        })?;
+        let gait: Gait = crate::schema::parse_versioned(text, GAIT_SCHEMA, "gait file")?;
         gait.validate()?;
         Ok(gait)
     }
 
     /// Reads and validates a gait file from disk.
     pub fn from_file(path: &std::path::Path) -> Result<Gait> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Gait::from_json(&text)
+        Gait::from_json(&crate::schema::read_text(path)?)
     }
 
     /// The gait file text (pretty JSON).

@@ -22,6 +22,7 @@ pub mod kinematics;
 pub mod outputs;
 pub mod reset;
 pub mod robot;
+pub mod schema;
 pub mod simulate;
 pub mod trace;
 pub mod urdf;

@@ -147,45 +147,14 @@ impl RobotModel {
 
     /// Parses and validates a robot file. Errors name the offending field.
     pub fn from_json(text: &str) -> Result<Self> {
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| SimError::Parse {
-            what: "robot file".into(),
-            path: ".".into(),
-            message: e.to_string(),
-        })?;
-        match value.get("schema") {
-            Some(serde_json::Value::String(s)) if s == ROBOT_SCHEMA => {}
-            Some(other) => {
-                return Err(SimError::InvalidField {
-                    field: "schema".into(),
-                    value: other.to_string(),
-                    expected: format!("\"{ROBOT_SCHEMA}\""),
-                })
-            }
-            None => {
-                return Err(SimError::Parse {
-                    what: "robot file".into(),
-                    path: ".".into(),
-                    message: "missing field `schema`".into(),
-                })
-            }
-        }
-        let model: RobotModel =
-            serde_path_to_error::deserialize(value).map_err(|e| SimError::Parse {
-                what: "robot file".into(),
-                path: e.path().to_string(),
-                message: e.inner().to_string(),
-            })?;
+        let model: RobotModel = crate::schema::parse_versioned(text, ROBOT_SCHEMA, "robot file")?;
         model.validate()?;
         Ok(model)
     }
 
     /// Reads and validates a robot file from disk.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_json(&text)
+        Self::from_json(&crate::schema::read_text(path)?)
     }
 
     /// The robot file text (pretty JSON).
