@@ -1,5 +1,6 @@
 //! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
-//! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]`
+//! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
+//! [kinematic|simulated] [merit|filter]`
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
@@ -49,6 +50,11 @@ fn main() {
         max_iterations: arg(1).map_or(60, |s| s.parse().expect("ITERATIONS")),
         proximal: arg(2).map_or(1e-2, |s| s.parse().expect("PROXIMAL")),
         quasi_newton: arg(3).is_none_or(|s| s != "plain"),
+        globalization: if arg(5).as_deref() == Some("filter") {
+            gaitlab_planner::sqp::Globalization::Filter
+        } else {
+            gaitlab_planner::sqp::Globalization::Merit
+        },
         ..SqpSettings::default()
     };
     let t = std::time::Instant::now();

@@ -37,6 +37,8 @@ pub struct SqpSettings {
     /// Merit values compared against: the largest of the last `nonmonotone` iterates (1 is the
     /// classic monotone Armijo test; more lets full steps through near feasibility).
     pub nonmonotone: usize,
+    /// How steps are accepted: an ℓ1 merit function or a filter.
+    pub globalization: Globalization,
     /// Approximate the curvature of the rows that [`Nlp::quasi_newton_elements`] names by
     /// partitioned damped BFGS; without it those rows contribute no curvature (Gauss–Newton-like).
     pub quasi_newton: bool,
@@ -55,8 +57,60 @@ impl Default for SqpSettings {
             max_proximal: 1e2,
             nonmonotone: 1,
             quasi_newton: true,
+            globalization: Globalization::Merit,
             armijo: 1e-4,
             min_step: 1e-10,
+        }
+    }
+}
+
+/// Step acceptance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Globalization {
+    /// Armijo backtracking on f + ν (‖g_E‖₁ + ‖min(g_I, 0)‖₁).
+    Merit,
+    /// The filter of Wächter and Biegler (IPOPT): a trial point is accepted when no earlier
+    /// (infeasibility, objective) pair dominates it and it improves one of the two enough.
+    Filter,
+}
+
+/// Margin of the filter entries and the sufficient-decrease tests.
+const FILTER_GAMMA: f64 = 1e-5;
+
+/// The current point's data for the filter tests of one line search.
+struct FilterStep {
+    theta: f64,
+    f: f64,
+    /// ∇fᵀd.
+    gd: f64,
+    alpha: f64,
+}
+
+impl FilterStep {
+    /// Switching condition: the model promises enough objective decrease for the infeasibility.
+    fn f_type(&self) -> bool {
+        self.gd < 0.0 && self.alpha * (-self.gd) > self.theta.powf(1.1)
+    }
+
+    fn accepts(
+        &self,
+        filter: &[(f64, f64)],
+        theta_t: f64,
+        f_t: f64,
+        theta_max: f64,
+        armijo: f64,
+    ) -> bool {
+        if !(theta_t <= theta_max && f_t.is_finite()) {
+            return false;
+        }
+        if filter.iter().any(|&(tj, fj)| theta_t >= tj && f_t >= fj) {
+            return false;
+        }
+        if self.f_type() {
+            f_t <= self.f + armijo * self.alpha * self.gd
+        } else {
+            theta_t <= (1.0 - FILTER_GAMMA) * self.theta
+                || f_t <= self.f - FILTER_GAMMA * self.theta
         }
     }
 }
@@ -317,6 +371,8 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let mut nu: f64 = 1.0;
     let mut proximal = settings.proximal;
     let mut history: Vec<(f64, f64)> = Vec::new();
+    let mut filter: Vec<(f64, f64)> = Vec::new();
+    let mut theta_max: Option<f64> = None;
     let mut log = Vec::new();
     let mut blocks = Vec::new();
     let mut t0 = Instant::now();
@@ -421,6 +477,31 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
             .fold(f64::NEG_INFINITY, f64::max);
         let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>()
             - nu * infeasibility_l1(nlp, &p.g);
+        let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
+        let theta = infeasibility_l1(nlp, &p.g);
+        theta_max.get_or_insert(1e4 * theta.max(1.0));
+        let accept = |pt: &Point, alpha: f64| -> bool {
+            match settings.globalization {
+                Globalization::Merit => {
+                    merit(pt) <= phi0 + settings.armijo * alpha * slope.min(0.0)
+                }
+                Globalization::Filter => {
+                    let step = FilterStep {
+                        theta,
+                        f: p.f,
+                        gd,
+                        alpha,
+                    };
+                    step.accepts(
+                        &filter,
+                        infeasibility_l1(nlp, &pt.g),
+                        pt.f,
+                        theta_max.unwrap_or(f64::INFINITY),
+                        settings.armijo,
+                    )
+                }
+            }
+        };
         let mut alpha = 1.0;
         let clamp = |v: Vec<f64>| -> Vec<f64> {
             v.into_iter()
@@ -431,11 +512,11 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         let full: Vec<f64> = clamp(x.iter().zip(&qp.d).map(|(xi, di)| xi + di).collect());
         let full_point = evaluate(nlp, &full);
         let mut corrected = None;
-        if merit(&full_point) > phi0 + settings.armijo * slope.min(0.0) {
+        if !accept(&full_point, 1.0) {
             if let Some(dc) = second_order_correction(nlp, &p, &full_point.g) {
                 let trial = clamp(full.iter().zip(&dc).map(|(a, b)| a + b).collect());
                 let pt = evaluate(nlp, &trial);
-                if merit(&pt) <= phi0 + settings.armijo * slope.min(0.0) {
+                if accept(&pt, 1.0) {
                     corrected = Some((trial, pt));
                 }
             }
@@ -454,7 +535,7 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
                     .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
                     .collect();
                 let pt = evaluate(nlp, &trial);
-                if merit(&pt) <= phi0 + settings.armijo * alpha * slope.min(0.0) {
+                if accept(&pt, alpha) {
                     break Some((trial, pt));
                 }
                 alpha *= 0.5;
@@ -473,6 +554,17 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         });
         match accepted {
             Some((trial, pt)) => {
+                if settings.globalization == Globalization::Filter {
+                    let step = FilterStep {
+                        theta,
+                        f: p.f,
+                        gd,
+                        alpha,
+                    };
+                    if !step.f_type() || pt.f > p.f + settings.armijo * alpha * gd {
+                        filter.push(((1.0 - FILTER_GAMMA) * theta, p.f - FILTER_GAMMA * theta));
+                    }
+                }
                 if alpha == 1.0 {
                     proximal = (proximal / 10.0).max(settings.proximal);
                 }

@@ -331,3 +331,19 @@ fn an_infeasible_problem_is_reported_as_such() {
     assert_eq!(r.status, SqpStatus::LocallyInfeasible);
     assert!(r.violation > 1.0);
 }
+
+#[test]
+fn the_filter_line_search_solves_the_same_problems() {
+    use gaitlab_planner::sqp::Globalization;
+    let settings = SqpSettings {
+        globalization: Globalization::Filter,
+        ..SqpSettings::default()
+    };
+    let r = solve(&Hs71, &[1.0, 5.0, 5.0, 1.0], &settings);
+    assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());
+    assert!((r.objective - 17.0140173).abs() < 1e-5);
+    let r = solve(&Hs35, &[0.5, 0.5, 0.5], &settings);
+    assert_eq!(r.status, SqpStatus::Converged);
+    assert!((r.objective - 1.0 / 9.0).abs() < 1e-6);
+    eprintln!("filter: HS71 and HS35 converged");
+}
