@@ -11,8 +11,7 @@ use crate::nlp::HessianBlock;
 /// The quasi-Newton state of every element.
 #[derive(Clone, Debug)]
 pub struct PartitionedBfgs {
-    /// Rows of g in each element, and each element's variables (sorted).
-    rows: Vec<Vec<usize>>,
+    /// Each element's variables (sorted).
     vars: Vec<Vec<usize>>,
     /// B_e, or None before the first update.
     blocks: Vec<Option<DMatrix<f64>>>,
@@ -26,13 +25,7 @@ impl PartitionedBfgs {
         column: impl Fn(usize) -> bool,
     ) -> Self {
         let count = elements.iter().flatten().map(|e| e + 1).max().unwrap_or(0);
-        let mut rows = vec![Vec::new(); count];
         let mut vars: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); count];
-        for (r, e) in elements.iter().enumerate() {
-            if let Some(e) = e {
-                rows[*e].push(r);
-            }
-        }
         for &(r, c, _) in jacobian {
             if let Some(e) = elements[r] {
                 if column(c) {
@@ -41,7 +34,6 @@ impl PartitionedBfgs {
             }
         }
         PartitionedBfgs {
-            rows,
             vars: vars.into_iter().map(|s| s.into_iter().collect()).collect(),
             blocks: vec![None; count],
         }
@@ -120,10 +112,5 @@ impl PartitionedBfgs {
 
     pub fn is_empty(&self) -> bool {
         self.blocks.is_empty()
-    }
-
-    /// Rows of each element.
-    pub fn element_rows(&self) -> &[Vec<usize>] {
-        &self.rows
     }
 }

@@ -116,7 +116,7 @@ pub fn control_with(
         .solve(&rhs, 0.0)
         .map_err(|_| SimError::SingularDecoupling { domain, condition })?;
     let mut u = VectorU::from_column_slice(u.as_slice());
-    if solver == TorqueSolver::Qp && A.nrows() < NU {
+    if solver == TorqueSolver::Qp && domain == Domain::OA {
         u = torque_qp(model, domain, q, dq, &A, &rhs)?;
     }
     let dynamics = constrained_dynamics(model, domain, q, dq, &u)?;
@@ -144,8 +144,11 @@ fn torque_qp(
     };
     let kin = crate::kinematics::Kinematics::new(model, q, dq);
     let (M, c) = crate::dynamics::mass_matrix_and_bias(model, &kin);
+    // Only OA has a wide decoupling matrix, so the held rows are OA's four.
     let set = domain.contacts();
-    let (J, jdq) = held_dynamic(model, &kin, set);
+    let (J4, jdq4) = crate::dynamics::held_rows::<f64, 4>(model, &kin, set);
+    let J = DMatrix::from_column_slice(4, 9, J4.as_slice());
+    let jdq = DVector::from_column_slice(jdq4.as_slice());
     let M = DMatrix::from_column_slice(9, 9, M.as_slice());
     let chol = M.cholesky().ok_or_else(|| SimError::Singular {
         what: "mass matrix",
@@ -225,24 +228,4 @@ fn torque_qp(
         }
         _ => Err(infeasible()),
     }
-}
-
-/// Held rows of a contact set as dynamic matrices (J: n_h×9, J̇q̇: n_h).
-fn held_dynamic(
-    model: &RobotModel,
-    kin: &crate::kinematics::Kinematics,
-    set: &crate::domain::ContactSet,
-) -> (DMatrix<f64>, DVector<f64>) {
-    let n = set.rows.len();
-    let mut J = DMatrix::zeros(n, 9);
-    let mut b = DVector::zeros(n);
-    for (i, r) in set.rows.iter().enumerate() {
-        let pk = kin.contact(model, r.point);
-        let k = (r.axis == crate::domain::Axis::Z) as usize;
-        for j in 0..9 {
-            J[(i, j)] = pk.J[(k, j)];
-        }
-        b[i] = pk.Jdot_qdot[k];
-    }
-    (J, b)
 }
