@@ -102,20 +102,25 @@ pub fn control_with(
     let rhs = DVector::from_fn(n, |i, _| {
         -gains.kp * out.y[i] - gains.kd * out.dy[i] + (H.row(i) * Minv_cbar)[0] - out.drift[i]
     });
-    let svd = A.clone().svd(true, true);
-    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
-    let condition = if smin > 0.0 {
-        smax / smin
-    } else {
-        f64::INFINITY
+    let solved = match n {
+        6 => decoupled_solve_6(&A, &rhs),
+        _ => decoupled_solve_5(&A, &rhs),
     };
-    if condition.is_nan() || condition > MAX_DECOUPLING_CONDITION {
-        return Err(SimError::SingularDecoupling { domain, condition });
-    }
-    let u = svd
-        .solve(&rhs, 0.0)
-        .map_err(|_| SimError::SingularDecoupling { domain, condition })?;
-    let mut u = VectorU::from_column_slice(u.as_slice());
+    let (mut u, condition) = match solved {
+        Some((u, c)) if c <= MAX_DECOUPLING_CONDITION => (u, c),
+        Some((_, c)) => {
+            return Err(SimError::SingularDecoupling {
+                domain,
+                condition: c,
+            })
+        }
+        None => {
+            return Err(SimError::SingularDecoupling {
+                domain,
+                condition: f64::INFINITY,
+            })
+        }
+    };
     if solver == TorqueSolver::Qp && domain == Domain::OA {
         u = torque_qp(model, domain, q, dq, &A, &rhs)?;
     }
@@ -229,3 +234,27 @@ fn torque_qp(
         _ => Err(infeasible()),
     }
 }
+
+/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank): the minimum-norm solution of A u = rhs, and
+/// A⁻¹ rhs when N = 6. Returns u and the 2-norm condition number of A, √(λ_max/λ_min) of A Aᵀ;
+/// `None` when A Aᵀ is not positive definite. One function per size (5: OA, 6: FA and UA),
+/// all on the stack.
+macro_rules! decoupled_solve {
+    ($name:ident, $n:literal) => {
+        fn $name(A: &DMatrix<f64>, rhs: &DVector<f64>) -> Option<(VectorU, f64)> {
+            let a = nalgebra::SMatrix::<f64, $n, NU>::from_fn(|i, j| A[(i, j)]);
+            let g = a * a.transpose();
+            let eig = g.symmetric_eigenvalues();
+            let (lmax, lmin) = (eig.max(), eig.min());
+            if !(lmin > 0.0 && lmax.is_finite()) {
+                return None;
+            }
+            let y = g
+                .cholesky()?
+                .solve(&nalgebra::SVector::<f64, $n>::from_fn(|i, _| rhs[i]));
+            Some((a.transpose() * y, (lmax / lmin).sqrt()))
+        }
+    };
+}
+decoupled_solve!(decoupled_solve_5, 5);
+decoupled_solve!(decoupled_solve_6, 6);
