@@ -64,8 +64,11 @@ const B4: [f64; 7] = [
     1.0 / 40.0,
 ];
 
-/// One trial step of size h from (t, x): the 5th-order solution and its error norm
-/// (max over components of |err| / (atol + rtol·|x|)). `f` may fail (e.g. a singular matrix).
+/// One trial step of size h from (t, x): the 5th-order solution, its error norm
+/// (max over components of |err| / (atol + rtol·|x|)) and f at the new point. The pair is
+/// first-same-as-last: the 7th stage is evaluated at the new point itself, so its f is the next
+/// step's first stage, passed back in as `first` (f(t, x), computed here when `None`).
+/// `f` may fail (e.g. a singular matrix).
 pub fn dopri_step<E>(
     f: &mut impl FnMut(f64, &State) -> Result<State, E>,
     t: f64,
@@ -73,11 +76,16 @@ pub fn dopri_step<E>(
     h: f64,
     atol: f64,
     rtol: f64,
-) -> Result<(State, f64), E> {
+    first: Option<State>,
+) -> Result<(State, f64, State), E> {
     let mut k = [State::zeros(); 7];
-    k[0] = f(t, x)?;
+    k[0] = match first {
+        Some(k0) => k0,
+        None => f(t, x)?,
+    };
+    let mut xi = *x;
     for i in 1..7 {
-        let mut xi = *x;
+        xi = *x;
         for (j, kj) in k.iter().enumerate().take(i) {
             if A[i][j] != 0.0 {
                 xi += kj * (h * A[i][j]);
@@ -85,10 +93,10 @@ pub fn dopri_step<E>(
         }
         k[i] = f(t + C[i] * h, &xi)?;
     }
-    let mut x5 = *x;
+    // The 7th stage's state is the 5th-order solution (its row of A is B5).
+    let x5 = xi;
     let mut err = State::zeros();
     for i in 0..7 {
-        x5 += k[i] * (h * B5[i]);
         err += k[i] * (h * (B5[i] - B4[i]));
     }
     let mut norm: f64 = 0.0;
@@ -96,7 +104,7 @@ pub fn dopri_step<E>(
         let scale = atol + rtol * x[i].abs().max(x5[i].abs());
         norm = norm.max(err[i].abs() / scale);
     }
-    Ok((x5, norm))
+    Ok((x5, norm, k[6]))
 }
 
 /// Step-size update after a trial with error norm `err` (order 5, safety 0.9, factor in [0.2, 5]).
@@ -132,7 +140,7 @@ mod tests {
         let (mut t, mut h) = (0.0f64, 1e-3f64);
         while t < 2.0 {
             let h_try = h.min(2.0 - t);
-            let (xn, err) = dopri_step(&mut f, t, &x, h_try, 1e-12, 1e-12).unwrap();
+            let (xn, err, _) = dopri_step(&mut f, t, &x, h_try, 1e-12, 1e-12, None).unwrap();
             if err <= 1.0 {
                 t += h_try;
                 x = xn;

@@ -410,6 +410,8 @@ impl Run<'_> {
         };
         self.observe(step, domain, t, &x, &ctrl);
         let mut g = self.guard(domain, &x, &ctrl);
+        // f(t, x), reused as the first stage of the next step (first-same-as-last).
+        let mut first = Some(join(&x.fixed_rows::<9>(9).into_owned(), &ctrl.dynamics.ddq));
         let mut h = (nominal / 50.0).min(opts.max_step);
         loop {
             if t >= t_limit {
@@ -421,14 +423,19 @@ impl Run<'_> {
                 .copied()
                 .filter(|p| p.time >= t && p.time <= t + h);
             let h_try = push.map_or(h, |p| p.time - t).min(t_limit - t).max(1e-12);
+            // The controller output of the last stage evaluated is the one at the new point.
+            let mut last = None;
             let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
                 let c = self.evaluate(domain, ts, xs, modified)?;
-                Ok(join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq))
+                let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
+                last = Some(c);
+                Ok(d)
             };
-            let (xn, err) = match dopri_step(&mut rhs, t, &x, h_try, opts.atol, opts.rtol) {
-                Ok(r) => r,
-                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
-            };
+            let (xn, err, k_last) =
+                match dopri_step(&mut rhs, t, &x, h_try, opts.atol, opts.rtol, first) {
+                    Ok(r) => r,
+                    Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+                };
             if err.is_nan() || err > 1.0 {
                 h = next_step_size(h_try, if err.is_finite() { err } else { 1e10 });
                 if h < 1e-12 {
@@ -437,13 +444,10 @@ impl Run<'_> {
                 }
                 continue;
             }
-            let ctrl = match self.evaluate(domain, t + h_try, &xn, modified) {
-                Ok(c) => c,
-                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t + h_try, e)),
-            };
+            let ctrl = last.expect("a Dormand–Prince step evaluates its last stage");
             let gn = self.guard(domain, &xn, &ctrl);
             if g > 0.0 && gn <= 0.0 {
-                return match self.locate(domain, t, &x, g, h_try, gn, modified) {
+                return match self.locate(domain, t, &x, first, g, h_try, gn, modified) {
                     Ok((te, xe)) => DomainEnd::Guard { t: te, x: xe },
                     Err(e) => DomainEnd::Stop(Self::failure(step, domain, t, e)),
                 };
@@ -451,6 +455,7 @@ impl Run<'_> {
             t += h_try;
             x = xn;
             g = gn;
+            first = Some(k_last);
             h = next_step_size(h_try, err).min(opts.max_step);
             if let Some(term) = self.observe(step, domain, t, &x, &ctrl) {
                 return DomainEnd::Stop(term);
@@ -465,6 +470,7 @@ impl Run<'_> {
                     Ok(c) => {
                         self.observe(step, domain, t, &x, &c);
                         g = self.guard(domain, &x, &c);
+                        first = Some(join(&x.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq));
                     }
                     Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
                 }
@@ -480,6 +486,7 @@ impl Run<'_> {
         domain: Domain,
         t: f64,
         x: &State,
+        first: Option<State>,
         g0: f64,
         h: f64,
         gh: f64,
@@ -487,12 +494,15 @@ impl Run<'_> {
     ) -> Result<(f64, State), SimError> {
         let opts = self.opts;
         let at = |tau: f64| -> Result<(f64, State), SimError> {
+            let mut last = None;
             let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
                 let c = self.evaluate(domain, ts, xs, modified)?;
-                Ok(join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq))
+                let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
+                last = Some(c);
+                Ok(d)
             };
-            let (xs, _) = dopri_step(&mut rhs, t, x, tau, opts.atol, opts.rtol)?;
-            let c = self.evaluate(domain, t + tau, &xs, modified)?;
+            let (xs, _, _) = dopri_step(&mut rhs, t, x, tau, opts.atol, opts.rtol, first)?;
+            let c = last.expect("a Dormand–Prince step evaluates its last stage");
             Ok((self.guard(domain, &xs, &c), xs))
         };
         let (mut a, mut fa, mut b, mut fb) = (0.0, g0, h, gh);
