@@ -423,16 +423,8 @@ impl Run<'_> {
                 .copied()
                 .filter(|p| p.time >= t && p.time <= t + h);
             let h_try = push.map_or(h, |p| p.time - t).min(t_limit - t).max(1e-12);
-            // The controller output of the last stage evaluated is the one at the new point.
-            let mut last = None;
-            let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
-                let c = self.evaluate(domain, ts, xs, modified)?;
-                let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
-                last = Some(c);
-                Ok(d)
-            };
-            let (xn, err, k_last) =
-                match dopri_step(&mut rhs, t, &x, h_try, opts.atol, opts.rtol, first) {
+            let (xn, err, k_last, ctrl) =
+                match self.trial_step(domain, t, &x, h_try, first, modified) {
                     Ok(r) => r,
                     Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
                 };
@@ -444,7 +436,6 @@ impl Run<'_> {
                 }
                 continue;
             }
-            let ctrl = last.expect("a Dormand–Prince step evaluates its last stage");
             let gn = self.guard(domain, &xn, &ctrl);
             if g > 0.0 && gn <= 0.0 {
                 return match self.locate(domain, t, &x, first, g, h_try, gn, modified) {
@@ -478,6 +469,31 @@ impl Run<'_> {
         }
     }
 
+    /// One Dormand–Prince trial of the closed loop from (t, x) with step h: the new state, the
+    /// error norm, f at the new point (the next step's first stage) and the controller output
+    /// there, which is the last stage evaluated.
+    fn trial_step(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        h: f64,
+        first: Option<State>,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<(State, f64, State, ControlOutput), SimError> {
+        let mut last = None;
+        let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
+            let c = self.evaluate(domain, ts, xs, modified)?;
+            let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
+            last = Some(c);
+            Ok(d)
+        };
+        let (xn, err, k_last) =
+            dopri_step(&mut rhs, t, x, h, self.opts.atol, self.opts.rtol, first)?;
+        let ctrl = last.expect("a Dormand–Prince step evaluates its last stage");
+        Ok((xn, err, k_last, ctrl))
+    }
+
     /// Finds the guard root inside an accepted step from (t, x) of size h (Illinois method on
     /// re-integrated trial steps), to 1e-12 s.
     #[allow(clippy::too_many_arguments)]
@@ -492,17 +508,8 @@ impl Run<'_> {
         gh: f64,
         modified: Option<ModifiedPosition>,
     ) -> Result<(f64, State), SimError> {
-        let opts = self.opts;
         let at = |tau: f64| -> Result<(f64, State), SimError> {
-            let mut last = None;
-            let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
-                let c = self.evaluate(domain, ts, xs, modified)?;
-                let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
-                last = Some(c);
-                Ok(d)
-            };
-            let (xs, _, _) = dopri_step(&mut rhs, t, x, tau, opts.atol, opts.rtol, first)?;
-            let c = last.expect("a Dormand–Prince step evaluates its last stage");
+            let (xs, _, _, c) = self.trial_step(domain, t, x, tau, first, modified)?;
             Ok((self.guard(domain, &xs, &c), xs))
         };
         let (mut a, mut fa, mut b, mut fb) = (0.0, g0, h, gh);
