@@ -26,6 +26,38 @@ pub enum Command {
     /// Walk a gait under the paper's controller and report tracking, switching times and
     /// violations (exit 1 when the robot falls or a violation occurs).
     Simulate(SimulateArgs),
+    /// Plan a periodic gait by direct collocation (SPEC §7; defaults = benchmark P1) and write
+    /// it with the planner's record (exit 1 when the solver does not converge; the best iterate
+    /// is written all the same).
+    Plan(PlanArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlanArgs {
+    /// Average speed v of x_d(t) = v t + x_0 (m/s).
+    #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
+    pub speed: f64,
+    /// x_0 of x_d(t): the hip's position relative to the stance toe at step start (m).
+    #[arg(long, default_value_t = -0.14, allow_hyphen_values = true)]
+    pub x0: f64,
+    /// Hermite–Simpson intervals per domain.
+    #[arg(long, default_value_t = 10)]
+    pub intervals: usize,
+    /// Order M of the Bézier polynomials.
+    #[arg(long, default_value_t = 5)]
+    pub bezier_order: usize,
+    /// SQP iterations at most.
+    #[arg(long, default_value_t = 200)]
+    pub max_iterations: usize,
+    /// Warm start from this gait (e.g. one planned at a neighbouring speed).
+    #[arg(long, value_name = "GAIT.json")]
+    pub init: Option<PathBuf>,
+    /// Where to write the gait (gaitlab.gait/1), atomically.
+    #[arg(long, value_name = "GAIT.json")]
+    pub out: PathBuf,
+    /// Print no iteration log.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Args, Debug)]

@@ -10,6 +10,10 @@ pub enum CliError {
     /// The model layer rejected an input. Exit code 2.
     #[error(transparent)]
     Model(#[from] SimError),
+    /// A computation failed to produce a usable result (e.g. a non-finite planner iterate).
+    /// Exit code 1.
+    #[error("{0}")]
+    Failed(String),
     /// Writing an output failed. Exit code 2.
     #[error("cannot write {path}: {source}")]
     Write {
@@ -22,6 +26,9 @@ pub enum CliError {
 impl CliError {
     /// Process exit code of this error.
     pub fn exit_code(&self) -> i32 {
-        2
+        match self {
+            CliError::Failed(_) => 1,
+            _ => 2,
+        }
     }
 }

@@ -1,7 +1,7 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{load_robot, robot, simulate};
+use gaitlab::commands::{load_robot, plan, robot, simulate};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -9,11 +9,14 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         return simulate::run(cli.robot.as_deref(), a);
     }
     let model = load_robot(cli.robot.as_deref())?;
+    if let Command::Plan(a) = &cli.command {
+        return plan::run(model, a);
+    }
     match cli.command {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
-        Command::Simulate(_) => unreachable!("handled above"),
+        Command::Simulate(_) | Command::Plan(_) => unreachable!("handled above"),
     }
 }
 

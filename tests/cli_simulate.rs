@@ -81,6 +81,7 @@ fn posed_gait(joints: [f64; 6]) -> Gait {
             q: q.as_slice().to_vec(),
             dq: vec![0.0; 9],
         },
+        planner: None,
     }
 }
 
@@ -182,6 +183,20 @@ fn simulate_rejects_bad_input_with_exit_2() {
 
 #[test]
 fn a_gait_file_round_trips() {
-    let g = standing_gait();
+    let mut g = standing_gait();
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
+    g.planner = Some(gaitlab::sim::gait::PlannerRecord {
+        status: "iteration_limit".into(),
+        iterations: 7,
+        objective: 1.5e3,
+        violation: 2e-3,
+        optimality: 0.4,
+        seconds: 1.25,
+        intervals: 10,
+        bezier_order: 5,
+    });
+    assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
+    g.planner.as_mut().unwrap().violation = f64::INFINITY;
+    let err = g.validate().unwrap_err().to_string();
+    assert!(err.contains("planner.violation"), "{err}");
 }

@@ -1,6 +1,6 @@
 //! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
 //! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
-//! [kinematic|simulated] [merit|filter]`
+//! [kinematic|simulated] [merit|filter] [OUT.json]`
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
@@ -71,4 +71,8 @@ fn main() {
         t.elapsed().as_secs_f64(),
         r.objective
     );
+    if let Some(out) = arg(6) {
+        let gait = gaitlab_planner::solution::to_gait(&p, &r.x);
+        std::fs::write(&out, gait.to_json()).expect("writable");
+    }
 }

@@ -11,9 +11,10 @@
 //! Every model quantity and every derivative comes from `gaitlab-sim`, the same code the
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
-//! Status: the NLP interface ([`nlp`]), the SQP solver ([`sqp`]) and a finite-difference checker
-//! ([`check`]) exist and are tested on problems with known optima; the collocation transcription
-//! of the gait problem is not written yet.
+//! Status: the NLP interface ([`nlp`]), the elastic SQP ([`sqp`]), the finite-difference checker
+//! ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and warm start
+//! ([`seed`]) and the gait-file writer ([`solution`]) are written and tested; benchmark P1 does
+//! not converge yet (see the README).
 
 pub mod bfgs;
 pub mod check;

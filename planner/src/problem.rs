@@ -1,22 +1,38 @@
-//! The gait problem of SPEC §7 as a sparse NLP: Hermite–Simpson collocation of FA → UA → OA.
+//! The gait problem of SPEC §7 as a sparse NLP: Hermite–Simpson collocation of FA → UA → OA,
+//! transcribed on the constraint manifold.
+//!
+//! Every collocation point carries (q, q̇, q̈, u, λ) and satisfies the full-order dynamics and
+//! held-contact accelerations, the held contacts' positions and velocities, and y = ẏ = ÿ = 0.
+//! In FA and OA there are as many outputs plus held rows as coordinates (6 + 3 = 5 + 4 = 9), so
+//! these rows fix (q, q̇, q̈) at every point from α and t alone: the motion needs no integration
+//! and the points carry no collocation defects (defects there would repeat, up to the
+//! discretization error, what the outputs already fix, which is what made the first
+//! transcription's Jacobian nearly rank deficient and its multipliers reach 1e7). In UA one
+//! degree of freedom is free, the hip's x (θ = x_b when the stance toe is at x = 0); its
+//! Hermite–Simpson defects in (x_b, ẋ_b) integrate the zero dynamics. This departs from SPEC §7
+//! note 4 (y at nodes, ÿ at midpoints, defects on the full state) for that reason; the full-order
+//! dynamics still hold at every point.
 //!
 //! Equality rows, in this order:
 //! 1. dynamics and held-contact acceleration at every point (Eqs. 2–3), `r(z_p) = 0`;
-//! 2. Hermite–Simpson defects per interval (separated form, h = T_d/N):
-//!    `s_c = (s_a + s_b)/2 + h/8 (ṡ_a − ṡ_b)`, `s_b − s_a = h/6 (ṡ_a + 4ṡ_c + ṡ_b)` for s = q, q̇;
-//! 3. FA → UA continuity of (q, q̇);
-//! 4. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
-//! 5. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, and Eq. (5) with the toe-strike
+//! 2. UA's Hermite–Simpson defects of x_b (h = T_U/N):
+//!    `s_c = (s_a + s_b)/2 + h/8 (ṡ_a − ṡ_b)`, `s_b − s_a = h/6 (ṡ_a + 4ṡ_c + ṡ_b)` for s = x_b, ẋ_b;
+//! 3. held contacts at every point after a domain's first: position equal to the first point's,
+//!    velocity zero (the first point's come from the previous domain, its guard or its impact);
+//! 4. FA → UA continuity of (q, q̇);
+//! 5. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
+//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, and Eq. (5) with the toe-strike
 //!    rows for `q̇⁺ = relabel(q̇_F,0)`;
-//! 6. the stance toe at x = 0 at the start of the step;
-//! 7. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
-//! 8. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
-//! 9. virtual constraints with x_d(t) = v t + x_0: FA and OA y = 0 at nodes, ÿ = 0 at midpoints;
-//!    UA y = 0 at every point; ẏ = 0 at every domain start (impact invariance, Eq. 12).
+//! 7. the stance toe at x = 0 at the start of the step;
+//! 8. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
+//! 9. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
+//! 10. virtual constraints with x_d(t) = v t + x_0: y = ẏ = ÿ = 0 at every point; at a domain's
+//!     first point, y = ẏ = 0 is impact invariance (Eq. 12).
 //!
 //! Inequality rows (≥ 0): friction cones at every point (FA's whole-foot cone), clearance of every
 //! free foot point (the swing toe ≥ 0.03 m at the end of FA), admissible impacts (impulses in
-//! their cones, the released toe separating). Bounds: joint and torque limits, normal forces ≥ 0,
+//! their cones, the released toe separating at ≥ 0.005 m/s), transversal strikes (heel and toe
+//! descending at ≥ 0.02 m/s just before they strike). Bounds: joint and torque limits, normal forces ≥ 0,
 //! durations and step length.
 //!
 //! Redundant rows left out (SPEC §7 notes 1–3): contact positions and velocities at domain starts
@@ -51,10 +67,23 @@ pub struct GaitProblem {
     pub step_length_bounds: [f64; 2],
     /// Swing-toe height at the end of FA (m).
     pub toe_clearance: f64,
+    /// Least downward speed of the heel and the toe just before they strike (m/s). SPEC §7 asks
+    /// only for admissible impacts, whose cost optimum is a grazing touch-down (zero impulse,
+    /// zero normal velocity): a degenerate vertex of the NLP and a guard the simulator can miss,
+    /// since the hybrid model assumes guards are crossed transversally. A small margin keeps both
+    /// well posed.
+    pub landing_speed: f64,
+    /// Least upward speed of the released stance toe right after the toe strike (m/s), for the
+    /// same reason: separation at exactly zero speed is not robust to the simulator's tolerance.
+    pub separation_speed: f64,
     n_eq: usize,
     n_ineq: usize,
     elements: Vec<Option<usize>>,
+    blocks: RowBlocks,
 }
+
+/// (block name, first row) of each block of constraint rows, in order.
+type RowBlocks = Vec<(&'static str, usize)>;
 
 /// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
 struct Rows<'a> {
@@ -63,6 +92,7 @@ struct Rows<'a> {
     elements: Vec<Option<usize>>,
     element: Option<usize>,
     next_element: usize,
+    blocks: RowBlocks,
 }
 
 impl Rows<'_> {
@@ -78,6 +108,10 @@ impl Rows<'_> {
     fn nonlinear(&mut self) {
         self.element = Some(self.next_element);
         self.next_element += 1;
+    }
+    /// Following rows belong to the block `name`.
+    fn block(&mut self, name: &'static str) {
+        self.blocks.push((name, self.g.len()));
     }
     /// Following rows are linear.
     fn linear(&mut self) {
@@ -122,17 +156,32 @@ impl GaitProblem {
             duration_bounds: [[0.2, 1.5], [0.05, 0.6], [0.05, 0.6]],
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
+            landing_speed: 0.005,
+            separation_speed: 0.001,
             n_eq: 0,
             n_ineq: 0,
             elements: Vec::new(),
+            blocks: Vec::new(),
         };
         let x = vec![0.1; p.layout.n];
         let mut g = Vec::new();
-        let (n_eq, elements) = p.rows(&x, &mut g, None);
+        let (n_eq, elements, blocks) = p.rows(&x, &mut g, None);
+        p.blocks = blocks;
         p.n_eq = n_eq;
         p.n_ineq = g.len() - n_eq;
         p.elements = elements;
         p
+    }
+
+    /// The block a constraint row belongs to and its index within the block.
+    pub fn row_label(&self, row: usize) -> (&'static str, usize) {
+        let &(name, first) = self
+            .blocks
+            .iter()
+            .rev()
+            .find(|&&(_, first)| first <= row)
+            .expect("row 0 starts the first block");
+        (name, row - first)
     }
 
     fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {
@@ -158,7 +207,7 @@ impl GaitProblem {
         x: &[f64],
         g: &mut Vec<f64>,
         jac: Option<&mut Vec<(usize, usize, f64)>>,
-    ) -> (usize, Vec<Option<usize>>) {
+    ) -> (usize, Vec<Option<usize>>, RowBlocks) {
         g.clear();
         let mut rows = Rows {
             g,
@@ -166,19 +215,32 @@ impl GaitProblem {
             elements: Vec::new(),
             element: None,
             next_element: 0,
+            blocks: Vec::new(),
         };
+        rows.block("dynamics");
         self.dynamics_rows(x, &mut rows);
+        rows.block("UA x_b defects");
         self.collocation_rows(x, &mut rows);
+        rows.block("held contacts");
+        self.held_contact_rows(x, &mut rows);
+        rows.block("FA-UA continuity");
         self.junction_rows(&mut rows, x);
+        rows.block("heel strike");
         self.heel_strike_rows(x, &mut rows);
+        rows.block("toe strike and periodicity");
         self.toe_strike_rows(x, &mut rows);
+        rows.block("toe x, phase range, guards");
         self.kinematic_equality_rows(x, &mut rows);
+        rows.block("virtual constraints");
         self.output_rows(x, &mut rows);
         let n_eq = rows.g.len();
+        rows.block("friction");
         self.friction_rows(x, &mut rows);
+        rows.block("clearance");
         self.clearance_rows(x, &mut rows);
+        rows.block("impact admissibility");
         self.impact_admissibility_rows(x, &mut rows);
-        (n_eq, rows.elements)
+        (n_eq, rows.elements, rows.blocks)
     }
 
     fn dynamics_rows(&self, x: &[f64], rows: &mut Rows) {
@@ -199,13 +261,15 @@ impl GaitProblem {
 
     fn collocation_rows(&self, x: &[f64], rows: &mut Rows) {
         let n = self.layout.intervals as f64;
-        for d in &self.layout.domains {
+        let d = self.layout.domain(Domain::UA);
+        {
             let t = x[d.duration];
             for k in 0..self.layout.intervals {
                 let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
                 rows.nonlinear();
                 for (state, rate) in [(0usize, 9usize), (9, 18)] {
-                    for i in 0..9 {
+                    {
+                        let i = 0;
                         let idx = |p: usize, part: usize| d.points[p] + part + i;
                         let (sa, sb, sc) = (x[idx(a, state)], x[idx(b, state)], x[idx(c, state)]);
                         let (fa, fb, fc) = (x[idx(a, rate)], x[idx(b, rate)], x[idx(c, rate)]);
@@ -234,6 +298,39 @@ impl GaitProblem {
                             ],
                         );
                     }
+                }
+            }
+        }
+    }
+
+    /// Held contacts at points 1..=2N: position equal to point 0's and velocity zero.
+    fn held_contact_rows(&self, x: &[f64], rows: &mut Rows) {
+        for d in &self.layout.domains {
+            let q0 = self.q_at(x, d, 0);
+            let held = d.domain.contacts().rows;
+            for p in 1..d.points.len() {
+                let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+                rows.nonlinear();
+                for r in held {
+                    let axis = r.axis as usize;
+                    let c = contact_derivatives(&self.model, r.point, &q, &dq, &VectorQ::zeros());
+                    let c0 = Kinematics::new(&self.model, &q0, &VectorQ::zeros())
+                        .contact(&self.model, r.point);
+                    let mut e: Vec<(usize, f64)> = Vec::with_capacity(18);
+                    for j in 0..9 {
+                        e.push((d.q(p, j), c.J[(axis, j)]));
+                        e.push((d.q(0, j), -c0.J[(axis, j)]));
+                    }
+                    rows.push(c.p[axis] - c0.p[axis], &e);
+                    let e: Vec<(usize, f64)> = (0..9)
+                        .flat_map(|j| {
+                            [
+                                (d.q(p, j), c.dv_dq[(axis, j)]),
+                                (d.dq(p, j), c.J[(axis, j)]),
+                            ]
+                        })
+                        .collect();
+                    rows.push(c.v[axis], &e);
                 }
             }
         }
@@ -476,18 +573,8 @@ impl GaitProblem {
                     })
                     .collect();
                 rows.nonlinear();
-                let node_or_all = dom == Domain::UA || p % 2 == 0;
                 // (kind 0: y, 1: ẏ, 2: ÿ)
-                let mut kinds = Vec::new();
-                if node_or_all {
-                    kinds.push(0);
-                } else {
-                    kinds.push(2);
-                }
-                if p == 0 {
-                    kinds.push(1);
-                }
-                for kind in kinds {
+                for kind in 0..3 {
                     for i in 0..n_out {
                         let v = match kind {
                             0 => out.y[i],
@@ -620,7 +707,19 @@ impl GaitProblem {
             e.push((f.dq(0, relabel_index(j)), cd.J[(1, j)]));
         }
         rows.nonlinear();
-        rows.push(cd.v[1], &e);
+        rows.push(cd.v[1] - self.separation_speed, &e);
+        // Transversal impacts: the striking point descends at ≥ `landing_speed` just before.
+        let u = self.layout.domain(Domain::UA);
+        for (d, c) in [(u, ContactPoint::SwHeel), (o, ContactPoint::SwToe)] {
+            let p = d.last();
+            let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+            let cd = contact_derivatives(&self.model, c, &q, &dq, &VectorQ::zeros());
+            let e: Vec<(usize, f64)> = (0..9)
+                .flat_map(|j| [(d.q(p, j), -cd.dv_dq[(1, j)]), (d.dq(p, j), -cd.J[(1, j)])])
+                .collect();
+            rows.nonlinear();
+            rows.push(-cd.v[1] - self.landing_speed, &e);
+        }
     }
 
     /// The cost ∫‖u‖²dt / L (Simpson per interval), J = Σ_p c_p T_d ‖u_p‖² / L, c_p = w_p / N.

@@ -342,9 +342,22 @@ fn fit_alpha(
 /// periodicity and impact invariance are left to the optimizer. `Err` says why that step could
 /// not be walked (a fall, a guard not reached or a model failure).
 pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f64>, String> {
-    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
-    let mut x = seed(problem, shape);
+    let x = seed(problem, shape);
     let gait = crate::solution::to_gait(problem, &x);
+    from_gait(problem, &gait)
+}
+
+/// A warm start from an existing gait (`gaitlab plan --init`): the gait walked for one step and
+/// resampled at the collocation times of `problem`, α refitted to the problem's Bézier order.
+/// The gait may have been planned at another speed, interval count or order.
+pub fn from_gait(
+    problem: &GaitProblem,
+    gait: &gaitlab_sim::gait::Gait,
+) -> Result<Vec<f64>, String> {
+    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+    let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
+    shape.durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
+    let mut x = seed(problem, &shape);
     let opts = SimOptions {
         steps: 1,
         max_step: 1e-3,
@@ -396,10 +409,21 @@ pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f6
                 x[o + LAMBDA + r] = lerp(a.lambda[c], b.lambda[c]);
             }
         }
-        let first = VectorQ::from_column_slice(&x[d.points[0]..d.points[0] + 9]);
-        let last = VectorQ::from_column_slice(&x[d.points[d.last()]..d.points[d.last()] + 9]);
-        x[d.theta_plus] = phase_variable(&problem.model, &first);
-        x[d.theta_minus] = phase_variable(&problem.model, &last);
+        let states: Vec<(VectorQ, VectorQ, VectorQ)> = d
+            .points
+            .iter()
+            .map(|&o| {
+                let v = |k: usize| VectorQ::from_column_slice(&x[o + k..o + k + 9]);
+                (v(0), v(9), v(18))
+            })
+            .collect();
+        let (tp, tm) = (
+            phase_variable(&problem.model, &states[0].0),
+            phase_variable(&problem.model, &states[d.last()].0),
+        );
+        x[d.theta_plus] = tp;
+        x[d.theta_minus] = tm;
+        fit_alpha(problem, d.domain, &states, tp, tm, &mut x);
     }
     let o = l.domain(Domain::OA);
     let q_end = VectorQ::from_column_slice(&x[o.points[o.last()]..o.points[o.last()] + 9]);

@@ -47,5 +47,6 @@ pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
             q: x[f.points[0]..f.points[0] + 9].to_vec(),
             dq: x[f.points[0] + 9..f.points[0] + 18].to_vec(),
         },
+        planner: None,
     }
 }

@@ -254,17 +254,23 @@ struct QpOutcome {
     status: SolverStatus,
 }
 
+/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
+/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
+/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
+/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
+/// is what the merit function measures. Equality rows stay hard.
 fn solve_qp(
     nlp: &dyn Nlp,
     x: &[f64],
     p: &Point,
     hessian: &CscMatrix<f64>,
     bounds: &(Vec<f64>, Vec<f64>),
+    elastic: f64,
 ) -> QpOutcome {
     let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
     let (lo, hi) = bounds;
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    let mut b = Vec::with_capacity(ne + ni + 2 * n);
+    let mut b = Vec::with_capacity(ne + 2 * ni + 2 * n);
     for &(i, j, v) in &p.jac {
         ar.push(i);
         ac.push(j);
@@ -272,7 +278,19 @@ fn solve_qp(
     }
     b.extend(p.g[..ne].iter().map(|v| -v));
     b.extend_from_slice(&p.g[ne..]);
+    for k in 0..ni {
+        ar.push(ne + k);
+        ac.push(n + k);
+        av.push(-1.0);
+    }
     let mut row = ne + ni;
+    for k in 0..ni {
+        ar.push(row);
+        ac.push(n + k);
+        av.push(-1.0);
+        b.push(0.0);
+        row += 1;
+    }
     let mut bound_rows = Vec::new();
     for j in 0..n {
         if hi[j].is_finite() {
@@ -292,14 +310,25 @@ fn solve_qp(
             row += 1;
         }
     }
-    let a = CscMatrix::new_from_triplets(row, n, ar, ac, av);
+    let a = CscMatrix::new_from_triplets(row, n + ni, ar, ac, av);
     let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(row - ne)];
+    let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    for j in 0..n {
+        for k in hessian.colptr[j]..hessian.colptr[j + 1] {
+            pr.push(hessian.rowval[k]);
+            pc.push(j);
+            pv.push(hessian.nzval[k]);
+        }
+    }
+    let hessian = CscMatrix::new_from_triplets(n + ni, n + ni, pr, pc, pv);
+    let mut linear = p.grad.clone();
+    linear.extend(std::iter::repeat_n(elastic, ni));
     let settings = DefaultSettings {
         verbose: false,
         max_iter: 200,
         ..DefaultSettings::default()
     };
-    let mut qp = match DefaultSolver::new(hessian, &p.grad, &a, &b, &cones, settings) {
+    let mut qp = match DefaultSolver::new(&hessian, &linear, &a, &b, &cones, settings) {
         Ok(s) => s,
         Err(_) => {
             return QpOutcome {
@@ -322,7 +351,7 @@ fn solve_qp(
         bound_z[j] += sign * z[r];
     }
     QpOutcome {
-        d: qp.solution.x.clone(),
+        d: qp.solution.x[..n].to_vec(),
         w,
         bound_z,
         status: qp.solution.status,
@@ -411,7 +440,7 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         let tq = Instant::now();
         let (qp, hessian) = loop {
             let hessian = convexified_hessian(n, &blocks, proximal);
-            let qp = solve_qp(nlp, &x, &p, &hessian, &bounds);
+            let qp = solve_qp(nlp, &x, &p, &hessian, &bounds, (10.0 * nu).clamp(1e3, 1e5));
             let failed = matches!(
                 qp.status,
                 SolverStatus::NumericalError
@@ -461,11 +490,33 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
         // Penalty: at least what descent needs (Nocedal & Wright 18.36, ρ = 0.1) and what
         // exactness needs near a solution (ν > ‖w‖∞).
         let infeasibility = infeasibility_l1(nlp, &p.g);
-        if infeasibility > 0.0 {
-            let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
-            let need = (gd + 0.5 * quadratic_form(&hessian, &qp.d)) / (0.9 * infeasibility);
-            nu = nu.max(need).max(1.1 * inf_norm(&qp.w));
+        // The ℓ1 violation the step leaves in the linearization (non-zero when the elastic
+        // variables are used); the model's decrease of the violation is the difference.
+        let mut linear = p.g.clone();
+        for &(i, j, v) in &p.jac {
+            linear[i] += v * qp.d[j];
         }
+        let reduction = (infeasibility - infeasibility_l1(nlp, &linear)).max(0.0);
+        // Infeasible, and no step reduces the linearized violation: a stationary point of the
+        // infeasibility, which is what "locally infeasible" means for the elastic QP.
+        if viol > settings.tol_feasibility && reduction <= 1e-10 * (1.0 + infeasibility) {
+            log.push(IterationLog { qp_time, ..entry });
+            return finish(
+                SqpStatus::LocallyInfeasible,
+                x,
+                qp.w,
+                &p,
+                viol,
+                optimality,
+                log,
+            );
+        }
+        if reduction > 0.0 {
+            let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
+            let need = (gd + 0.5 * quadratic_form(&hessian, &qp.d)) / (0.9 * reduction);
+            nu = nu.max(need);
+        }
+        nu = nu.max(1.1 * inf_norm(&qp.w));
         let merit = |pt: &Point| pt.f + nu * infeasibility_l1(nlp, &pt.g);
         history.push((p.f, infeasibility_l1(nlp, &p.g)));
         if history.len() > settings.nonmonotone.max(1) {
@@ -475,8 +526,7 @@ pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
             .iter()
             .map(|&(f, inf)| f + nu * inf)
             .fold(f64::NEG_INFINITY, f64::max);
-        let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>()
-            - nu * infeasibility_l1(nlp, &p.g);
+        let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>() - nu * reduction;
         let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
         let theta = infeasibility_l1(nlp, &p.g);
         theta_max.get_or_insert(1e4 * theta.max(1.0));

@@ -62,6 +62,25 @@ fn p1_has_the_expected_size_and_few_degrees_of_freedom() {
     assert!(n - m < 200, "{} degrees of freedom", n - m);
     let elements = p.quasi_newton_elements();
     assert_eq!(elements.len(), p.n_eq() + p.n_ineq());
+    // Row labels: the first row is point 0's dynamics, the last equality row a virtual
+    // constraint (OA's last point), the first inequality row a friction cone.
+    assert_eq!(p.row_label(0), ("dynamics", 0));
+    assert_eq!(p.row_label(m - 1).0, "virtual constraints");
+    assert_eq!(p.row_label(m), ("friction", 0));
+    assert_eq!(p.row_label(m + p.n_ineq() - 1).0, "impact admissibility");
+}
+
+/// FA and OA are fixed by their outputs (as many outputs plus held rows as coordinates), so
+/// only UA has collocation defects: 4 per interval, on x_b and ẋ_b.
+#[test]
+fn only_the_underactuated_domain_carries_collocation_defects() {
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let count = |name: &str| (0..p.n_eq()).filter(|&r| p.row_label(r).0 == name).count();
+    assert_eq!(count("UA x_b defects"), 4 * 10);
+    // Held contacts: position and velocity of every held row at points 1..=2N.
+    assert_eq!(count("held contacts"), 2 * 20 * (3 + 2 + 4));
+    // y, ẏ, ÿ of every output at every point: FA 6, UA 6, OA 5 outputs.
+    assert_eq!(count("virtual constraints"), 3 * 21 * (6 + 6 + 5));
 }
 
 #[test]

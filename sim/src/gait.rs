@@ -48,6 +48,25 @@ pub struct StoredState {
     pub dq: Vec<f64>,
 }
 
+/// How the planner ended on a gait (SPEC §8, "the planner's convergence record").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerRecord {
+    /// `converged`, `iteration_limit`, `locally_infeasible` or `numerical_failure`.
+    pub status: String,
+    pub iterations: usize,
+    /// Cost ∫‖u‖²dt / L (N²·m·s), constraint violation (∞-norm, SI units) and relative
+    /// first-order optimality at the written iterate.
+    pub objective: f64,
+    pub violation: f64,
+    pub optimality: f64,
+    /// Wall-clock seconds of the solve.
+    pub seconds: f64,
+    /// Hermite–Simpson intervals per domain and Bézier order of the transcription.
+    pub intervals: usize,
+    pub bezier_order: usize,
+}
+
 /// A periodic gait: everything needed to walk it, verify it and re-plan from it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -67,6 +86,9 @@ pub struct Gait {
     pub outputs: PerDomain<StoredOutputs>,
     /// Nominal state at the start of the step (FA start, t = 0, stance toe at x = 0).
     pub initial_state: StoredState,
+    /// The planner's record; absent for gaits made otherwise (e.g. the planner's seed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner: Option<PlannerRecord>,
 }
 
 impl Gait {
@@ -122,6 +144,18 @@ impl Gait {
                 ));
             }
             stored.outputs.validate(d, &key)?;
+        }
+        if let Some(r) = &self.planner {
+            for (name, v) in [
+                ("planner.objective", r.objective),
+                ("planner.violation", r.violation),
+                ("planner.optimality", r.optimality),
+                ("planner.seconds", r.seconds),
+            ] {
+                if !v.is_finite() {
+                    return Err(bad(name, v.to_string(), "a finite number"));
+                }
+            }
         }
         for (name, v) in [
             ("initial_state.q", &self.initial_state.q),

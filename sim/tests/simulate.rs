@@ -92,6 +92,7 @@ fn gait_with(
             q: q0.as_slice().to_vec(),
             dq: vec![0.0; 9],
         },
+        planner: None,
     }
 }
 

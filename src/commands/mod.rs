@@ -1,5 +1,6 @@
 //! One module per command group.
 
+pub mod plan;
 pub mod robot;
 pub mod simulate;
 

@@ -1,0 +1,101 @@
+//! End-to-end tests of `gaitlab plan` on a coarse transcription (2 intervals per domain, a few
+//! iterations): the written file, its planner record, exit codes, warm starts and bad input.
+
+use std::process::{Command, Output};
+
+use gaitlab::sim::gait::Gait;
+
+fn gaitlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("coarse.json");
+    let o = gaitlab(&[
+        "plan",
+        "--intervals",
+        "2",
+        "--max-iterations",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("iteration_limit"), "{stdout}");
+    let gait = Gait::from_file(&out).expect("a valid gait file");
+    let record = gait.planner.expect("the planner's record");
+    assert_eq!(record.status, "iteration_limit");
+    assert_eq!(record.iterations, 2);
+    assert_eq!((record.intervals, record.bezier_order), (2, 5));
+    assert!(record.violation.is_finite() && record.violation > 1e-6);
+    assert_eq!((gait.speed, gait.x0), (0.2, -0.14));
+}
+
+#[test]
+fn a_warm_start_from_a_walking_gait_is_accepted() {
+    use gaitlab::planner::problem::GaitProblem;
+    use gaitlab::planner::seed::{seed, SeedShape};
+    let problem = GaitProblem::new(gaitlab::sim::RobotModel::planar7(), 0.2, -0.14, 4, 5);
+    let x = seed(&problem, &SeedShape::for_speed(0.2, -0.14));
+    let dir = tempfile::tempdir().unwrap();
+    let init = dir.path().join("seed.json");
+    let gait = gaitlab::planner::solution::to_gait(&problem, &x);
+    std::fs::write(&init, gait.to_json()).unwrap();
+    let out = dir.path().join("warm.json");
+    let o = gaitlab(&[
+        "plan",
+        "--speed",
+        "0.22",
+        "--intervals",
+        "2",
+        "--max-iterations",
+        "1",
+        "--quiet",
+        "--init",
+        init.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(Gait::from_file(&out).unwrap().speed, 0.22);
+}
+
+#[test]
+fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("kept.json");
+    std::fs::write(&out, "what the user had").unwrap();
+    let missing = dir.path().join("missing.json");
+    for (args, needle) in [
+        (vec!["--intervals", "0"], "--intervals 0"),
+        (vec!["--bezier-order", "2"], "--bezier-order 2"),
+        (vec!["--speed=-0.1"], "--speed -0.1"),
+        (vec!["--x0", "0.1"], "--x0 0.1"),
+        (vec!["--init", missing.to_str().unwrap()], "missing.json"),
+    ] {
+        let mut all = vec!["plan"];
+        all.extend(args);
+        all.extend(["--out", out.to_str().unwrap()]);
+        let o = gaitlab(&all);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{all:?}: {err}");
+        assert!(err.contains(needle), "{all:?}: {err}");
+    }
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "what the user had");
+}
