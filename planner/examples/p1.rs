@@ -1,6 +1,6 @@
 //! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
 //! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
-//! [kinematic|simulated] [merit|filter] [OUT.json]`
+//! [kinematic|simulated] [merit|filter] [OUT.json] [OBJECTIVE_SCALE]`
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
@@ -55,6 +55,7 @@ fn main() {
         } else {
             gaitlab_planner::sqp::Globalization::Merit
         },
+        objective_scale: arg(7).map_or(1.0, |s| s.parse().expect("SCALE")),
         ..SqpSettings::default()
     };
     let t = std::time::Instant::now();
@@ -71,6 +72,15 @@ fn main() {
         t.elapsed().as_secs_f64(),
         r.objective
     );
+    p.constraints(&r.x, &mut g);
+    let (ne, m) = (p.n_eq(), g.len());
+    let mut rows: Vec<(usize, f64)> = (0..m)
+        .map(|i| (i, if i < ne { g[i].abs() } else { (-g[i]).max(0.0) }))
+        .collect();
+    rows.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for &(i, v) in rows.iter().take(5) {
+        println!("violated: {:?} by {v:.3e}", p.row_label(i));
+    }
     if let Some(out) = arg(6) {
         let gait = gaitlab_planner::solution::to_gait(&p, &r.x);
         std::fs::write(&out, gait.to_json()).expect("writable");

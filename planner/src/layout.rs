@@ -4,7 +4,10 @@
 //!         for each collocation point p = 0..2N (nodes even, Hermite–Simpson midpoints odd):
 //!           q (9), q̇ (9), q̈ (9), u (6), λ (n_h,d: the domain's held rows, SPEC §3 order)
 //!         α_d (rows_d × (M+1), row-major: output i, coefficient k), θ_d⁺, θ_d⁻, T_d
-//!       L, δF_heel (4: st toe x, z, sw heel x, z), δF_toe (3: sw heel x, z, sw toe z) ]
+//!       L, δF_heel (4: st toe x, z, sw heel x, z) ]
+//!
+//! The toe strike has no impulse variables: impact invariance makes it impulse-free (see
+//! [`crate::problem`]).
 
 use gaitlab_sim::outputs::{output_kinds, tracks_global_position};
 use gaitlab_sim::Domain;
@@ -67,7 +70,6 @@ pub struct Layout {
     pub domains: Vec<DomainLayout>,
     pub step_length: usize,
     pub impulse_heel: usize,
-    pub impulse_toe: usize,
     pub n: usize,
 }
 
@@ -103,15 +105,13 @@ impl Layout {
         }
         let step_length = next;
         let impulse_heel = next + 1;
-        let impulse_toe = next + 5;
         Layout {
             intervals,
             order,
             domains,
             step_length,
             impulse_heel,
-            impulse_toe,
-            n: next + 8,
+            n: next + 5,
         }
     }
 
@@ -146,9 +146,6 @@ mod tests {
         seen[l.step_length] += 1;
         for i in 0..4 {
             seen[l.impulse_heel + i] += 1;
-        }
-        for i in 0..3 {
-            seen[l.impulse_toe + i] += 1;
         }
         assert!(seen.iter().all(|&c| c == 1));
         assert_eq!(l.domain(Domain::UA).alpha_rows, 6);

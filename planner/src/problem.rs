@@ -21,8 +21,14 @@
 //!    velocity zero (the first point's come from the previous domain, its guard or its impact);
 //! 4. FA → UA continuity of (q, q̇);
 //! 5. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
-//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, and Eq. (5) with the toe-strike
-//!    rows for `q̇⁺ = relabel(q̇_F,0)`;
+//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, `q̇_F,0 = relabel(q̇_O,N)` and
+//!    the swing toe arriving at rest. The toe strike is impulse-free, necessarily: the swing heel
+//!    is already held in OA, so the impact could only stop the toe's vertical velocity, and any
+//!    such impulse changes ẋ_b, which impact invariance (Eq. 12: ẋ_b = v both before, in OA, and
+//!    after, in FA) forbids. Written with impulses and a released-toe separation row (first
+//!    version), the equalities pinned the impulse at 0 exactly and made those rows linearly
+//!    dependent on them (measured: the separation row lay in the equality rows' span to 1e-15);
+//!    a transversal-toe-strike row could never hold;
 //! 7. the stance toe at x = 0 at the start of the step;
 //! 8. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
 //! 9. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
@@ -31,8 +37,7 @@
 //!
 //! Inequality rows (≥ 0): friction cones at every point (FA's whole-foot cone), clearance of every
 //! free foot point (the swing toe ≥ 0.03 m at the end of FA), admissible impacts (impulses in
-//! their cones, the released toe separating at ≥ 0.005 m/s), transversal strikes (heel and toe
-//! descending at ≥ 0.02 m/s just before they strike). Bounds: joint and torque limits, normal forces ≥ 0,
+//! their cones), a transversal heel strike (the heel descending at ≥ 0.01 m/s). Bounds: joint and torque limits, normal forces ≥ 0,
 //! durations and step length.
 //!
 //! Redundant rows left out (SPEC §7 notes 1–3): contact positions and velocities at domain starts
@@ -44,7 +49,7 @@
 use gaitlab_sim::derivatives::{
     contact_derivatives, point, point_residual_jacobian, PointVariables,
 };
-use gaitlab_sim::domain::{ContactSet, TOE_STRIKE_CONTACTS};
+use gaitlab_sim::domain::ContactSet;
 use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
 use gaitlab_sim::outputs::{outputs_at, tracks_global_position, DesiredPosition};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
@@ -67,15 +72,11 @@ pub struct GaitProblem {
     pub step_length_bounds: [f64; 2],
     /// Swing-toe height at the end of FA (m).
     pub toe_clearance: f64,
-    /// Least downward speed of the heel and the toe just before they strike (m/s). SPEC §7 asks
-    /// only for admissible impacts, whose cost optimum is a grazing touch-down (zero impulse,
-    /// zero normal velocity): a degenerate vertex of the NLP and a guard the simulator can miss,
-    /// since the hybrid model assumes guards are crossed transversally. A small margin keeps both
-    /// well posed.
+    /// Least downward speed of the heel just before it strikes (m/s). SPEC §7 asks only for an
+    /// admissible impact, whose cost optimum is a grazing touch-down (zero impulse, zero normal
+    /// velocity): a degenerate vertex of the NLP and a guard the simulator can miss, since the
+    /// hybrid model assumes guards are crossed transversally. A small margin keeps both well posed.
     pub landing_speed: f64,
-    /// Least upward speed of the released stance toe right after the toe strike (m/s), for the
-    /// same reason: separation at exactly zero speed is not robust to the simulator's tolerance.
-    pub separation_speed: f64,
     n_eq: usize,
     n_ineq: usize,
     elements: Vec<Option<usize>>,
@@ -156,8 +157,7 @@ impl GaitProblem {
             duration_bounds: [[0.2, 1.5], [0.05, 0.6], [0.05, 0.6]],
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
-            landing_speed: 0.005,
-            separation_speed: 0.001,
+            landing_speed: 0.01,
             n_eq: 0,
             n_ineq: 0,
             elements: Vec::new(),
@@ -442,16 +442,19 @@ impl GaitProblem {
             }
             rows.push(x[cf] - x[co] + shift, &e);
         }
-        let plus = |i: usize| f.dq(0, relabel_index(i));
-        self.impact_rows(
-            x,
-            rows,
-            &TOE_STRIKE_CONTACTS,
-            o,
-            o.last(),
-            &plus,
-            self.layout.impulse_toe,
-        );
+        // Impulse-free toe strike: q̇ continuous through the relabel, the toe arriving at rest.
+        for i in 0..9 {
+            let (cf, co) = (f.dq(0, i), o.dq(o.last(), relabel_index(i)));
+            rows.push(x[cf] - x[co], &[(cf, 1.0), (co, -1.0)]);
+        }
+        let p = o.last();
+        let (q, dq) = (self.q_at(x, o, p), self.dq_at(x, o, p));
+        let cd = contact_derivatives(&self.model, ContactPoint::SwToe, &q, &dq, &VectorQ::zeros());
+        let e: Vec<(usize, f64)> = (0..9)
+            .flat_map(|j| [(o.q(p, j), cd.dv_dq[(1, j)]), (o.dq(p, j), cd.J[(1, j)])])
+            .collect();
+        rows.nonlinear();
+        rows.push(cd.v[1], &e);
     }
 
     /// A contact point's height or x at point p as a row (value − offset).
@@ -576,6 +579,11 @@ impl GaitProblem {
                 // (kind 0: y, 1: ẏ, 2: ÿ)
                 for kind in 0..3 {
                     for i in 0..n_out {
+                        // FA's ẋ_b = v at its start repeats OA's at its end (q̇ is continuous
+                        // through the impulse-free toe strike).
+                        if dom == Domain::FA && p == 0 && kind == 1 && i == 0 {
+                            continue;
+                        }
                         let v = match kind {
                             0 => out.y[i],
                             1 => out.dy[i],
@@ -674,52 +682,29 @@ impl GaitProblem {
 
     fn impact_admissibility_rows(&self, x: &[f64], rows: &mut Rows) {
         let mu = self.model.friction_coefficient;
-        let (h, t) = (self.layout.impulse_heel, self.layout.impulse_toe);
+        let h = self.layout.impulse_heel;
         rows.linear();
         for (tx, nz) in [(h, h + 1), (h + 2, h + 3)] {
             for sign in [1.0, -1.0] {
                 rows.push(mu * x[nz] - sign * x[tx], &[(nz, mu), (tx, -sign)]);
             }
         }
-        for sign in [1.0, -1.0] {
-            rows.push(
-                mu * (x[t + 1] + x[t + 2]) - sign * x[t],
-                &[(t + 1, mu), (t + 2, mu), (t, -sign)],
-            );
-        }
-        // The released stance toe separates: its normal velocity after the toe strike ≥ 0.
-        let (o, f) = (
-            self.layout.domain(Domain::OA),
-            self.layout.domain(Domain::FA),
-        );
-        let q = self.q_at(x, o, o.last());
-        let dqp = VectorQ::from_fn(|i, _| x[f.dq(0, relabel_index(i))]);
+        // A transversal heel strike: the heel descends at ≥ `landing_speed` just before.
+        let u = self.layout.domain(Domain::UA);
+        let p = u.last();
+        let (q, dq) = (self.q_at(x, u, p), self.dq_at(x, u, p));
         let cd = contact_derivatives(
             &self.model,
-            ContactPoint::StToe,
+            ContactPoint::SwHeel,
             &q,
-            &dqp,
+            &dq,
             &VectorQ::zeros(),
         );
-        let mut e = Vec::with_capacity(18);
-        for j in 0..9 {
-            e.push((o.q(o.last(), j), cd.dv_dq[(1, j)]));
-            e.push((f.dq(0, relabel_index(j)), cd.J[(1, j)]));
-        }
+        let e: Vec<(usize, f64)> = (0..9)
+            .flat_map(|j| [(u.q(p, j), -cd.dv_dq[(1, j)]), (u.dq(p, j), -cd.J[(1, j)])])
+            .collect();
         rows.nonlinear();
-        rows.push(cd.v[1] - self.separation_speed, &e);
-        // Transversal impacts: the striking point descends at ≥ `landing_speed` just before.
-        let u = self.layout.domain(Domain::UA);
-        for (d, c) in [(u, ContactPoint::SwHeel), (o, ContactPoint::SwToe)] {
-            let p = d.last();
-            let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
-            let cd = contact_derivatives(&self.model, c, &q, &dq, &VectorQ::zeros());
-            let e: Vec<(usize, f64)> = (0..9)
-                .flat_map(|j| [(d.q(p, j), -cd.dv_dq[(1, j)]), (d.dq(p, j), -cd.J[(1, j)])])
-                .collect();
-            rows.nonlinear();
-            rows.push(-cd.v[1] - self.landing_speed, &e);
-        }
+        rows.push(-cd.v[1] - self.landing_speed, &e);
     }
 
     /// The cost ∫‖u‖²dt / L (Simpson per interval), J = Σ_p c_p T_d ‖u_p‖² / L, c_p = w_p / N.
@@ -780,8 +765,6 @@ impl Nlp for GaitProblem {
         }
         lo[self.layout.step_length] = self.step_length_bounds[0];
         hi[self.layout.step_length] = self.step_length_bounds[1];
-        lo[self.layout.impulse_toe + 1] = 0.0;
-        lo[self.layout.impulse_toe + 2] = 0.0;
         (lo, hi)
     }
     fn objective(&self, x: &[f64]) -> f64 {

@@ -273,20 +273,17 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
     x
 }
 
-/// Impulses of both impacts from the reset maps at the pre-impact points of `x`.
+/// The heel strike's impulses from the reset map at UA's last point of `x` (the toe strike has
+/// none in the transcription).
 fn set_impulses(problem: &GaitProblem, x: &mut [f64]) {
     let l = &problem.layout;
-    for (d, impact, at) in [
-        (Domain::UA, Impact::HeelStrike, l.impulse_heel),
-        (Domain::OA, Impact::ToeStrike, l.impulse_toe),
-    ] {
-        let dl = l.domain(d);
-        let o = dl.points[dl.last()];
-        let q = VectorQ::from_column_slice(&x[o..o + 9]);
-        let dq = VectorQ::from_column_slice(&x[o + 9..o + 18]);
-        if let Ok(r) = reset_map(&problem.model, impact, &q, &dq) {
-            x[at..at + r.impulse.as_slice().len()].copy_from_slice(r.impulse.as_slice());
-        }
+    let dl = l.domain(Domain::UA);
+    let o = dl.points[dl.last()];
+    let q = VectorQ::from_column_slice(&x[o..o + 9]);
+    let dq = VectorQ::from_column_slice(&x[o + 9..o + 18]);
+    if let Ok(r) = reset_map(&problem.model, Impact::HeelStrike, &q, &dq) {
+        let at = l.impulse_heel;
+        x[at..at + 4].copy_from_slice(r.impulse.as_slice());
     }
 }
 

@@ -45,6 +45,11 @@ pub struct SqpSettings {
     /// Armijo constant and the smallest step tried.
     pub armijo: f64,
     pub min_step: f64,
+    /// The solver works on `objective_scale · f` (reported values are unscaled). The gait cost is
+    /// O(1e4) in SI units while the constraint rows are O(1)–O(100); scaling it to O(10) keeps the
+    /// multipliers, and with them the penalty and the elastic weights, in a range where the
+    /// interior-point QP stays accurate.
+    pub objective_scale: f64,
 }
 
 impl Default for SqpSettings {
@@ -60,6 +65,7 @@ impl Default for SqpSettings {
             globalization: Globalization::Merit,
             armijo: 1e-4,
             min_step: 1e-10,
+            objective_scale: 1.0,
         }
     }
 }
@@ -388,8 +394,63 @@ fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<
     .then(|| qp.solution.x.clone())
 }
 
+/// `nlp` with its objective multiplied by `scale`.
+struct ScaledObjective<'a> {
+    nlp: &'a dyn Nlp,
+    scale: f64,
+}
+
+impl Nlp for ScaledObjective<'_> {
+    fn n(&self) -> usize {
+        self.nlp.n()
+    }
+    fn n_eq(&self) -> usize {
+        self.nlp.n_eq()
+    }
+    fn n_ineq(&self) -> usize {
+        self.nlp.n_ineq()
+    }
+    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.nlp.bounds()
+    }
+    fn objective(&self, x: &[f64]) -> f64 {
+        self.scale * self.nlp.objective(x)
+    }
+    fn gradient(&self, x: &[f64], grad: &mut [f64]) {
+        self.nlp.gradient(x, grad);
+        grad.iter_mut().for_each(|g| *g *= self.scale);
+    }
+    fn constraints(&self, x: &[f64], g: &mut [f64]) {
+        self.nlp.constraints(x, g)
+    }
+    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
+        self.nlp.jacobian(x, triplets)
+    }
+    fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
+        self.nlp.hessian(x, sigma * self.scale, w, blocks)
+    }
+    fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
+        self.nlp.quasi_newton_elements()
+    }
+    fn quasi_newton_column(&self, j: usize) -> bool {
+        self.nlp.quasi_newton_column(j)
+    }
+}
+
 /// Solves `nlp` from `x0` (clamped into the bounds).
 pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
+    let scale = settings.objective_scale;
+    if scale == 1.0 {
+        return solve_scaled(nlp, x0, settings);
+    }
+    let mut r = solve_scaled(&ScaledObjective { nlp, scale }, x0, settings);
+    r.objective /= scale;
+    r.multipliers.iter_mut().for_each(|w| *w /= scale);
+    r.log.iter_mut().for_each(|l| l.objective /= scale);
+    r
+}
+
+fn solve_scaled(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let n = nlp.n();
     let bounds = nlp.bounds();
     let mut x: Vec<f64> = (0..n)

@@ -79,8 +79,9 @@ fn only_the_underactuated_domain_carries_collocation_defects() {
     assert_eq!(count("UA x_b defects"), 4 * 10);
     // Held contacts: position and velocity of every held row at points 1..=2N.
     assert_eq!(count("held contacts"), 2 * 20 * (3 + 2 + 4));
-    // y, ẏ, ÿ of every output at every point: FA 6, UA 6, OA 5 outputs.
-    assert_eq!(count("virtual constraints"), 3 * 21 * (6 + 6 + 5));
+    // y, ẏ, ÿ of every output at every point (FA 6, UA 6, OA 5 outputs), but FA's ẋ_b at its
+    // start, which repeats OA's at its end.
+    assert_eq!(count("virtual constraints"), 3 * 21 * (6 + 6 + 5) - 1);
 }
 
 #[test]

@@ -47,6 +47,13 @@ impl Impact {
     }
 }
 
+/// Impulse (N·s) and released-point velocity (m/s) below which an impact's admissibility is not
+/// contested. A planned toe strike is impulse-free (impact invariance forbids any change of ẋ_b;
+/// see the planner), so its impulses and the released toe's velocity are zero up to round-off
+/// (measured: −1e-12 to −2e-10 m/s over 40 steps), which must not count as a violation.
+pub const IMPULSE_TOLERANCE: f64 = 1e-8;
+pub const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-8;
+
 /// Why an impact is not admissible.
 #[derive(Clone, Debug, PartialEq)]
 pub enum ImpactViolation {
@@ -136,13 +143,13 @@ pub fn reset_map(
     let impulse = RowValues::from_slice(&padded.as_slice()[..set.rows.len()]);
     let margin = cone_margin(set, impulse.as_slice(), model.friction_coefficient);
     let mut violations = Vec::new();
-    if margin < 0.0 {
+    if margin < -IMPULSE_TOLERANCE {
         violations.push(ImpactViolation::OutsideFrictionCone { margin });
     }
     let release_velocity = impact.released().map(|point| {
         let kin = Kinematics::new(model, q, &dq_plus);
         let v = kin.contact(model, point).velocity(&dq_plus).y;
-        if v < 0.0 {
+        if v < -RELEASE_VELOCITY_TOLERANCE {
             violations.push(ImpactViolation::ReleasedPenetrates { point, velocity: v });
         }
         v

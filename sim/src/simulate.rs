@@ -233,6 +233,9 @@ impl InitialCondition {
     }
 }
 
+/// Swing-toe height (m) within which reaching the end of OA's phase counts as touch-down.
+pub const TOUCHDOWN_HEIGHT: f64 = 1e-4;
+
 struct Run<'a> {
     model: &'a RobotModel,
     gait: &'a Gait,
@@ -373,13 +376,27 @@ impl Run<'_> {
 
     /// The guard of `domain` (SPEC §3): positive inside the domain, crossing zero downward at
     /// the switch.
+    ///
+    /// OA → FA also ends at a soft touch-down: when the phase reaches s = 1 with the swing toe
+    /// within [`TOUCHDOWN_HEIGHT`] of the ground. Impact invariance (Eq. 12) makes a planned toe
+    /// strike impulse-free (ẋ_b = v before and after, and the swing heel is already held), so on
+    /// the nominal orbit the toe reaches the ground at rest, tangentially, and its height alone
+    /// may never cross zero. The phase guard is transversal (θ̇ = ẋ_b > 0); a toe that strikes
+    /// early, moving, still ends OA through its height.
     fn guard(&self, domain: Domain, x: &State, ctrl: &ControlOutput) -> f64 {
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
         match domain {
             Domain::FA => ctrl.dynamics.lambda.as_slice()[1],
             Domain::UA => kin.contact(self.model, ContactPoint::SwHeel).p.y,
-            Domain::OA => kin.contact(self.model, ContactPoint::SwToe).p.y,
+            Domain::OA => {
+                let toe = kin.contact(self.model, ContactPoint::SwToe).p.y;
+                if toe <= TOUCHDOWN_HEIGHT {
+                    toe.min(1.0 - ctrl.outputs.s)
+                } else {
+                    toe
+                }
+            }
         }
     }
 

@@ -85,9 +85,11 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         args.bezier_order,
     );
     let x = initial_guess(&problem, args)?;
+    // The cost is O(1e4) in SI units; at 1e-3 it is O(10), like the rows (README, "Solver").
     let settings = SqpSettings {
         max_iterations: args.max_iterations,
         proximal: 1e-2,
+        objective_scale: 1e-3,
         ..SqpSettings::default()
     };
     let start = std::time::Instant::now();
