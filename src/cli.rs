@@ -32,6 +32,13 @@ pub enum Command {
     Plan(PlanArgs),
 }
 
+/// `gaitlab plan --line-search`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LineSearch {
+    Filter,
+    Merit,
+}
+
 #[derive(Args, Debug)]
 pub struct PlanArgs {
     /// Average speed v of x_d(t) = v t + x_0 (m/s).
@@ -49,6 +56,9 @@ pub struct PlanArgs {
     /// SQP iterations at most.
     #[arg(long, default_value_t = 200)]
     pub max_iterations: usize,
+    /// Step acceptance of the SQP: the Wächter–Biegler filter or the ℓ1 merit function.
+    #[arg(long, value_enum, default_value_t = LineSearch::Filter)]
+    pub line_search: LineSearch,
     /// Warm start from this gait (e.g. one planned at a neighbouring speed).
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,

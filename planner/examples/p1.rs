@@ -1,6 +1,6 @@
 //! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
 //! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
-//! [kinematic|simulated] [merit|filter] [OUT.json] [OBJECTIVE_SCALE]`
+//! [kinematic|simulated] [merit|filter] [OUT.json] [OBJECTIVE_SCALE] [scaled]`
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
@@ -56,6 +56,7 @@ fn main() {
             gaitlab_planner::sqp::Globalization::Merit
         },
         objective_scale: arg(7).map_or(1.0, |s| s.parse().expect("SCALE")),
+        scale_variables: arg(8).as_deref() == Some("scaled"),
         ..SqpSettings::default()
     };
     let t = std::time::Instant::now();

@@ -50,6 +50,9 @@ pub struct SqpSettings {
     /// multipliers, and with them the penalty and the elastic weights, in a range where the
     /// interior-point QP stays accurate.
     pub objective_scale: f64,
+    /// Solve in variables scaled so that every column of the constraint Jacobian at x₀ has unit
+    /// norm (the proximal term and the BFGS blocks then act on comparable quantities).
+    pub scale_variables: bool,
 }
 
 impl Default for SqpSettings {
@@ -66,6 +69,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             min_step: 1e-10,
             objective_scale: 1.0,
+            scale_variables: false,
         }
     }
 }
@@ -146,7 +150,8 @@ pub struct IterationLog {
     pub qp_time: f64,
 }
 
-/// The outcome: the best iterate found (the last accepted one), whatever the status.
+/// The outcome, whatever the status: the solution when converged; otherwise the feasible iterate
+/// of least objective, or the last accepted iterate when none was feasible.
 #[derive(Clone, Debug)]
 pub struct SqpResult {
     pub status: SqpStatus,
@@ -394,13 +399,21 @@ fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<
     .then(|| qp.solution.x.clone())
 }
 
-/// `nlp` with its objective multiplied by `scale`.
-struct ScaledObjective<'a> {
+/// `nlp` seen through scaled variables x = D x̃ (D = `columns`) with its objective multiplied
+/// by `objective`.
+struct Scaled<'a> {
     nlp: &'a dyn Nlp,
-    scale: f64,
+    objective: f64,
+    columns: Vec<f64>,
 }
 
-impl Nlp for ScaledObjective<'_> {
+impl Scaled<'_> {
+    fn unscale(&self, x: &[f64]) -> Vec<f64> {
+        x.iter().zip(&self.columns).map(|(v, d)| v * d).collect()
+    }
+}
+
+impl Nlp for Scaled<'_> {
     fn n(&self) -> usize {
         self.nlp.n()
     }
@@ -411,23 +424,40 @@ impl Nlp for ScaledObjective<'_> {
         self.nlp.n_ineq()
     }
     fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        self.nlp.bounds()
+        let (lo, hi) = self.nlp.bounds();
+        let div =
+            |v: Vec<f64>| -> Vec<f64> { v.iter().zip(&self.columns).map(|(b, d)| b / d).collect() };
+        (div(lo), div(hi))
     }
     fn objective(&self, x: &[f64]) -> f64 {
-        self.scale * self.nlp.objective(x)
+        self.objective * self.nlp.objective(&self.unscale(x))
     }
     fn gradient(&self, x: &[f64], grad: &mut [f64]) {
-        self.nlp.gradient(x, grad);
-        grad.iter_mut().for_each(|g| *g *= self.scale);
+        self.nlp.gradient(&self.unscale(x), grad);
+        for (g, d) in grad.iter_mut().zip(&self.columns) {
+            *g *= self.objective * d;
+        }
     }
     fn constraints(&self, x: &[f64], g: &mut [f64]) {
-        self.nlp.constraints(x, g)
+        self.nlp.constraints(&self.unscale(x), g)
     }
     fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
-        self.nlp.jacobian(x, triplets)
+        self.nlp.jacobian(&self.unscale(x), triplets);
+        for t in triplets.iter_mut() {
+            t.2 *= self.columns[t.1];
+        }
     }
     fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
-        self.nlp.hessian(x, sigma * self.scale, w, blocks)
+        let start = blocks.len();
+        self.nlp
+            .hessian(&self.unscale(x), sigma * self.objective, w, blocks);
+        for b in &mut blocks[start..] {
+            for (a, &i) in b.indices.iter().enumerate() {
+                for (c, &j) in b.indices.iter().enumerate() {
+                    b.values[(a, c)] *= self.columns[i] * self.columns[j];
+                }
+            }
+        }
     }
     fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
         self.nlp.quasi_newton_elements()
@@ -437,20 +467,76 @@ impl Nlp for ScaledObjective<'_> {
     }
 }
 
+/// Column scales D that give every column of the constraint Jacobian at x₀ unit 2-norm, kept
+/// within [1e-3, 1e3]; a column without entries keeps scale 1.
+fn column_scales(nlp: &dyn Nlp, x0: &[f64]) -> Vec<f64> {
+    let mut t = Vec::new();
+    nlp.jacobian(x0, &mut t);
+    let mut norm = vec![0.0; nlp.n()];
+    for &(_, j, v) in &t {
+        norm[j] += v * v;
+    }
+    norm.iter()
+        .map(|&s| {
+            if s > 0.0 {
+                (1.0 / s.sqrt()).clamp(1e-3, 1e3)
+            } else {
+                1.0
+            }
+        })
+        .collect()
+}
+
 /// Solves `nlp` from `x0` (clamped into the bounds).
 pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let scale = settings.objective_scale;
-    if scale == 1.0 {
-        return solve_scaled(nlp, x0, settings);
+    if scale == 1.0 && !settings.scale_variables {
+        return solve_keeping_best(nlp, x0, settings);
     }
-    let mut r = solve_scaled(&ScaledObjective { nlp, scale }, x0, settings);
+    let columns = if settings.scale_variables {
+        column_scales(nlp, x0)
+    } else {
+        vec![1.0; nlp.n()]
+    };
+    let scaled = Scaled {
+        nlp,
+        objective: scale,
+        columns,
+    };
+    let x0s: Vec<f64> = x0.iter().zip(&scaled.columns).map(|(v, d)| v / d).collect();
+    let mut r = solve_keeping_best(&scaled, &x0s, settings);
+    r.x = scaled.unscale(&r.x);
     r.objective /= scale;
     r.multipliers.iter_mut().for_each(|w| *w /= scale);
     r.log.iter_mut().for_each(|l| l.objective /= scale);
     r
 }
 
-fn solve_scaled(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
+/// The solve, returning on failure the feasible iterate (violation within tolerance) of least
+/// objective when there is one; otherwise the last accepted iterate.
+fn solve_keeping_best(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
+    let mut best: Option<SqpResult> = None;
+    let mut r = solve_scaled(nlp, x0, settings, &mut best);
+    if let Some(b) = best {
+        let last_feasible = r.violation <= settings.tol_feasibility;
+        let better = !last_feasible || b.objective < r.objective;
+        if r.status != SqpStatus::Converged && better {
+            r = SqpResult {
+                status: r.status,
+                log: r.log,
+                ..b
+            };
+        }
+    }
+    r
+}
+
+fn solve_scaled(
+    nlp: &dyn Nlp,
+    x0: &[f64],
+    settings: &SqpSettings,
+    best: &mut Option<SqpResult>,
+) -> SqpResult {
     let n = nlp.n();
     let bounds = nlp.bounds();
     let mut x: Vec<f64> = (0..n)
@@ -478,6 +564,17 @@ fn solve_scaled(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult 
         let viol = violation(nlp, &p.g);
         let grad_l = lagrangian_gradient(&p, &w, &bound_z);
         let optimality = inf_norm(&grad_l) / inf_norm(&p.grad).max(1.0);
+        if viol <= settings.tol_feasibility && best.as_ref().is_none_or(|b| p.f < b.objective) {
+            *best = Some(SqpResult {
+                status: SqpStatus::IterationLimit,
+                x: x.clone(),
+                multipliers: w.clone(),
+                objective: p.f,
+                violation: viol,
+                optimality,
+                log: Vec::new(),
+            });
+        }
         blocks.clear();
         nlp.hessian(&x, 1.0, &w, &mut blocks);
         bfgs.blocks(&mut blocks);

@@ -48,11 +48,12 @@ impl Impact {
 }
 
 /// Impulse (N·s) and released-point velocity (m/s) below which an impact's admissibility is not
-/// contested. A planned toe strike is impulse-free (impact invariance forbids any change of ẋ_b;
-/// see the planner), so its impulses and the released toe's velocity are zero up to round-off
-/// (measured: −1e-12 to −2e-10 m/s over 40 steps), which must not count as a violation.
-pub const IMPULSE_TOLERANCE: f64 = 1e-8;
-pub const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-8;
+/// contested: the planner's feasibility tolerance (1e-6 in SI units, SPEC §7). A planned toe
+/// strike is impulse-free (impact invariance forbids any change of ẋ_b; see the planner), so the
+/// released toe's velocity is zero up to round-off (measured: −1e-12 to −2e-10 m/s over 40
+/// steps), and a planned heel impulse may sit on its cone's edge (measured margin −1.6e-8 N·s).
+pub const IMPULSE_TOLERANCE: f64 = 1e-6;
+pub const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-6;
 
 /// Why an impact is not admissible.
 #[derive(Clone, Debug, PartialEq)]

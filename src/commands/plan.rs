@@ -3,11 +3,11 @@
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, SqpSettings, SqpStatus};
+use gaitlab_planner::sqp::{solve, Globalization, SqpSettings, SqpStatus};
 use gaitlab_sim::gait::{Gait, PlannerRecord};
 use gaitlab_sim::RobotModel;
 
-use crate::cli::PlanArgs;
+use crate::cli::{LineSearch, PlanArgs};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
@@ -90,6 +90,10 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         max_iterations: args.max_iterations,
         proximal: 1e-2,
         objective_scale: 1e-3,
+        globalization: match args.line_search {
+            LineSearch::Filter => Globalization::Filter,
+            LineSearch::Merit => Globalization::Merit,
+        },
         ..SqpSettings::default()
     };
     let start = std::time::Instant::now();

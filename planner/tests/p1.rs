@@ -1,0 +1,52 @@
+//! Benchmark P1 end to end: from the automatic seed the SQP reaches a feasible gait, and the
+//! simulator, code the solver never ran, walks that gait on its planned orbit.
+
+use gaitlab_planner::nlp::Nlp;
+use gaitlab_planner::problem::GaitProblem;
+use gaitlab_planner::seed::{simulated_seed, SeedShape};
+use gaitlab_planner::solution::to_gait;
+use gaitlab_planner::sqp::{solve, SqpSettings};
+use gaitlab_sim::controller::TorqueSolver;
+use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::RobotModel;
+
+#[test]
+fn p1_reaches_a_feasible_gait_that_the_simulator_walks_as_planned() {
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let settings = SqpSettings {
+        max_iterations: 20,
+        proximal: 1e-2,
+        objective_scale: 1e-3,
+        ..SqpSettings::default()
+    };
+    let r = solve(&p, &x0, &settings);
+    // Re-evaluated here rather than taken from the solver's report.
+    let mut g = vec![0.0; p.n_eq() + p.n_ineq()];
+    p.constraints(&r.x, &mut g);
+    let eq = g[..p.n_eq()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let ineq = g[p.n_eq()..].iter().fold(0.0f64, |m, v| m.max(-v));
+    assert!(
+        eq <= 1e-6 && ineq <= 1e-6,
+        "violation {eq:e} / {ineq:e} ({:?})",
+        r.status
+    );
+    // Walk three steps: every switch comes at its planned time, the outputs stay on their
+    // virtual constraints, no check fails. (OA's torques by the QP: the minimum-norm solution
+    // of an unconverged plan leaves OA's friction cone by ~14 N late in OA.)
+    let gait = to_gait(&p, &r.x);
+    let opts = SimOptions {
+        steps: 3,
+        torque_solver: TorqueSolver::Qp,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+    assert_eq!(run.termination, Termination::Completed);
+    for s in &run.steps {
+        assert!(s.violations.is_empty(), "{:?}", s.violations);
+        for (t, tau) in s.switch_times.iter().zip(&s.desired_switch_times) {
+            assert!((t - tau).abs() < 1e-5, "switch at {t} s, planned {tau} s");
+        }
+        assert!(s.peak_error.iter().all(|&e| e < 1e-5), "{:?}", s.peak_error);
+    }
+}
