@@ -1,28 +1,18 @@
-//! Simulation speed: 40 steps of the shipped P1 gait on its orbit (gains 900/60, at which that
-//! orbit is stable; README, "Measured on P1"). Report: simulated s per wall s.
+//! Simulation speed: 40 steps of the shipped P1 gait on its orbit, the paper's controller
+//! (gains 225/15, minimum-norm torques). Report: simulated s per wall s.
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab::sim::controller::Gains;
-use gaitlab::sim::gait::{Gait, PerDomain};
+use gaitlab::sim::gait::Gait;
 use gaitlab::sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 fn bench_simulate(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/p1-planar7-v0.20.json");
     let gait = Gait::from_file(&path).expect("the shipped P1 gait");
     let init = InitialCondition::from_gait(&gait, 0.0);
-    let gains = Gains {
-        kp: 900.0,
-        kd: 60.0,
-    };
     let opts = SimOptions {
         steps: 40,
-        gains: PerDomain {
-            fa: gains,
-            ua: gains,
-            oa: gains,
-        },
         ..SimOptions::default()
     };
     let run = simulate(&gait, &init, &opts);

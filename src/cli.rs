@@ -30,6 +30,28 @@ pub enum Command {
     /// it with the planner's record (exit 1 when the solver does not converge; the best iterate
     /// is written all the same).
     Plan(PlanArgs),
+    /// Check a gait from its file alone: impact invariance (Eq. 12) at every switch, switching
+    /// at the desired moments, periodicity, contact, friction, limits, clearance and admissible
+    /// impacts on the reconstructed orbit (exit 1 naming what fails); with --stability, the
+    /// eigenvalues of the linearized step-to-step map.
+    Verify(VerifyArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct VerifyArgs {
+    /// Gait file (gaitlab.gait/1).
+    pub gait: PathBuf,
+    /// Also linearize the step-to-step (Poincaré) map and report its eigenvalues.
+    #[arg(long)]
+    pub stability: bool,
+    /// PD gains K_p, K_d of the controller that walks the gait.
+    #[arg(long, default_value_t = 225.0)]
+    pub kp: f64,
+    #[arg(long, default_value_t = 15.0)]
+    pub kd: f64,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
 }
 
 /// `gaitlab plan --line-search`.

@@ -1,12 +1,15 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{load_robot, plan, robot, simulate};
+use gaitlab::commands::{load_robot, plan, robot, simulate, verify};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
     if let Command::Simulate(a) = &cli.command {
         return simulate::run(cli.robot.as_deref(), a);
+    }
+    if let Command::Verify(a) = &cli.command {
+        return verify::run(a);
     }
     let model = load_robot(cli.robot.as_deref())?;
     if let Command::Plan(a) = &cli.command {
@@ -16,7 +19,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
-        Command::Simulate(_) | Command::Plan(_) => unreachable!("handled above"),
+        Command::Simulate(_) | Command::Plan(_) | Command::Verify(_) => {
+            unreachable!("handled above")
+        }
     }
 }
 

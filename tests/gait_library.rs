@@ -2,8 +2,8 @@
 //! steps on its planned orbit in the simulator: switches at the planned moments, outputs on their
 //! virtual constraints, no contact, friction, torque or impact violation.
 
-use gaitlab::sim::controller::{Gains, TorqueSolver};
-use gaitlab::sim::gait::{Gait, PerDomain};
+use gaitlab::sim::controller::TorqueSolver;
+use gaitlab::sim::gait::Gait;
 use gaitlab::sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 fn shipped() -> Vec<(String, Gait)> {
@@ -35,19 +35,10 @@ fn every_shipped_gait_is_feasible_and_walks_its_orbit() {
     for (name, gait) in shipped() {
         let record = gait.planner.clone().expect("a planner record");
         assert!(record.violation <= 1e-6, "{name}: {record:?}");
-        // Walked with stiffer gains than the paper's 225/15: at those, this gait's orbit is
-        // unstable (tracking errors double each step; README, "Measured on P1").
-        let gains = Gains {
-            kp: 900.0,
-            kd: 60.0,
-        };
+        // The paper's gains (225/15); OA's torques by the QP, because the minimum-norm ones of
+        // this not-yet-optimal gait leave OA's friction cone late in OA (README).
         let opts = SimOptions {
             steps: 40,
-            gains: PerDomain {
-                fa: gains,
-                ua: gains,
-                oa: gains,
-            },
             torque_solver: TorqueSolver::Qp,
             ..SimOptions::default()
         };

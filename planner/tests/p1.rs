@@ -14,10 +14,13 @@ use gaitlab_sim::RobotModel;
 fn p1_reaches_a_feasible_gait_that_the_simulator_walks_as_planned() {
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    // `gaitlab plan`'s settings (filter line search). Its iterates are feasible to ≤ 1e-6 from
+    // iteration 16 on, often but not always (measured); the solver returns the best feasible one.
     let settings = SqpSettings {
-        max_iterations: 20,
+        max_iterations: 25,
         proximal: 1e-2,
         objective_scale: 1e-3,
+        globalization: gaitlab_planner::sqp::Globalization::Filter,
         ..SqpSettings::default()
     };
     let r = solve(&p, &x0, &settings);

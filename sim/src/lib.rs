@@ -24,8 +24,10 @@ pub mod reset;
 pub mod robot;
 pub mod schema;
 pub mod simulate;
+pub mod stability;
 pub mod trace;
 pub mod urdf;
+pub mod verify;
 
 pub use domain::Domain;
 pub use error::{Result, SimError};

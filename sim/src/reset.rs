@@ -216,3 +216,43 @@ pub fn project_onto_held(
         .map(|(v, _)| v),
     }
 }
+
+/// Puts the contact points of a 3-row set on the ground: the minimum-norm change of q (Newton,
+/// at most 5 iterations) that brings the set's z rows to 0 and keeps its x rows where they are.
+/// For the soft touch-down that ends OA (see the simulator's guard), where the toe may be up to
+/// 0.1 mm off the ground when the phase ends; the foot is then held where it really lies.
+pub fn place_on_ground(model: &RobotModel, set: &ContactSet, q: &VectorQ) -> Option<VectorQ> {
+    use crate::domain::Axis;
+    let coordinate = |q: &VectorQ| -> nalgebra::Vector3<f64> {
+        let kin = Kinematics::new(model, q, &VectorQ::zeros());
+        nalgebra::Vector3::from_fn(|r, _| {
+            let row = set.rows[r];
+            let p = kin.contact(model, row.point).p;
+            if row.axis == Axis::X {
+                p.x
+            } else {
+                p.y
+            }
+        })
+    };
+    let start = coordinate(q);
+    let target = nalgebra::Vector3::from_fn(|r, _| {
+        if set.rows[r].axis == Axis::X {
+            start[r]
+        } else {
+            0.0
+        }
+    });
+    let mut q = *q;
+    for _ in 0..5 {
+        let residual = coordinate(&q) - target;
+        if residual.amax() < 1e-14 {
+            break;
+        }
+        let kin = Kinematics::new(model, &q, &VectorQ::zeros());
+        let (j, _) = held_rows::<f64, 3>(model, &kin, set);
+        let step = j.transpose() * (j * j.transpose()).try_inverse()? * residual;
+        q -= step;
+    }
+    Some(q)
+}

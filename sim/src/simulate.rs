@@ -11,7 +11,7 @@ use crate::gait::{Gait, PerDomain};
 use crate::integrator::{dopri_step, next_step_size, State};
 use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
 use crate::outputs::DesiredPosition;
-use crate::reset::{relabel, reset_map, Impact};
+use crate::reset::{place_on_ground, relabel, reset_map, Impact};
 use crate::robot::RobotModel;
 
 /// Simulation settings; `Default` is what `gaitlab simulate` uses.
@@ -233,7 +233,7 @@ impl InitialCondition {
     }
 }
 
-/// Swing-toe height (m) within which reaching the end of OA's phase counts as touch-down.
+/// Swing-toe height (m) within which (±) reaching the end of OA's phase counts as touch-down.
 pub const TOUCHDOWN_HEIGHT: f64 = 1e-4;
 
 struct Run<'a> {
@@ -377,12 +377,14 @@ impl Run<'_> {
     /// The guard of `domain` (SPEC §3): positive inside the domain, crossing zero downward at
     /// the switch.
     ///
-    /// OA → FA also ends at a soft touch-down: when the phase reaches s = 1 with the swing toe
-    /// within [`TOUCHDOWN_HEIGHT`] of the ground. Impact invariance (Eq. 12) makes a planned toe
-    /// strike impulse-free (ẋ_b = v before and after, and the swing heel is already held), so on
-    /// the nominal orbit the toe reaches the ground at rest, tangentially, and its height alone
-    /// may never cross zero. The phase guard is transversal (θ̇ = ẋ_b > 0); a toe that strikes
-    /// early, moving, still ends OA through its height.
+    /// OA → FA is a soft touch-down: the phase reaching s = 1 while the swing toe is within
+    /// ±[`TOUCHDOWN_HEIGHT`] of the ground, else the toe reaching −[`TOUCHDOWN_HEIGHT`] (it
+    /// strikes early, moving) or, when it is still higher at s = 1, the toe's height reaching that
+    /// band. Impact invariance (Eq. 12) makes a planned toe strike impulse-free (ẋ_b = v before
+    /// and after, and the swing heel is already held), so on the nominal orbit the toe reaches the
+    /// ground at rest, tangentially. A height guard there would be crossed at a time that moves
+    /// with the square root of a perturbation (measured: a Poincaré "eigenvalue" of 468), while the
+    /// phase guard is transversal (θ̇ = ẋ_b > 0) and the step-to-step map smooth.
     fn guard(&self, domain: Domain, x: &State, ctrl: &ControlOutput) -> f64 {
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
@@ -391,10 +393,12 @@ impl Run<'_> {
             Domain::UA => kin.contact(self.model, ContactPoint::SwHeel).p.y,
             Domain::OA => {
                 let toe = kin.contact(self.model, ContactPoint::SwToe).p.y;
-                if toe <= TOUCHDOWN_HEIGHT {
-                    toe.min(1.0 - ctrl.outputs.s)
+                if toe < -TOUCHDOWN_HEIGHT {
+                    toe + TOUCHDOWN_HEIGHT
+                } else if toe <= TOUCHDOWN_HEIGHT {
+                    1.0 - ctrl.outputs.s
                 } else {
-                    toe
+                    toe - TOUCHDOWN_HEIGHT
                 }
             }
         }
@@ -583,7 +587,17 @@ impl Run<'_> {
             Domain::UA => Impact::HeelStrike,
             Domain::OA => Impact::ToeStrike,
         };
-        let (q, dq) = split(&x);
+        let (mut q, dq) = split(&x);
+        if impact == Impact::ToeStrike {
+            // A soft touch-down may end OA with the toe within ±0.1 mm of the ground.
+            q = place_on_ground(self.model, impact.held(), &q).ok_or_else(|| {
+                fail(SimError::Singular {
+                    what: "toe-strike contact rows",
+                    domain,
+                    detail: "J Jᵀ of the landing foot's rows is singular".into(),
+                })
+            })?;
+        }
         let out = reset_map(self.model, impact, &q, &dq).map_err(fail)?;
         if !out.admissible() {
             self.record().violations.push(Violation {

@@ -3,6 +3,7 @@
 pub mod plan;
 pub mod robot;
 pub mod simulate;
+pub mod verify;
 
 use std::path::Path;
 

@@ -1,0 +1,99 @@
+//! `gaitlab verify` on the shipped P1 gait: it verifies, a nudged Bézier coefficient breaks
+//! impact invariance at the switch it belongs to, and the step-to-step map tells a stable
+//! controller from an unstable one.
+
+use std::process::{Command, Output};
+
+fn gaitlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn p1() -> String {
+    format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_shipped_gait_verifies() {
+    let o = gaitlab(&["verify", &p1()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}");
+    assert!(out.contains("verified: every condition holds"), "{out}");
+    assert_eq!(
+        out.matches("holds").count(),
+        18,
+        "17 conditions and the verdict: {out}"
+    );
+}
+
+#[test]
+fn a_nudged_coefficient_fails_invariance_at_its_switch() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nudged.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(p1()).unwrap()).unwrap();
+    // UA's first output (stance hip) at s = 0: its value right after FA → UA moves by 0.01 rad.
+    let a = v["outputs"]["ua"]["alpha"][0][0].as_f64().unwrap();
+    v["outputs"]["ua"]["alpha"][0][0] = (a + 0.01).into();
+    std::fs::write(&path, v.to_string()).unwrap();
+    let json = dir.path().join("report.json");
+    let o = gaitlab(&[
+        "verify",
+        path.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("impact invariance after FA → UA"))
+        .expect("the FA → UA row");
+    assert!(line.ends_with("FAILS"), "{line}");
+    assert!(
+        out.contains("NOT verified: impact invariance after FA → UA"),
+        "{out}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(report["verified"], false);
+}
+
+#[test]
+fn the_step_to_step_map_is_stable_at_the_papers_gains_and_not_at_tiny_ones() {
+    let radius = |extra: &[&str]| -> f64 {
+        let mut args = vec!["verify", "--stability"];
+        let path = p1();
+        args.push(&path);
+        args.extend_from_slice(extra);
+        let o = gaitlab(&args);
+        let out = String::from_utf8_lossy(&o.stdout).to_string();
+        let line = out
+            .lines()
+            .find(|l| l.contains("spectral radius"))
+            .unwrap_or_else(|| panic!("{out}"));
+        line.split("spectral radius ")
+            .nth(1)
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|r| r.parse().ok())
+            .unwrap_or_else(|| panic!("{line}"))
+    };
+    let nominal = radius(&[]);
+    assert!(nominal < 1.0, "{nominal}");
+    let weak = radius(&["--kp", "9", "--kd", "3"]);
+    assert!(weak > 1.0, "{weak}");
+}
+
+#[test]
+fn bad_input_is_exit_2() {
+    assert_eq!(
+        gaitlab(&["verify", "/nonexistent.json"]).status.code(),
+        Some(2)
+    );
+    assert_eq!(
+        gaitlab(&["verify", &p1(), "--kp", "0"]).status.code(),
+        Some(2)
+    );
+}
