@@ -40,6 +40,19 @@ fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     assert_eq!((record.intervals, record.bezier_order), (2, 5));
     assert!(record.violation.is_finite() && record.violation > 1e-6);
     assert_eq!((gait.speed, gait.x0), (0.2, -0.14));
+    // Deterministic: the same problem gives the same bytes.
+    let again = dir.path().join("again.json");
+    gaitlab(&[
+        "plan",
+        "--intervals",
+        "2",
+        "--max-iterations",
+        "2",
+        "--quiet",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
 }
 
 #[test]

@@ -191,7 +191,6 @@ fn a_gait_file_round_trips() {
         objective: 1.5e3,
         violation: 2e-3,
         optimality: 0.4,
-        seconds: 1.25,
         intervals: 10,
         bezier_order: 5,
     });

@@ -48,7 +48,8 @@ pub struct StoredState {
     pub dq: Vec<f64>,
 }
 
-/// How the planner ended on a gait (SPEC §8, "the planner's convergence record").
+/// How the planner ended on a gait (SPEC §8, "the planner's convergence record"). No wall-clock
+/// time: the same problem gives the same bytes (`gaitlab plan` prints the time instead).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerRecord {
@@ -60,8 +61,6 @@ pub struct PlannerRecord {
     pub objective: f64,
     pub violation: f64,
     pub optimality: f64,
-    /// Wall-clock seconds of the solve.
-    pub seconds: f64,
     /// Hermite–Simpson intervals per domain and Bézier order of the transcription.
     pub intervals: usize,
     pub bezier_order: usize,
@@ -150,7 +149,6 @@ impl Gait {
                 ("planner.objective", r.objective),
                 ("planner.violation", r.violation),
                 ("planner.optimality", r.optimality),
-                ("planner.seconds", r.seconds),
             ] {
                 if !v.is_finite() {
                     return Err(bad(name, v.to_string(), "a finite number"));

@@ -118,7 +118,6 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         objective: result.objective,
         violation: result.violation,
         optimality: result.optimality,
-        seconds,
         intervals: args.intervals,
         bezier_order: args.bezier_order,
     });
