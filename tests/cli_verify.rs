@@ -82,6 +82,11 @@ fn the_step_to_step_map_is_stable_at_the_papers_gains_and_not_at_tiny_ones() {
     };
     let nominal = radius(&[]);
     assert!(nominal < 1.0, "{nominal}");
+    let o = gaitlab(&["verify", "--stability", &p1()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    // c₂ of ÿ = −225y − 15ẏ (closed form 7.5667) and the measured contraction are reported.
+    assert!(out.contains("c2 = 7.566667e0"), "{out}");
+    assert!(out.contains("measured contraction"), "{out}");
     let weak = radius(&["--kp", "9", "--kd", "3"]);
     assert!(weak > 1.0, "{weak}");
 }

@@ -3,9 +3,11 @@
 
 use gaitlab_sim::controller::Gains;
 use gaitlab_sim::gait::{Gait, PerDomain};
+use gaitlab_sim::outputs::output_kinds;
 use gaitlab_sim::simulate::SimOptions;
-use gaitlab_sim::stability::poincare;
+use gaitlab_sim::stability::{lyapunov_constants, measured_contraction, poincare};
 use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::Domain;
 use serde_json::json;
 
 use crate::cli::VerifyArgs;
@@ -15,6 +17,10 @@ use crate::files::write_atomic;
 /// Perturbation of the Poincaré map's central differences: large against the integrator's
 /// error (rtol 1e-9), small against the map's curvature.
 const POINCARE_STEP: f64 = 1e-6;
+/// Initial deviation (section norm) and steps of the measured contraction: small enough that
+/// the deviation stays in the linear range of the step-to-step map.
+const CONTRACTION_ERROR: f64 = 1e-5;
+const CONTRACTION_STEPS: usize = 6;
 
 /// `gaitlab verify`.
 pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
@@ -54,7 +60,18 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         );
     }
     let stability = if args.stability {
-        let p = poincare(&gait, &walk_options(&base), POINCARE_STEP)
+        let mut lyapunov = Vec::new();
+        for d in Domain::ALL {
+            let c = lyapunov_constants(args.kp, args.kd, output_kinds(d).len())
+                .expect("gains checked > 0");
+            println!(
+                "Lyapunov, {d}: c1 = {:.6e}, c2 = {:.6e}, c3 = {:.6e} (AᵀP + PA = −I)",
+                c.c1, c.c2, c.c3
+            );
+            lyapunov.push(json!({ "domain": d.name(), "c1": c.c1, "c2": c.c2, "c3": c.c3 }));
+        }
+        let walk = walk_options(&base);
+        let p = poincare(&gait, &walk, POINCARE_STEP)
             .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
         println!(
             "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
@@ -70,7 +87,27 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
                 e[0].hypot(e[1])
             );
         }
-        Some(p)
+        // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
+        let deviations = measured_contraction(&gait, &base, CONTRACTION_ERROR, CONTRACTION_STEPS)
+            .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
+        let ratios: Vec<f64> = deviations.windows(2).map(|w| w[1] / w[0]).collect();
+        println!(
+            "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step: {}",
+            ratios
+                .iter()
+                .map(|r| format!("{r:.3}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
+        Some(json!({
+            "lyapunov": lyapunov,
+            "poincare": p,
+            "contraction": {
+                "initial_error": CONTRACTION_ERROR,
+                "deviations": deviations,
+                "ratios": ratios,
+            },
+        }))
     } else {
         None
     };
