@@ -120,6 +120,10 @@ pub struct SimulateArgs {
     pub kp: f64,
     #[arg(long, default_value_t = 15.0)]
     pub kd: f64,
+    /// After the walk, the stability report of the gait under these gains: Lyapunov constants,
+    /// step-to-step map eigenvalues, measured contraction (about 5 s).
+    #[arg(long)]
+    pub stability: bool,
     /// Write the trace (SPEC §8 CSV) here.
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,

@@ -1,4 +1,4 @@
-//! `gaitlab verify` on the shipped P1 gait: it verifies, a nudged Bézier coefficient breaks
+//! `gaitlab verify` (and `simulate --stability`) on the shipped P1 gait: it verifies, a nudged Bézier coefficient breaks
 //! impact invariance at the switch it belongs to, and the step-to-step map tells a stable
 //! controller from an unstable one.
 
@@ -101,4 +101,33 @@ fn bad_input_is_exit_2() {
         gaitlab(&["verify", &p1(), "--kp", "0"]).status.code(),
         Some(2)
     );
+}
+
+#[test]
+fn simulate_appends_the_stability_report_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("run.json");
+    let o = gaitlab(&[
+        "simulate",
+        &p1(),
+        "--steps",
+        "2",
+        "--torque-qp",
+        "--stability",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let radius = v["stability"]["poincare"]["spectral_radius"]
+        .as_f64()
+        .unwrap();
+    assert!(radius > 0.0 && radius < 1.0, "{radius}");
+    assert_eq!(v["stability"]["lyapunov"].as_array().unwrap().len(), 3);
 }

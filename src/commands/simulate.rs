@@ -107,12 +107,27 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
     };
     let result = simulate(&gait, &init, &opts);
     print!("{}", report_text(&gait, &result));
+    let stability = if args.stability {
+        let base = SimOptions {
+            gains: opts.gains.clone(),
+            modified_xd: opts.modified_xd,
+            ..SimOptions::default()
+        };
+        Some(super::verify::stability_report(
+            &gait, &base, args.kp, args.kd,
+        )?)
+    } else {
+        None
+    };
     if let Some(path) = &args.trace {
         write_atomic(path, trace_csv(&result.trace).as_bytes())?;
     }
     if let Some(path) = &args.json {
-        let text =
-            serde_json::to_string_pretty(&report_json(&result)).expect("a report serializes");
+        let mut report = report_json(&result);
+        if let Some(st) = stability {
+            report["stability"] = st;
+        }
+        let text = serde_json::to_string_pretty(&report).expect("a report serializes");
         write_atomic(path, (text + "\n").as_bytes())?;
     }
     let ok = result.termination == Termination::Completed && result.violations().next().is_none();

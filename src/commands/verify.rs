@@ -60,54 +60,7 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         );
     }
     let stability = if args.stability {
-        let mut lyapunov = Vec::new();
-        for d in Domain::ALL {
-            let c = lyapunov_constants(args.kp, args.kd, output_kinds(d).len())
-                .expect("gains checked > 0");
-            println!(
-                "Lyapunov, {d}: c1 = {:.6e}, c2 = {:.6e}, c3 = {:.6e} (AᵀP + PA = −I)",
-                c.c1, c.c2, c.c3
-            );
-            lyapunov.push(json!({ "domain": d.name(), "c1": c.c1, "c2": c.c2, "c3": c.c3 }));
-        }
-        let walk = walk_options(&base);
-        let p = poincare(&gait, &walk, POINCARE_STEP)
-            .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
-        println!(
-            "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
-            p.perturbation,
-            p.spectral_radius,
-            if p.stable { "stable" } else { "UNSTABLE" }
-        );
-        for e in p.eigenvalues.iter().take(4) {
-            println!(
-                "  eigenvalue {:+.4} {:+.4}i  |λ| = {:.4}",
-                e[0],
-                e[1],
-                e[0].hypot(e[1])
-            );
-        }
-        // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
-        let deviations = measured_contraction(&gait, &base, CONTRACTION_ERROR, CONTRACTION_STEPS)
-            .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
-        let ratios: Vec<f64> = deviations.windows(2).map(|w| w[1] / w[0]).collect();
-        println!(
-            "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step: {}",
-            ratios
-                .iter()
-                .map(|r| format!("{r:.3}"))
-                .collect::<Vec<_>>()
-                .join(" ")
-        );
-        Some(json!({
-            "lyapunov": lyapunov,
-            "poincare": p,
-            "contraction": {
-                "initial_error": CONTRACTION_ERROR,
-                "deviations": deviations,
-                "ratios": ratios,
-            },
-        }))
+        Some(stability_report(&gait, &base, args.kp, args.kd)?)
     } else {
         None
     };
@@ -132,4 +85,62 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         )?;
     }
     Ok(if failed.is_empty() { 0 } else { 1 })
+}
+
+/// The stability report (SPEC §6, as far as it goes): the Lyapunov constants per domain, the
+/// linearized step-to-step map and the measured contraction, printed and as JSON. Also
+/// `gaitlab simulate --stability`.
+pub fn stability_report(
+    gait: &Gait,
+    base: &SimOptions,
+    kp: f64,
+    kd: f64,
+) -> Result<serde_json::Value, CliError> {
+    let mut lyapunov = Vec::new();
+    for d in Domain::ALL {
+        let c = lyapunov_constants(kp, kd, output_kinds(d).len()).expect("gains checked > 0");
+        println!(
+            "Lyapunov, {d}: c1 = {:.6e}, c2 = {:.6e}, c3 = {:.6e} (AᵀP + PA = −I)",
+            c.c1, c.c2, c.c3
+        );
+        lyapunov.push(json!({ "domain": d.name(), "c1": c.c1, "c2": c.c2, "c3": c.c3 }));
+    }
+    let walk = walk_options(base);
+    let p = poincare(gait, &walk, POINCARE_STEP)
+        .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
+    println!(
+        "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
+        p.perturbation,
+        p.spectral_radius,
+        if p.stable { "stable" } else { "UNSTABLE" }
+    );
+    for e in p.eigenvalues.iter().take(4) {
+        println!(
+            "  eigenvalue {:+.4} {:+.4}i  |λ| = {:.4}",
+            e[0],
+            e[1],
+            e[0].hypot(e[1])
+        );
+    }
+    // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
+    let deviations = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
+        .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
+    let ratios: Vec<f64> = deviations.windows(2).map(|w| w[1] / w[0]).collect();
+    println!(
+        "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step: {}",
+        ratios
+            .iter()
+            .map(|r| format!("{r:.3}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    Ok(json!({
+        "lyapunov": lyapunov,
+        "poincare": p,
+        "contraction": {
+            "initial_error": CONTRACTION_ERROR,
+            "deviations": deviations,
+            "ratios": ratios,
+        },
+    }))
 }
