@@ -35,15 +35,37 @@ pub enum Command {
     /// impacts on the reconstructed orbit (exit 1 naming what fails); with --stability, the
     /// eigenvalues of the linearized step-to-step map.
     Verify(VerifyArgs),
+    /// The paper's experiment end to end: verify the shipped P1 gait, walk it 40 steps from a
+    /// 0.05 m global-position error, print the tracking and stability report (exit 0 when the
+    /// gait verifies and the walk converges to the desired trajectory).
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ReproduceArgs {
+    /// Gait file (gaitlab.gait/1); the shipped P1 gait when absent.
+    #[arg(long, value_name = "GAIT.json")]
+    pub gait: Option<PathBuf>,
+    /// Global-position error at the start (m): the robot starts this far ahead of x_d.
+    #[arg(long, default_value_t = 0.05, allow_hyphen_values = true)]
+    pub initial_error: f64,
+    /// Steps to walk.
+    #[arg(long, default_value_t = 40)]
+    pub steps: usize,
+    #[command(flatten)]
+    pub sampling: StabilityArgs,
 }
 
 #[derive(Args, Debug)]
 pub struct VerifyArgs {
     /// Gait file (gaitlab.gait/1).
     pub gait: PathBuf,
-    /// Also linearize the step-to-step (Poincaré) map and report its eigenvalues.
+    /// Also report stability (SPEC §6): Lyapunov constants, the Lyapunov ratio ρ (Eq. 44) with
+    /// its ingredients, the step-to-step (Poincaré) map's eigenvalues, the measured contraction.
     #[arg(long)]
     pub stability: bool,
+    #[command(flatten)]
+    pub sampling: StabilityArgs,
     /// PD gains K_p, K_d of the controller that walks the gait.
     #[arg(long, default_value_t = 225.0)]
     pub kp: f64,
@@ -52,6 +74,20 @@ pub struct VerifyArgs {
     /// Write the report as JSON here.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
+}
+
+/// The perturbed walks of the stability report (deterministic for a seed).
+#[derive(Args, Debug, Clone)]
+pub struct StabilityArgs {
+    /// Perturbed walks around the nominal orbit for ε, k_f and the switching-map bounds.
+    #[arg(long, default_value_t = 16)]
+    pub samples: usize,
+    /// Norm of each start perturbation (m, rad, m/s, rad/s in the Poincaré section).
+    #[arg(long, default_value_t = 1e-4, allow_hyphen_values = true)]
+    pub radius: f64,
+    /// Seed of the perturbation directions.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `gaitlab plan --line-search`.
@@ -121,9 +157,11 @@ pub struct SimulateArgs {
     #[arg(long, default_value_t = 15.0)]
     pub kd: f64,
     /// After the walk, the stability report of the gait under these gains: Lyapunov constants,
-    /// step-to-step map eigenvalues, measured contraction (about 5 s).
+    /// the Lyapunov ratio ρ, step-to-step map eigenvalues, measured contraction (a few seconds).
     #[arg(long)]
     pub stability: bool,
+    #[command(flatten)]
+    pub sampling: StabilityArgs,
     /// Write the trace (SPEC §8 CSV) here.
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,

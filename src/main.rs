@@ -1,7 +1,7 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{load_robot, plan, robot, simulate, verify};
+use gaitlab::commands::{load_robot, plan, reproduce, robot, simulate, verify};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -11,6 +11,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
     if let Command::Verify(a) = &cli.command {
         return verify::run(a);
     }
+    if let Command::Reproduce(a) = &cli.command {
+        return reproduce::run(a);
+    }
     let model = load_robot(cli.robot.as_deref())?;
     if let Command::Plan(a) = &cli.command {
         return plan::run(model, a);
@@ -19,7 +22,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
-        Command::Simulate(_) | Command::Plan(_) | Command::Verify(_) => {
+        Command::Simulate(_) | Command::Plan(_) | Command::Verify(_) | Command::Reproduce(_) => {
             unreachable!("handled above")
         }
     }

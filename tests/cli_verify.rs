@@ -130,4 +130,23 @@ fn simulate_appends_the_stability_report_on_request() {
         .unwrap();
     assert!(radius > 0.0 && radius < 1.0, "{radius}");
     assert_eq!(v["stability"]["lyapunov"].as_array().unwrap().len(), 3);
+    // The Lyapunov ratio of Eq. (44) with its ingredients.
+    let ratio = &v["stability"]["ratio"];
+    let rho = ratio["rho"].as_f64().unwrap();
+    assert!(rho.is_finite() && rho > 0.0, "{ratio}");
+    assert_eq!(ratio["a3_holds"].as_bool().unwrap(), rho < 1.0);
+    assert_eq!(ratio["switches"].as_array().unwrap().len(), 3);
+    assert_eq!(ratio["corrections"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn stability_sampling_options_are_checked() {
+    for bad in [["--samples", "0"], ["--radius", "-1"]] {
+        let o = gaitlab(&["verify", "--stability", &p1(), bad[0], bad[1]]);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains(bad[0]),
+            "{bad:?}"
+        );
+    }
 }

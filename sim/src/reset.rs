@@ -256,3 +256,36 @@ pub fn place_on_ground(model: &RobotModel, set: &ContactSet, q: &VectorQ) -> Opt
     }
     Some(q)
 }
+
+/// The state right after the switch that ends `domain` at (q, q̇⁻) (SPEC §3): FA → UA changes
+/// nothing (the heel lifts off); UA → OA is the heel strike; OA → FA puts the landing foot on
+/// the ground ([`place_on_ground`]), applies the toe strike and relabels stance ↔ swing. The
+/// simulator and the stability analysis both switch through this function. Returns the
+/// post-switch (q, q̇) and the impact's outcome, if there is an impact.
+pub fn switch_state(
+    model: &RobotModel,
+    domain: Domain,
+    q: &VectorQ,
+    dq: &VectorQ,
+) -> Result<(VectorQ, VectorQ, Option<ImpactOutcome>)> {
+    let impact = match domain {
+        Domain::FA => return Ok((*q, *dq, None)),
+        Domain::UA => Impact::HeelStrike,
+        Domain::OA => Impact::ToeStrike,
+    };
+    let q = if impact == Impact::ToeStrike {
+        // A soft touch-down may end OA with the toe within ±0.1 mm of the ground.
+        place_on_ground(model, impact.held(), q).ok_or_else(|| SimError::Singular {
+            what: "toe-strike contact rows",
+            domain,
+            detail: "J Jᵀ of the landing foot's rows is singular".into(),
+        })?
+    } else {
+        *q
+    };
+    let out = reset_map(model, impact, &q, dq)?;
+    Ok(match impact {
+        Impact::HeelStrike => (q, out.dq_plus, Some(out)),
+        Impact::ToeStrike => (relabel(&q), relabel(&out.dq_plus), Some(out)),
+    })
+}

@@ -11,7 +11,7 @@ use crate::gait::{Gait, PerDomain};
 use crate::integrator::{dopri_step, next_step_size, State};
 use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
 use crate::outputs::DesiredPosition;
-use crate::reset::{place_on_ground, relabel, reset_map, Impact};
+use crate::reset::switch_state;
 use crate::robot::RobotModel;
 
 /// Simulation settings; `Default` is what `gaitlab simulate` uses.
@@ -582,24 +582,9 @@ impl Run<'_> {
         let fail = |e| Self::failure(step, domain, t, e);
         let ctrl = self.evaluate(domain, t, &x, modified).map_err(fail)?;
         self.observe(step, domain, t, &x, &ctrl);
-        let impact = match domain {
-            Domain::FA => return Ok(x),
-            Domain::UA => Impact::HeelStrike,
-            Domain::OA => Impact::ToeStrike,
-        };
-        let (mut q, dq) = split(&x);
-        if impact == Impact::ToeStrike {
-            // A soft touch-down may end OA with the toe within ±0.1 mm of the ground.
-            q = place_on_ground(self.model, impact.held(), &q).ok_or_else(|| {
-                fail(SimError::Singular {
-                    what: "toe-strike contact rows",
-                    domain,
-                    detail: "J Jᵀ of the landing foot's rows is singular".into(),
-                })
-            })?;
-        }
-        let out = reset_map(self.model, impact, &q, &dq).map_err(fail)?;
-        if !out.admissible() {
+        let (q, dq) = split(&x);
+        let (q_plus, dq_plus, outcome) = switch_state(self.model, domain, &q, &dq).map_err(fail)?;
+        if let Some(out) = outcome.filter(|o| !o.admissible()) {
             self.record().violations.push(Violation {
                 kind: ViolationKind::InadmissibleImpact,
                 step,
@@ -607,13 +592,10 @@ impl Run<'_> {
                 t,
                 value: out.cone_margin.min(out.release_velocity.unwrap_or(0.0)),
                 limit: 0.0,
-                detail: format!("{impact:?}: {:?}", out.violations),
+                detail: format!("{domain} end: {:?}", out.violations),
             });
         }
-        Ok(match impact {
-            Impact::HeelStrike => join(&q, &out.dq_plus),
-            Impact::ToeStrike => join(&relabel(&q), &relabel(&out.dq_plus)),
-        })
+        Ok(join(&q_plus, &dq_plus))
     }
 
     /// Hip impulse with the domain's contacts held:

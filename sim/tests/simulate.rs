@@ -533,25 +533,3 @@ fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
     }
     assert!(post.dq[0] - pre.dq[0] > 0.01, "the hip is pushed forward");
 }
-
-/// c₁, c₂ of ÿ = −225 y − 15 ẏ against the closed-form solution of AᵀP + PA = −I for
-/// A = [[0, 1], [−k_p, −k_d]]: p₁₂ = 1/(2k_p), p₂₂ = (1 + 1/k_p)/(2k_d), p₁₁ = k_p p₂₂ + k_d p₁₂.
-#[test]
-fn lyapunov_constants_match_the_closed_form() {
-    use gaitlab_sim::stability::lyapunov_constants;
-    let (kp, kd): (f64, f64) = (225.0, 15.0);
-    let p12 = 1.0 / (2.0 * kp);
-    let p22 = (1.0 + 1.0 / kp) / (2.0 * kd);
-    let p11 = kp * p22 + kd * p12;
-    let (mean, half) = (
-        (p11 + p22) / 2.0,
-        ((p11 - p22).powi(2) / 4.0 + p12 * p12).sqrt(),
-    );
-    for outputs in [1, 5, 6] {
-        let c = lyapunov_constants(kp, kd, outputs).expect("Hurwitz");
-        assert!((c.c1 - (mean - half)).abs() < 1e-12, "{c:?}");
-        assert!((c.c2 - (mean + half)).abs() < 1e-10, "{c:?}");
-        assert!((c.c3 - 1.0 / (mean + half)).abs() < 1e-12);
-    }
-    assert!(lyapunov_constants(0.0, 15.0, 6).is_none());
-}

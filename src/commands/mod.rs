@@ -1,6 +1,7 @@
 //! One module per command group.
 
 pub mod plan;
+pub mod reproduce;
 pub mod robot;
 pub mod simulate;
 pub mod verify;

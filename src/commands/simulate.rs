@@ -75,6 +75,7 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             )));
         }
     }
+    let ratio_options = args.sampling.ratio_options()?;
     let mut init = InitialCondition::from_gait(&gait, args.initial_error);
     if let Some(p) = &args.state_offset {
         let (dq, ddq) = state_offset(p)?;
@@ -114,7 +115,9 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             ..SimOptions::default()
         };
         Some(super::verify::stability_report(
-            &gait, &base, args.kp, args.kd,
+            &gait,
+            &base,
+            &ratio_options,
         )?)
     } else {
         None

@@ -5,12 +5,14 @@ use gaitlab_sim::controller::Gains;
 use gaitlab_sim::gait::{Gait, PerDomain};
 use gaitlab_sim::outputs::output_kinds;
 use gaitlab_sim::simulate::SimOptions;
-use gaitlab_sim::stability::{lyapunov_constants, measured_contraction, poincare};
-use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::stability::{
+    lyapunov_constants, lyapunov_ratio, measured_contraction, poincare, RatioOptions, RatioReport,
+};
+use gaitlab_sim::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::Domain;
 use serde_json::json;
 
-use crate::cli::VerifyArgs;
+use crate::cli::{StabilityArgs, VerifyArgs};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
@@ -21,6 +23,8 @@ const POINCARE_STEP: f64 = 1e-6;
 /// the deviation stays in the linear range of the step-to-step map.
 const CONTRACTION_ERROR: f64 = 1e-5;
 const CONTRACTION_STEPS: usize = 6;
+/// Deviations below this are the integrator's noise (tolerances 1e-9), not the map's.
+const CONTRACTION_FLOOR: f64 = 1e-9;
 
 /// `gaitlab verify`.
 pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
@@ -45,22 +49,11 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         },
         ..SimOptions::default()
     };
+    let ratio_options = args.sampling.ratio_options()?;
     let report = verify(&gait, &base, &VerifyTolerances::default());
-    println!(
-        "{:<58} {:>11} {:>11}  verdict",
-        "condition", "residual", "tolerance"
-    );
-    for c in &report.conditions {
-        println!(
-            "{:<58} {:>11.3e} {:>11.1e}  {}",
-            c.name,
-            c.residual,
-            c.tolerance,
-            if c.holds { "holds" } else { "FAILS" }
-        );
-    }
+    print_conditions(&report);
     let stability = if args.stability {
-        Some(stability_report(&gait, &base, args.kp, args.kd)?)
+        Some(stability_report(&gait, &base, &ratio_options)?)
     } else {
         None
     };
@@ -87,24 +80,37 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
     Ok(if failed.is_empty() { 0 } else { 1 })
 }
 
-/// The stability report (SPEC §6, as far as it goes): the Lyapunov constants per domain, the
-/// linearized step-to-step map and the measured contraction, printed and as JSON. Also
-/// `gaitlab simulate --stability`.
+/// The stability report (SPEC §6): the Lyapunov constants per domain, the Lyapunov ratio ρ
+/// (Eq. 44) with its ingredients, the linearized step-to-step map and the measured contraction,
+/// printed and as JSON. Also `gaitlab simulate --stability`.
 pub fn stability_report(
     gait: &Gait,
     base: &SimOptions,
-    kp: f64,
-    kd: f64,
+    ro: &RatioOptions,
 ) -> Result<serde_json::Value, CliError> {
     let mut lyapunov = Vec::new();
     for d in Domain::ALL {
-        let c = lyapunov_constants(kp, kd, output_kinds(d).len()).expect("gains checked > 0");
+        let g = base.gains.get(d);
+        let c = lyapunov_constants(g.kp, g.kd, output_kinds(d).len()).expect("gains checked > 0");
         println!(
             "Lyapunov, {d}: c1 = {:.6e}, c2 = {:.6e}, c3 = {:.6e} (AᵀP + PA = −I)",
             c.c1, c.c2, c.c3
         );
         lyapunov.push(json!({ "domain": d.name(), "c1": c.c1, "c2": c.c2, "c3": c.c3 }));
     }
+    // The paper's minimum-norm torques: the same closed-loop errors (ÿ = −K_p y − K_d ẏ) and the
+    // same orbit as the torque QP, which can become infeasible off the orbit of a gait planned
+    // without margins. A ratio that cannot be estimated is reported, and the rest goes on.
+    let ratio = match lyapunov_ratio(gait, base, ro) {
+        Ok(r) => {
+            print_ratio(&r);
+            serde_json::to_value(&r).expect("a report serializes")
+        }
+        Err(e) => {
+            println!("Lyapunov ratio: not estimated: {}", e.0);
+            json!({ "error": e.0 })
+        }
+    };
     let walk = walk_options(base);
     let p = poincare(gait, &walk, POINCARE_STEP)
         .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
@@ -125,9 +131,13 @@ pub fn stability_report(
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let deviations = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
         .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
-    let ratios: Vec<f64> = deviations.windows(2).map(|w| w[1] / w[0]).collect();
+    let ratios: Vec<f64> = deviations
+        .windows(2)
+        .take_while(|w| w[0] >= CONTRACTION_FLOOR)
+        .map(|w| w[1] / w[0])
+        .collect();
     println!(
-        "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step: {}",
+        "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step (until the deviation is below {CONTRACTION_FLOOR:.0e}): {}",
         ratios
             .iter()
             .map(|r| format!("{r:.3}"))
@@ -136,6 +146,7 @@ pub fn stability_report(
     );
     Ok(json!({
         "lyapunov": lyapunov,
+        "ratio": ratio,
         "poincare": p,
         "contraction": {
             "initial_error": CONTRACTION_ERROR,
@@ -143,4 +154,89 @@ pub fn stability_report(
             "ratios": ratios,
         },
     }))
+}
+
+/// One row per condition: residual, tolerance, verdict.
+pub fn print_conditions(report: &VerifyReport) {
+    println!(
+        "{:<58} {:>11} {:>11}  verdict",
+        "condition", "residual", "tolerance"
+    );
+    for c in &report.conditions {
+        println!(
+            "{:<58} {:>11.3e} {:>11.1e}  {}",
+            c.name,
+            c.residual,
+            c.tolerance,
+            if c.holds { "holds" } else { "FAILS" }
+        );
+    }
+}
+
+impl StabilityArgs {
+    /// The checked options of the Lyapunov-ratio sampling.
+    pub fn ratio_options(&self) -> Result<RatioOptions, CliError> {
+        if self.samples == 0 || !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(CliError::BadInput(format!(
+                "--samples {} --radius {}: expected at least one sample and a finite radius > 0",
+                self.samples, self.radius
+            )));
+        }
+        Ok(RatioOptions {
+            samples: self.samples,
+            radius: self.radius,
+            seed: self.seed,
+            ..RatioOptions::default()
+        })
+    }
+}
+
+fn print_ratio(r: &RatioReport) {
+    println!(
+        "switching maps in error coordinates ({} perturbed walks of radius {:.0e}, seed {}):",
+        r.options.samples, r.options.radius, r.options.seed
+    );
+    println!(
+        "  {:<9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}",
+        "switch", "L_x", "L_t", "ε", "max|T−τ|", "sample/≤", "‖Δ(τ,0)‖"
+    );
+    for s in &r.switches {
+        println!(
+            "  {:<9} {:>10.4e} {:>10.4e} {:>10.3e} {:>10.3e} {:>10.3} {:>10.2e}",
+            s.switch,
+            s.l_x,
+            s.l_t,
+            s.epsilon,
+            s.max_time_error,
+            s.sample_bound_ratio,
+            s.linearization.nominal_post
+        );
+    }
+    if let Some(s) = r.switches.iter().find(|s| s.linearization.l_p.is_some()) {
+        println!(
+            "  {}: also depends on the swing heel's foothold p, which x_O lacks: L_p = {:.4e}, max |δp| = {:.3e} m",
+            s.switch,
+            s.linearization.l_p.unwrap_or(0.0),
+            s.max_foothold_offset.unwrap_or(0.0)
+        );
+    }
+    println!(
+        "  k_f = {:.4e}, Δτ = {:.4} / {:.4} / {:.4} s, a_F = {:.4e}, a_O = {:.4e}, g_U = {:.4e}",
+        r.k_f, r.durations[0], r.durations[1], r.durations[2], r.decay_fa, r.decay_oa, r.gain_ua
+    );
+    println!(
+        "Lyapunov ratio ρ = 2 c2F L̄²/c1F = {:.4e} (N̄ = {:.4e}, L̄ = {:.4e}; with the paper's UA gain 1: ρ = {:.4e}): (A3) {}",
+        r.rho,
+        r.n_bar,
+        r.l_bar,
+        r.rho_paper_chain,
+        if r.a3_holds {
+            "holds (ρ < 1)"
+        } else {
+            "not shown (ρ ≥ 1; the condition is sufficient, not necessary)"
+        }
+    );
+    for c in &r.corrections {
+        println!("  correction: {c}");
+    }
 }

@@ -1,5 +1,5 @@
-//! Step-to-step stability of a gait's orbit: the numerically linearized Poincaré map and its
-//! eigenvalues (issue 5, SPEC §6).
+//! The numerically linearized step-to-step (Poincaré) map of a gait's orbit, its eigenvalues, and
+//! the measured step-to-step contraction of a deviation (SPEC §6).
 //!
 //! The section is the start of FA. Its coordinates are the state relative to the stance toe (x_b
 //! measured from it), as deviations from the nominal state in the tangent space of FA's held
@@ -21,25 +21,16 @@
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
+use super::switching::tangent_basis;
+use super::StabilityError;
 use crate::domain::Domain;
-use crate::dynamics::held_rows;
 use crate::gait::Gait;
 use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
+use crate::reset::project_onto_held;
 use crate::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 /// Size of the section's coordinates: 6 + 6 tangent components and the time.
 pub const SECTION_DIM: usize = 13;
-
-fn tangent_basis(gait: &Gait, q: &VectorQ) -> DMatrix<f64> {
-    let kin = Kinematics::new(&gait.robot, q, &VectorQ::zeros());
-    let (j, _) = held_rows::<f64, 3>(&gait.robot, &kin, Domain::FA.contacts());
-    let j = DMatrix::from_fn(3, 9, |r, c| j[(r, c)]);
-    // Eigenvectors of JᵀJ with the six zero eigenvalues span the null space.
-    let eig = (j.transpose() * &j).symmetric_eigen();
-    let mut order: Vec<usize> = (0..9).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
-    DMatrix::from_fn(9, 6, |r, c| eig.eigenvectors[(r, order[c])])
-}
 
 /// The linearized step-to-step map.
 #[derive(Clone, Debug, Serialize)]
@@ -52,20 +43,33 @@ pub struct PoincareReport {
     pub stable: bool,
 }
 
-/// Why the map could not be linearized.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct PoincareError(pub String);
-
 /// The initial condition at tangent deviations (δq, δq̇) and global-position error `e`: the
-/// nominal state at the time when x_d is e behind it.
-fn start(gait: &Gait, dq_pos: &DVector<f64>, dq_vel: &DVector<f64>, e: f64) -> InitialCondition {
+/// nominal state, on the nominal foothold, at the time when x_d is e behind it. The velocity is
+/// projected onto FA's contacts at the perturbed configuration: N b alone would leave
+/// J(q + δq) q̇ = J'(q)[δq] q̇, first order in δq, and the foot would slide.
+pub(super) fn start(
+    gait: &Gait,
+    dq_pos: &DVector<f64>,
+    dq_vel: &DVector<f64>,
+    e: f64,
+) -> Result<InitialCondition, StabilityError> {
     let (q0, dq0) = gait.initial();
-    InitialCondition {
+    let q = q0 + VectorQ::from_column_slice(dq_pos.as_slice());
+    let dq = project_onto_held(
+        &gait.robot,
+        Domain::FA,
+        &q,
+        &(dq0 + VectorQ::from_column_slice(dq_vel.as_slice())),
+    )
+    .ok_or_else(|| {
+        StabilityError("FA's contact rows are singular at the perturbed start".into())
+    })?;
+    Ok(InitialCondition {
         t: -e / gait.speed,
-        q: q0 + VectorQ::from_column_slice(dq_pos.as_slice()),
-        dq: dq0 + VectorQ::from_column_slice(dq_vel.as_slice()),
+        q,
+        dq,
         domain: Domain::FA,
-    }
+    })
 }
 
 /// Section coordinates (N ᵀ q_rel, N ᵀ q̇, e) of a start-of-FA state at time t, with q_rel the
@@ -90,16 +94,14 @@ fn step_map(
     opts: &SimOptions,
     basis: &DMatrix<f64>,
     z: &DVector<f64>,
-) -> Result<DVector<f64>, PoincareError> {
+) -> Result<DVector<f64>, StabilityError> {
     let (q0, dq0) = gait.initial();
-    let dq_pos = basis * z.rows(0, 6);
-    let dq_vel = basis * z.rows(6, 6);
-    let init = InitialCondition {
-        t: z[12],
-        q: q0 + VectorQ::from_column_slice(dq_pos.as_slice()),
-        dq: dq0 + VectorQ::from_column_slice(dq_vel.as_slice()),
-        domain: Domain::FA,
-    };
+    let init = start(
+        gait,
+        &(basis * z.rows(0, 6)),
+        &(basis * z.rows(6, 6)),
+        z[12],
+    )?;
     let run = simulate(
         gait,
         &init,
@@ -113,14 +115,14 @@ fn step_map(
         .iter()
         .find(|r| r.step == 1 && r.domain == Domain::FA)
         .ok_or_else(|| {
-            PoincareError(format!(
+            StabilityError(format!(
                 "a perturbed step did not reach the next FA ({:?})",
                 run.termination
             ))
         })?;
     if let Termination::ModelFailure { message, .. } = &run.termination {
         if run.steps.len() < 2 {
-            return Err(PoincareError(message.clone()));
+            return Err(StabilityError(message.clone()));
         }
     }
     Ok(section(gait, basis, &next.q, &next.dq, next.t) - section(gait, basis, &q0, &dq0, 0.0))
@@ -132,9 +134,9 @@ pub fn poincare_jacobian(
     gait: &Gait,
     opts: &SimOptions,
     h: f64,
-) -> Result<DMatrix<f64>, PoincareError> {
+) -> Result<DMatrix<f64>, StabilityError> {
     let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, &q0);
+    let basis = tangent_basis(gait, Domain::FA, &q0);
     let mut jac = DMatrix::zeros(SECTION_DIM, SECTION_DIM);
     for k in 0..SECTION_DIM {
         let mut z = DVector::zeros(SECTION_DIM);
@@ -148,7 +150,7 @@ pub fn poincare_jacobian(
 }
 
 /// Eigenvalues of the linearized map; stable when all lie inside the unit circle.
-pub fn poincare(gait: &Gait, opts: &SimOptions, h: f64) -> Result<PoincareReport, PoincareError> {
+pub fn poincare(gait: &Gait, opts: &SimOptions, h: f64) -> Result<PoincareReport, StabilityError> {
     let jac = poincare_jacobian(gait, opts, h)?;
     let mut eig: Vec<[f64; 2]> = jac
         .complex_eigenvalues()
@@ -165,53 +167,6 @@ pub fn poincare(gait: &Gait, opts: &SimOptions, h: f64) -> Result<PoincareReport
     })
 }
 
-/// The Lyapunov matrix P of a Hurwitz A: the solution of Aᵀ P + P A = −Q (n×n, by the
-/// Kronecker-form linear system of size n²). `None` if that system is singular (A has two
-/// eigenvalues summing to zero, e.g. A not Hurwitz).
-pub fn lyapunov(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Option<DMatrix<f64>> {
-    let n = a.nrows();
-    let identity = DMatrix::<f64>::identity(n, n);
-    let at = a.transpose();
-    // vec(Aᵀ P + P A) = (I ⊗ Aᵀ + Aᵀ ⊗ I) vec(P) for column-major vec.
-    let k = identity.kronecker(&at) + at.kronecker(&identity);
-    let rhs = DVector::from_iterator(n * n, q.iter().map(|v| -v));
-    let p = k.lu().solve(&rhs)?;
-    let p = DMatrix::from_column_slice(n, n, p.as_slice());
-    Some((&p + p.transpose()) * 0.5)
-}
-
-/// The Lyapunov constants of one domain's closed-loop error dynamics ÿ = −K_p y − K_d ẏ (SPEC §6):
-/// c₁ = λ_min(P), c₂ = λ_max(P), c₃ = λ_min(Q)/λ_max(P), with Q = I, so that
-/// c₁‖e‖² ≤ V ≤ c₂‖e‖² and V̇ ≤ −c₃ V for V = eᵀPe, e = (y, ẏ).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct LyapunovConstants {
-    pub c1: f64,
-    pub c2: f64,
-    pub c3: f64,
-}
-
-/// The constants for gains (K_p, K_d) and `outputs` outputs; `None` unless both gains are > 0.
-pub fn lyapunov_constants(kp: f64, kd: f64, outputs: usize) -> Option<LyapunovConstants> {
-    if !(kp > 0.0 && kd > 0.0) {
-        return None;
-    }
-    let n = 2 * outputs;
-    let mut a = DMatrix::zeros(n, n);
-    for i in 0..outputs {
-        a[(i, outputs + i)] = 1.0;
-        a[(outputs + i, i)] = -kp;
-        a[(outputs + i, outputs + i)] = -kd;
-    }
-    let p = lyapunov(&a, &DMatrix::identity(n, n))?;
-    let eig = p.symmetric_eigenvalues();
-    let (c1, c2) = (eig.min(), eig.max());
-    Some(LyapunovConstants {
-        c1,
-        c2,
-        c3: 1.0 / c2,
-    })
-}
-
 /// The measured step-to-step contraction: the distance, in the section's coordinates (as in
 /// [`poincare`]), between a walk started off the orbit and the unperturbed walk, at the start of
 /// each of `steps` steps. The initial deviation has norm `size` along the diagonal direction of
@@ -222,13 +177,13 @@ pub fn measured_contraction(
     opts: &SimOptions,
     size: f64,
     steps: usize,
-) -> Result<Vec<f64>, PoincareError> {
+) -> Result<Vec<f64>, StabilityError> {
     let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, &q0);
-    let starts = |z: &DVector<f64>| -> Result<Vec<DVector<f64>>, PoincareError> {
+    let basis = tangent_basis(gait, Domain::FA, &q0);
+    let starts = |z: &DVector<f64>| -> Result<Vec<DVector<f64>>, StabilityError> {
         let dq_pos = &basis * z.rows(0, 6);
         let dq_vel = &basis * z.rows(6, 6);
-        let init = start(gait, &dq_pos, &dq_vel, z[12]);
+        let init = start(gait, &dq_pos, &dq_vel, z[12])?;
         let run = simulate(
             gait,
             &init,
@@ -244,7 +199,7 @@ pub fn measured_contraction(
                     .iter()
                     .find(|r| r.step == k && r.domain == Domain::FA)
                     .ok_or_else(|| {
-                        PoincareError(format!("step {k} not reached ({:?})", run.termination))
+                        StabilityError(format!("step {k} not reached ({:?})", run.termination))
                     })?;
                 Ok(section(gait, &basis, &row.q, &row.dq, row.t))
             })

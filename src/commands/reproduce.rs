@@ -1,0 +1,91 @@
+//! `gaitlab reproduce`: the paper's experiment (§4) end to end on the defaults. Verify the shipped
+//! P1 gait, walk it 40 steps from an initial global-position error under K_p = 225, K_d = 15
+//! with the modified x̄_d in OA, and print the tracking and stability report.
+
+use gaitlab_sim::gait::Gait;
+use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::verify::{verify, VerifyTolerances};
+
+use super::simulate::report_text;
+use super::verify::{print_conditions, stability_report};
+use crate::cli::ReproduceArgs;
+use crate::error::CliError;
+
+/// The shipped P1 gait, built into the binary so that `reproduce` runs from any directory.
+const SHIPPED_P1: &str = include_str!("../../gaits/p1-planar7-v0.20.json");
+
+/// The global-position error (m) below which the walk has converged to the desired trajectory.
+const CONVERGED: f64 = 1e-3;
+
+/// `gaitlab reproduce`: exit 0 when the gait verifies, every step is walked and the final
+/// global-position error is below 1 mm (the paper's claim: convergence to x̄_d, hence to x_d);
+/// limit violations on the way are reported, not hidden, and do not change the exit code.
+pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
+    let gait = match &args.gait {
+        Some(path) => Gait::from_file(path)
+            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?,
+        None => Gait::from_json(SHIPPED_P1)
+            .map_err(|e| CliError::BadInput(format!("the built-in P1 gait: {e}")))?,
+    };
+    if !args.initial_error.is_finite() || args.steps == 0 {
+        return Err(CliError::BadInput(format!(
+            "--initial-error {} --steps {}: expected a finite error and at least one step",
+            args.initial_error, args.steps
+        )));
+    }
+    let ratio_options = args.sampling.ratio_options()?;
+    let base = SimOptions::default();
+    println!(
+        "== 1. verify the gait (v = {} m/s, x0 = {} m, L = {:.4} m, T = {:.4} s)",
+        gait.speed,
+        gait.x0,
+        gait.step_length,
+        gait.period()
+    );
+    let report = verify(&gait, &base, &VerifyTolerances::default());
+    print_conditions(&report);
+    let verified = report.conditions.iter().all(|c| c.holds);
+    if verified {
+        println!("verified: every condition holds");
+    } else {
+        let failed: Vec<&str> = report
+            .conditions
+            .iter()
+            .filter(|c| !c.holds)
+            .map(|c| c.name.as_str())
+            .collect();
+        println!("NOT verified: {}", failed.join("; "));
+    }
+    println!(
+        "\n== 2. walk {} steps from a {} m global-position error (K_p = 225, K_d = 15, modified x̄_d in OA)",
+        args.steps, args.initial_error
+    );
+    let opts = SimOptions {
+        steps: args.steps,
+        ..base.clone()
+    };
+    let walk = simulate(
+        &gait,
+        &InitialCondition::from_gait(&gait, args.initial_error),
+        &opts,
+    );
+    print!("{}", report_text(&gait, &walk));
+    println!("\n== 3. stability (SPEC §6)");
+    stability_report(&gait, &base, &ratio_options)?;
+    let walked = walk.termination == Termination::Completed;
+    let converged = walk.final_position_error < CONVERGED;
+    println!(
+        "\nreproduced: gait verified {}, {} of {} steps walked, final global-position error {:.3e} m ({} 1 mm), {} limit violations on the way",
+        if verified { "yes" } else { "NO" },
+        walk.steps_completed(),
+        args.steps,
+        walk.final_position_error,
+        if converged { "below" } else { "NOT below" },
+        walk.violations().count()
+    );
+    Ok(if verified && walked && converged {
+        0
+    } else {
+        1
+    })
+}
