@@ -39,6 +39,88 @@ pub enum Command {
     /// 0.05 m global-position error, print the tracking and stability report (exit 0 when the
     /// gait verifies and the walk converges to the desired trajectory).
     Reproduce(ReproduceArgs),
+    /// Evaluate gaits × scenarios (initial errors, pushes, mass and inertia mismatch, ground
+    /// offsets) in parallel: one row per pair in CSV and JSON lines, a summary table, a
+    /// progress bar on a terminal. `gaitlab batch merge` combines the outputs of shards.
+    Batch(BatchArgs),
+}
+
+#[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct BatchArgs {
+    #[command(subcommand)]
+    pub command: Option<BatchCommand>,
+    #[command(flatten)]
+    pub run: BatchRunArgs,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BatchCommand {
+    /// Combine the JSON-lines outputs of shards into the rows of the unsharded run.
+    Merge(MergeArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// The shards' `.jsonl` files, in any order.
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Output prefix: writes PREFIX.csv and PREFIX.jsonl.
+    #[arg(long, value_name = "PREFIX")]
+    pub out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct BatchRunArgs {
+    /// Gait files (gaitlab.gait/1).
+    pub gaits: Vec<PathBuf>,
+    /// A library index (from `gaitlab library build`) whose members to evaluate.
+    #[arg(long, value_name = "DIR/index.json", conflicts_with = "gaits")]
+    pub index: Option<PathBuf>,
+    /// Steps per walk.
+    #[arg(long, default_value_t = 40)]
+    pub steps: usize,
+    /// Initial global-position errors (m), comma separated.
+    #[arg(
+        long,
+        default_value = "0",
+        value_name = "E1,E2,..",
+        allow_hyphen_values = true
+    )]
+    pub initial_error: String,
+    /// Hip impulses TIME:PX:PZ (s, N·s, N·s), each one scenario besides no push; repeatable.
+    #[arg(long, value_name = "T:PX:PZ", allow_hyphen_values = true)]
+    pub push: Vec<String>,
+    /// Factors on every link mass of the simulated robot, comma separated.
+    #[arg(long, default_value = "1", value_name = "S1,S2,..")]
+    pub mass_scale: String,
+    /// Factors on every link's pitch inertia, comma separated.
+    #[arg(long, default_value = "1", value_name = "S1,S2,..")]
+    pub inertia_scale: String,
+    /// Heights (m) of the ground where the feet land from the first landing on (a step up or
+    /// down), comma separated.
+    #[arg(
+        long,
+        default_value = "0",
+        value_name = "H1,H2,..",
+        allow_hyphen_values = true
+    )]
+    pub ground_offset: String,
+    /// In OA, torques by the QP (default: the minimum-norm solution).
+    #[arg(long)]
+    pub torque_qp: bool,
+    /// Skip each gait's Lyapunov ratio ρ (about 0.5 s per gait).
+    #[arg(long)]
+    pub no_rho: bool,
+    /// Worker threads (default: every core). The output does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Evaluate only shard K of N (1 ≤ K ≤ N): the tasks with task mod N = K − 1.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// Output prefix: writes PREFIX.csv and PREFIX.jsonl (atomically).
+    #[arg(long, value_name = "PREFIX")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]

@@ -8,7 +8,9 @@
 pub use gaitlab_planner as planner;
 pub use gaitlab_sim as sim;
 
+pub mod batch;
 pub mod cli;
 pub mod commands;
 pub mod error;
 pub mod files;
+pub mod library;

@@ -1,7 +1,7 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{load_robot, plan, reproduce, robot, simulate, verify};
+use gaitlab::commands::{batch, load_robot, plan, reproduce, robot, simulate, verify};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -14,6 +14,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
     if let Command::Reproduce(a) = &cli.command {
         return reproduce::run(a);
     }
+    if let Command::Batch(a) = &cli.command {
+        return batch::run_command(a);
+    }
     let model = load_robot(cli.robot.as_deref())?;
     if let Command::Plan(a) = &cli.command {
         return plan::run(model, a);
@@ -22,7 +25,11 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
-        Command::Simulate(_) | Command::Plan(_) | Command::Verify(_) | Command::Reproduce(_) => {
+        Command::Simulate(_)
+        | Command::Plan(_)
+        | Command::Verify(_)
+        | Command::Reproduce(_)
+        | Command::Batch(_) => {
             unreachable!("handled above")
         }
     }

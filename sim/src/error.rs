@@ -43,6 +43,9 @@ pub enum SimError {
     /// The integrator could not meet its tolerance with any step (the dynamics blew up).
     #[error("integration step size underflow at t = {t} s (step {h:e} s)")]
     StepSizeUnderflow { t: f64, h: f64 },
+    /// A domain needed more integration steps than allowed (stiff or nearly singular dynamics).
+    #[error("more than {limit} integration steps in one domain by t = {t} s (stiff or nearly singular dynamics)")]
+    StepLimit { t: f64, limit: usize },
     #[error("I/O error on {path}: {source}")]
     Io {
         path: String,

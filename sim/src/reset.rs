@@ -217,11 +217,17 @@ pub fn project_onto_held(
     }
 }
 
-/// Puts the contact points of a 3-row set on the ground: the minimum-norm change of q (Newton,
-/// at most 5 iterations) that brings the set's z rows to 0 and keeps its x rows where they are.
+/// Puts the contact points of a 3-row set on the ground at height `ground` (m): the minimum-norm
+/// change of q (Newton, at most 5 iterations) that brings the set's z rows to `ground` and keeps
+/// its x rows where they are.
 /// For the soft touch-down that ends OA (see the simulator's guard), where the toe may be up to
 /// 0.1 mm off the ground when the phase ends; the foot is then held where it really lies.
-pub fn place_on_ground(model: &RobotModel, set: &ContactSet, q: &VectorQ) -> Option<VectorQ> {
+pub fn place_on_ground(
+    model: &RobotModel,
+    set: &ContactSet,
+    q: &VectorQ,
+    ground: f64,
+) -> Option<VectorQ> {
     use crate::domain::Axis;
     let coordinate = |q: &VectorQ| -> nalgebra::Vector3<f64> {
         let kin = Kinematics::new(model, q, &VectorQ::zeros());
@@ -240,7 +246,7 @@ pub fn place_on_ground(model: &RobotModel, set: &ContactSet, q: &VectorQ) -> Opt
         if set.rows[r].axis == Axis::X {
             start[r]
         } else {
-            0.0
+            ground
         }
     });
     let mut q = *q;
@@ -260,13 +266,15 @@ pub fn place_on_ground(model: &RobotModel, set: &ContactSet, q: &VectorQ) -> Opt
 /// The state right after the switch that ends `domain` at (q, q̇⁻) (SPEC §3): FA → UA changes
 /// nothing (the heel lifts off); UA → OA is the heel strike; OA → FA puts the landing foot on
 /// the ground ([`place_on_ground`]), applies the toe strike and relabels stance ↔ swing. The
-/// simulator and the stability analysis both switch through this function. Returns the
-/// post-switch (q, q̇) and the impact's outcome, if there is an impact.
+/// simulator and the stability analysis both switch through this function. `ground` is the
+/// height of the ground under the landing foot (m). Returns the post-switch (q, q̇) and the
+/// impact's outcome, if there is an impact.
 pub fn switch_state(
     model: &RobotModel,
     domain: Domain,
     q: &VectorQ,
     dq: &VectorQ,
+    ground: f64,
 ) -> Result<(VectorQ, VectorQ, Option<ImpactOutcome>)> {
     let impact = match domain {
         Domain::FA => return Ok((*q, *dq, None)),
@@ -275,7 +283,7 @@ pub fn switch_state(
     };
     let q = if impact == Impact::ToeStrike {
         // A soft touch-down may end OA with the toe within ±0.1 mm of the ground.
-        place_on_ground(model, impact.held(), q).ok_or_else(|| SimError::Singular {
+        place_on_ground(model, impact.held(), q, ground).ok_or_else(|| SimError::Singular {
             what: "toe-strike contact rows",
             domain,
             detail: "J Jᵀ of the landing foot's rows is singular".into(),

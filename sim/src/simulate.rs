@@ -9,7 +9,7 @@ use crate::domain::{cone_margin, Domain};
 use crate::error::SimError;
 use crate::gait::{Gait, PerDomain};
 use crate::integrator::{dopri_step, next_step_size, State};
-use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
+use crate::kinematics::{ContactPoint, Kinematics, Leg, VectorQ};
 use crate::outputs::DesiredPosition;
 use crate::reset::switch_state;
 use crate::robot::RobotModel;
@@ -41,6 +41,14 @@ pub struct SimOptions {
     pub height_tolerance: f64,
     /// Impulses at the hip.
     pub pushes: Vec<Push>,
+    /// Height (m) of the ground wherever a foot lands, from the first landing on: a step up
+    /// (> 0) or down (< 0) the gait was not planned for. The first stance foot stands on z = 0.
+    /// (The planar feet overlap along x, 0.25 m long against 0.2 m steps, so the step is
+    /// modelled per foot rather than as an edge at some x.)
+    pub ground_offset: f64,
+    /// Integration steps (accepted and rejected) allowed per domain before the run stops as a
+    /// model failure; a nominal domain takes tens to a few hundred.
+    pub max_domain_steps: usize,
 }
 
 impl Default for SimOptions {
@@ -64,6 +72,8 @@ impl Default for SimOptions {
             force_tolerance: 1e-6,
             height_tolerance: 1e-6,
             pushes: Vec::new(),
+            ground_offset: 0.0,
+            max_domain_steps: 20_000,
         }
     }
 }
@@ -243,6 +253,8 @@ struct Run<'a> {
     steps: Vec<StepRecord>,
     trace: Vec<TraceRow>,
     pushes: Vec<Push>,
+    /// The ground height (m) each foot last stood on, [stance, swing] in this step's labels.
+    levels: [f64; 2],
 }
 
 /// Where a domain ended.
@@ -276,6 +288,7 @@ pub fn simulate(gait: &Gait, init: &InitialCondition, opts: &SimOptions) -> SimR
         steps: Vec::new(),
         trace: Vec::new(),
         pushes,
+        levels: [0.0; 2],
     };
     let termination = run.walk(init);
     let last = run.trace.last();
@@ -344,6 +357,15 @@ impl Run<'_> {
         Termination::Completed
     }
 
+    /// The lowest ground (m) a point of `leg`'s foot may reach: its stance level for the stance
+    /// foot; for the swing foot, the lower of where it lifted off and where it will land.
+    fn floor(&self, leg: Leg) -> f64 {
+        match leg {
+            Leg::Stance => self.levels[0],
+            Leg::Swing => self.levels[1].min(self.opts.ground_offset),
+        }
+    }
+
     fn record(&mut self) -> &mut StepRecord {
         self.steps.last_mut().expect("a step is open")
     }
@@ -390,9 +412,13 @@ impl Run<'_> {
         let kin = Kinematics::new(self.model, &q, &dq);
         match domain {
             Domain::FA => ctrl.dynamics.lambda.as_slice()[1],
-            Domain::UA => kin.contact(self.model, ContactPoint::SwHeel).p.y,
+            Domain::UA => {
+                let heel = kin.contact(self.model, ContactPoint::SwHeel).p;
+                heel.y - self.opts.ground_offset
+            }
             Domain::OA => {
-                let toe = kin.contact(self.model, ContactPoint::SwToe).p.y;
+                let toe = kin.contact(self.model, ContactPoint::SwToe).p;
+                let toe = toe.y - self.opts.ground_offset;
                 if toe < -TOUCHDOWN_HEIGHT {
                     toe + TOUCHDOWN_HEIGHT
                 } else if toe <= TOUCHDOWN_HEIGHT {
@@ -434,7 +460,16 @@ impl Run<'_> {
         // f(t, x), reused as the first stage of the next step (first-same-as-last).
         let mut first = Some(join(&x.fixed_rows::<9>(9).into_owned(), &ctrl.dynamics.ddq));
         let mut h = (nominal / 50.0).min(opts.max_step);
+        let mut trials = 0usize;
         loop {
+            trials += 1;
+            if trials > opts.max_domain_steps {
+                let e = SimError::StepLimit {
+                    t,
+                    limit: opts.max_domain_steps,
+                };
+                return DomainEnd::Stop(Self::failure(step, domain, t, e));
+            }
             if t >= t_limit {
                 return DomainEnd::Stop(Termination::GuardNotReached { step, domain, t });
             }
@@ -583,7 +618,12 @@ impl Run<'_> {
         let ctrl = self.evaluate(domain, t, &x, modified).map_err(fail)?;
         self.observe(step, domain, t, &x, &ctrl);
         let (q, dq) = split(&x);
-        let (q_plus, dq_plus, outcome) = switch_state(self.model, domain, &q, &dq).map_err(fail)?;
+        let (q_plus, dq_plus, outcome) =
+            switch_state(self.model, domain, &q, &dq, self.opts.ground_offset).map_err(fail)?;
+        if domain == Domain::OA {
+            // The landed foot is the new stance foot; the released one swings from its level.
+            self.levels = [self.opts.ground_offset, self.levels[0]];
+        }
         if let Some(out) = outcome.filter(|o| !o.admissible()) {
             self.record().violations.push(Violation {
                 kind: ViolationKind::InadmissibleImpact,
@@ -751,7 +791,8 @@ impl Run<'_> {
         let kin = Kinematics::new(m, q, dq);
         for c in ContactPoint::ALL {
             let held = set.rows.iter().any(|r| r.point == c);
-            let z = kin.contact(m, c).p.y;
+            let p = kin.contact(m, c).p;
+            let z = p.y - self.floor(c.leg());
             if !held && z < -opts.height_tolerance {
                 push(
                     ViolationKind::FootBelowGround,

@@ -379,7 +379,7 @@ fn place_on_ground_puts_the_landing_foot_on_the_ground() {
     let before = Kinematics::new(&m, &q, &VectorQ::zeros());
     let heel_x = before.contact(&m, ContactPoint::SwHeel).p.x;
     assert!(before.contact(&m, ContactPoint::SwToe).p.y > 9e-5);
-    let placed = place_on_ground(&m, &TOE_STRIKE_CONTACTS, &q).expect("regular rows");
+    let placed = place_on_ground(&m, &TOE_STRIKE_CONTACTS, &q, 0.0).expect("regular rows");
     let after = Kinematics::new(&m, &placed, &VectorQ::zeros());
     let (heel, toe) = (
         after.contact(&m, ContactPoint::SwHeel).p,

@@ -533,3 +533,51 @@ fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
     }
     assert!(post.dq[0] - pre.dq[0] > 0.01, "the hip is pushed forward");
 }
+
+/// A step up of 3 mm where the feet land: the swing heel strikes on the raised ground, the
+/// landing foot is placed on it, and the next steps stand on it.
+#[test]
+fn a_ground_offset_is_where_the_feet_land() {
+    use gaitlab_sim::gait::Gait;
+    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../gaits/p1-planar7-v0.20.json"
+    );
+    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let m = &gait.robot;
+    let opts = SimOptions {
+        steps: 3,
+        ground_offset: 0.003,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+    assert_eq!(run.steps_completed(), 3, "{:?}", run.termination);
+    let height = |row: &gaitlab_sim::simulate::TraceRow, c: ContactPoint| {
+        Kinematics::new(m, &row.q, &row.dq).contact(m, c).p.y
+    };
+    // In step 0's OA the swing heel is held where it struck: on the raised ground.
+    let oa = run
+        .trace
+        .iter()
+        .find(|r| r.step == 0 && r.domain == Domain::OA)
+        .unwrap();
+    assert!((height(oa, ContactPoint::SwHeel) - 0.003).abs() < 1e-9);
+    // From step 1 on, the stance foot (the foot that landed) stands on it, flat.
+    for row in run
+        .trace
+        .iter()
+        .filter(|r| r.step >= 1 && r.domain == Domain::FA)
+    {
+        for c in [ContactPoint::StHeel, ContactPoint::StToe] {
+            assert!(
+                (height(row, c) - 0.003).abs() < 1e-8,
+                "{c:?} at t = {}",
+                row.t
+            );
+        }
+    }
+    // Step 0's stance foot stayed on z = 0.
+    let fa = run.trace.iter().find(|r| r.step == 0).unwrap();
+    assert!(height(fa, ContactPoint::StHeel).abs() < 1e-9);
+}

@@ -1,5 +1,6 @@
 //! One module per command group.
 
+pub mod batch;
 pub mod plan;
 pub mod reproduce;
 pub mod robot;

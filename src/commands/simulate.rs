@@ -14,7 +14,7 @@ use crate::cli::SimulateArgs;
 use crate::error::CliError;
 use crate::files::write_atomic;
 
-fn parse_push(text: &str) -> Result<Push, CliError> {
+pub fn parse_push(text: &str) -> Result<Push, CliError> {
     let v = text
         .split(':')
         .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()))

@@ -159,7 +159,7 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
             .find(|r| r.step == 0 && r.domain == from && r.t == time)
             .ok_or_else(missing)?;
         let post = if from == Domain::OA {
-            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq)
+            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq, 0.0)
                 .map_err(|e| StabilityError(format!("toe strike: {e}")))?;
             (q, dq)
         } else {

@@ -262,7 +262,7 @@ impl SwitchLinearization {
         };
         let post = |t: f64, z: &DVector<f64>| -> Result<DVector<f64>, StabilityError> {
             let (qz, dqz) = state(z)?;
-            let (qp, dqp, _) = switch_state(&gait.robot, from, &qz, &dqz)
+            let (qp, dqp, _) = switch_state(&gait.robot, from, &qz, &dqz, 0.0)
                 .map_err(|e| StabilityError(format!("switch at the end of {from}: {e}")))?;
             Ok(error_coordinates(frame, to, t, &qp, &dqp, true))
         };

@@ -1,0 +1,250 @@
+//! `gaitlab batch`: gaits × scenarios in parallel, and `gaitlab batch merge` for shards.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+use gaitlab_sim::controller::TorqueSolver;
+use gaitlab_sim::simulate::{Push, SimOptions};
+use gaitlab_sim::stability::RatioOptions;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use super::simulate::parse_push;
+use crate::batch::{merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid};
+use crate::cli::{BatchArgs, BatchCommand, BatchRunArgs, MergeArgs};
+use crate::error::CliError;
+use crate::files::write_atomic;
+use crate::library::LibraryIndex;
+
+/// `gaitlab batch …`.
+pub fn run_command(args: &BatchArgs) -> Result<i32, CliError> {
+    match &args.command {
+        Some(BatchCommand::Merge(m)) => merge_command(m),
+        None => batch(&args.run),
+    }
+}
+
+/// A comma-separated list of finite numbers (each `check`ed) for option `name`.
+fn parse_list(
+    name: &str,
+    text: &str,
+    check: fn(f64) -> bool,
+    what: &str,
+) -> Result<Vec<f64>, CliError> {
+    text.split(',')
+        .map(|s| {
+            let s = s.trim();
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && check(*v))
+                .ok_or_else(|| CliError::BadInput(format!("--{name}: `{s}` is not {what}")))
+        })
+        .collect()
+}
+
+fn parse_shard(text: Option<&str>) -> Result<(usize, usize), CliError> {
+    let Some(text) = text else { return Ok((1, 1)) };
+    let bad = || CliError::BadInput(format!("--shard `{text}`: expected K/N with 1 ≤ K ≤ N"));
+    let (k, n) = text.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+/// The batch's gaits: the files given, or the members of an index.
+fn members(args: &BatchRunArgs) -> Result<Vec<Member>, CliError> {
+    let list = match &args.index {
+        Some(path) => LibraryIndex::from_file(path)
+            .map_err(CliError::BadInput)?
+            .member_paths(path),
+        None => args
+            .gaits
+            .iter()
+            .map(|p| (p.display().to_string(), p.clone()))
+            .collect(),
+    };
+    if list.is_empty() {
+        return Err(CliError::BadInput(
+            "no gaits: give gait files or --index DIR/index.json".into(),
+        ));
+    }
+    Ok(list
+        .into_iter()
+        .map(|(name, path)| Member { name, path })
+        .collect())
+}
+
+fn grid(args: &BatchRunArgs) -> Result<ScenarioGrid, CliError> {
+    let mut pushes: Vec<Option<Push>> = vec![None];
+    for p in &args.push {
+        pushes.push(Some(parse_push(p)?));
+    }
+    Ok(ScenarioGrid {
+        initial_errors: parse_list(
+            "initial-error",
+            &args.initial_error,
+            |_| true,
+            "a finite number",
+        )?,
+        pushes,
+        mass_scales: parse_list(
+            "mass-scale",
+            &args.mass_scale,
+            |v| v > 0.0,
+            "a finite factor > 0",
+        )?,
+        inertia_scales: parse_list(
+            "inertia-scale",
+            &args.inertia_scale,
+            |v| v > 0.0,
+            "a finite factor > 0",
+        )?,
+        ground_offsets: parse_list(
+            "ground-offset",
+            &args.ground_offset,
+            |_| true,
+            "a finite number",
+        )?,
+    })
+}
+
+fn write_outputs(prefix: &Path, rows: &[BatchRow]) -> Result<(), CliError> {
+    let (csv, jsonl) = render(rows);
+    let with = |ext: &str| -> PathBuf {
+        let mut name = prefix.as_os_str().to_owned();
+        name.push(ext);
+        PathBuf::from(name)
+    };
+    write_atomic(&with(".csv"), csv.as_bytes())?;
+    write_atomic(&with(".jsonl"), jsonl.as_bytes())
+}
+
+/// One line per gait: scenarios, how they ended, the largest final error, ρ.
+fn print_summary(rows: &[BatchRow]) {
+    println!(
+        "{:<40} {:>9} {:>5} {:>10} {:>8} {:>6} {:>13} {:>11}",
+        "gait", "scenarios", "ok", "violations", "stopped", "error", "max final |e|", "ρ"
+    );
+    let mut names: Vec<&str> = rows.iter().map(|r| r.gait.as_str()).collect();
+    names.dedup();
+    for name in names {
+        let mine: Vec<&BatchRow> = rows.iter().filter(|r| r.gait == name).collect();
+        let count = |s: &str| mine.iter().filter(|r| r.status == s).count();
+        let worst = mine
+            .iter()
+            .filter_map(|r| r.final_position_error)
+            .fold(None, |a: Option<f64>, e| Some(a.map_or(e, |a| a.max(e))));
+        println!(
+            "{:<40} {:>9} {:>5} {:>10} {:>8} {:>6} {:>13} {:>11}",
+            name,
+            mine.len(),
+            count("ok"),
+            count("violations"),
+            count("stopped"),
+            count("error"),
+            worst.map_or("—".into(), |e| format!("{e:.3e}")),
+            mine[0].rho.map_or("—".into(), |r| format!("{r:.3e}"))
+        );
+        if let Some(r) = mine.iter().find(|r| r.status == "error") {
+            println!("  error: {}", r.error.as_deref().unwrap_or(""));
+        }
+    }
+}
+
+fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
+    let members = members(args)?;
+    let grid = grid(args)?;
+    let shard = parse_shard(args.shard.as_deref())?;
+    if args.steps == 0 {
+        return Err(CliError::BadInput(
+            "--steps 0: expected at least one step".into(),
+        ));
+    }
+    if args.threads == Some(0) {
+        return Err(CliError::BadInput(
+            "--threads 0: expected at least one thread".into(),
+        ));
+    }
+    let opts = BatchOptions {
+        steps: args.steps,
+        sim: SimOptions {
+            torque_solver: if args.torque_qp {
+                TorqueSolver::Qp
+            } else {
+                TorqueSolver::MinimumNorm
+            },
+            ..SimOptions::default()
+        },
+        ratio: (!args.no_rho).then(RatioOptions::default),
+        shard,
+    };
+    let tasks = members.len() * grid.scenarios().len();
+    let mine = (0..tasks).filter(|t| t % shard.1 == shard.0 - 1).count() as u64;
+    let bar = if std::io::stderr().is_terminal() {
+        let bar = ProgressBar::new(mine);
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} walks, {per_sec}, ETA {eta}")
+                .expect("a valid template"),
+        );
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| CliError::Failed(format!("thread pool: {e}")))?;
+    let clock = std::time::Instant::now();
+    let rows = pool.install(|| run(&members, &grid, &opts, &|| bar.inc(1)));
+    bar.finish_and_clear();
+    let seconds = clock.elapsed().as_secs_f64();
+    print_summary(&rows);
+    println!(
+        "{} walks of {} steps ({} gaits × {} scenarios{}) in {seconds:.2} s on {} threads: {:.1} walks/s",
+        rows.len(),
+        args.steps,
+        members.len(),
+        grid.scenarios().len(),
+        if shard.1 > 1 {
+            format!(", shard {}/{}", shard.0, shard.1)
+        } else {
+            String::new()
+        },
+        pool.current_num_threads(),
+        rows.len() as f64 / seconds
+    );
+    if let Some(prefix) = &args.out {
+        write_outputs(prefix, &rows)?;
+    }
+    Ok(0)
+}
+
+fn merge_command(args: &MergeArgs) -> Result<i32, CliError> {
+    let mut rows = Vec::new();
+    for path in &args.shards {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
+        for (i, line) in text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty())
+        {
+            let row: BatchRow = serde_json::from_str(line).map_err(|e| {
+                CliError::BadInput(format!("{} line {}: {e}", path.display(), i + 1))
+            })?;
+            rows.push(row);
+        }
+    }
+    let rows = merge(rows).map_err(|e| CliError::BadInput(format!("merge: {}", e.0)))?;
+    write_outputs(&args.out, &rows)?;
+    println!(
+        "merged {} rows from {} shards",
+        rows.len(),
+        args.shards.len()
+    );
+    Ok(0)
+}

@@ -1,0 +1,154 @@
+//! `gaitlab batch` end to end on the shipped P1 gait: rows per (gait, scenario), the same bytes
+//! whatever the thread count, shards that merge into the unsharded run, a corrupt member that
+//! is a row with its error while the batch goes on, and bad options as exit 2.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use gaitlab::batch::{plant, Scenario};
+use gaitlab::sim::gait::Gait;
+
+fn gaitlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn p1() -> String {
+    format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A batch of P1 and a corrupt member × 2 initial errors × 2 ground offsets, 2 steps.
+fn batch(dir: &Path, prefix: &str, extra: &[&str]) -> (String, String) {
+    let corrupt = dir.join("corrupt.json");
+    std::fs::write(&corrupt, "{ \"schema\": \"gaitlab.gait/1\", ").unwrap();
+    let out = dir.join(prefix);
+    let mut args = vec![
+        "batch".to_string(),
+        p1(),
+        corrupt.display().to_string(),
+        "--steps".into(),
+        "2".into(),
+        "--initial-error".into(),
+        "0,0.01".into(),
+        "--ground-offset".into(),
+        "0,0.003".into(),
+        "--no-rho".into(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+    let o = gaitlab(&args);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let read = |ext: &str| std::fs::read_to_string(format!("{}.{ext}", out.display())).unwrap();
+    (read("csv"), read("jsonl"))
+}
+
+#[test]
+fn rows_are_the_same_bytes_on_one_and_two_threads_and_a_corrupt_member_is_a_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let (csv1, jsonl1) = batch(dir.path(), "one", &["--threads", "1"]);
+    let (csv2, jsonl2) = batch(dir.path(), "two", &["--threads", "2"]);
+    assert_eq!(csv1, csv2);
+    assert_eq!(jsonl1, jsonl2);
+    let rows: Vec<serde_json::Value> = jsonl1
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 8, "2 gaits × 4 scenarios");
+    assert_eq!(csv1.lines().count(), 9, "a header and 8 rows");
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r["task"], i);
+        let walked = r["steps_walked"].as_u64().unwrap();
+        if i < 4 {
+            // P1 walks both steps in every scenario; its OA minimum-norm torques leave the
+            // friction cone (13 N), so it reports violations.
+            assert_eq!(walked, 2, "{r}");
+            assert!(r["final_position_error"].as_f64().unwrap().is_finite());
+        } else {
+            assert_eq!(r["status"], "error", "{r}");
+            assert!(r["error"].as_str().unwrap().contains("corrupt.json"), "{r}");
+            assert_eq!(walked, 0);
+        }
+    }
+    // A 1 cm initial error shows in the largest position error.
+    assert!(rows[2]["max_position_error"].as_f64().unwrap() >= 0.01);
+    assert!(rows[0]["max_position_error"].as_f64().unwrap() < 1e-3);
+}
+
+#[test]
+fn merged_shards_equal_the_unsharded_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, jsonl) = batch(dir.path(), "all", &[]);
+    let mut shards = Vec::new();
+    for k in 1..=3 {
+        batch(
+            dir.path(),
+            &format!("s{k}"),
+            &["--shard", &format!("{k}/3")],
+        );
+        shards.push(dir.path().join(format!("s{k}.jsonl")).display().to_string());
+    }
+    let merged = dir.path().join("merged");
+    let m = merged.display().to_string();
+    let o = gaitlab(&[
+        "batch", "merge", &shards[2], &shards[0], &shards[1], "--out", &m,
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(std::fs::read_to_string(format!("{m}.csv")).unwrap(), csv);
+    assert_eq!(
+        std::fs::read_to_string(format!("{m}.jsonl")).unwrap(),
+        jsonl
+    );
+    // Without shard 2 the merge names a missing task.
+    let o = gaitlab(&["batch", "merge", &shards[0], &shards[2], "--out", &m]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("task 1 is missing"));
+}
+
+#[test]
+fn bad_batch_options_are_exit_2() {
+    let p = p1();
+    for bad in [
+        vec!["batch"],
+        vec!["batch", &p, "--shard", "0/2"],
+        vec!["batch", &p, "--shard", "3/2"],
+        vec!["batch", &p, "--mass-scale", "1,-1"],
+        vec!["batch", &p, "--initial-error", "0,x"],
+        vec!["batch", &p, "--threads", "0"],
+        vec!["batch", "--index", "/nonexistent/index.json"],
+    ] {
+        let o = gaitlab(&bad);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}");
+        assert!(!o.stderr.is_empty(), "{bad:?} says why");
+    }
+}
+
+#[test]
+fn the_scenario_plant_scales_masses_and_inertias() {
+    let gait = Gait::from_file(Path::new(&p1())).unwrap();
+    let s = Scenario {
+        initial_error: 0.0,
+        push: None,
+        mass_scale: 1.1,
+        inertia_scale: 0.5,
+        ground_offset: 0.0,
+    };
+    let g = plant(&gait, &s);
+    let ratio = g.robot.total_mass() / gait.robot.total_mass();
+    assert!((ratio - 1.1).abs() < 1e-12, "{ratio}");
+    assert!((g.robot.torso.inertia / gait.robot.torso.inertia - 0.5).abs() < 1e-12);
+    assert!((g.robot.foot.inertia / gait.robot.foot.inertia - 0.5).abs() < 1e-12);
+}
