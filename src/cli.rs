@@ -43,6 +43,48 @@ pub enum Command {
     /// offsets) in parallel: one row per pair in CSV and JSON lines, a summary table, a
     /// progress bar on a terminal. `gaitlab batch merge` combines the outputs of shards.
     Batch(BatchArgs),
+    /// Gait libraries: plan a family over speeds by continuation, verify each member, write
+    /// one gait file per member and an index.
+    #[command(subcommand)]
+    Library(LibraryCommand),
+}
+
+#[derive(Subcommand, Debug)]
+pub enum LibraryCommand {
+    /// Plan members at speeds A, A + STEP, …, B, each warm-started from its neighbour, verify
+    /// them and write DIR/<robot>-v<speed>.json and DIR/index.json (exit 1 when a member does
+    /// not verify).
+    Build(LibraryBuildArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct LibraryBuildArgs {
+    /// Speeds A:B:STEP (m/s), inclusive.
+    #[arg(long, value_name = "A:B:STEP")]
+    pub speeds: String,
+    /// x_0 of every member (m).
+    #[arg(long, default_value_t = -0.14, allow_hyphen_values = true)]
+    pub x0: f64,
+    #[arg(long, default_value_t = 10)]
+    pub intervals: usize,
+    #[arg(long, default_value_t = 5)]
+    pub bezier_order: usize,
+    /// SQP iterations per member at most.
+    #[arg(long, default_value_t = 40)]
+    pub max_iterations: usize,
+    #[arg(long, value_enum, default_value_t = LineSearch::Filter)]
+    pub line_search: LineSearch,
+    /// Warm start the member nearest this gait's speed from it (else from the seed); the
+    /// others continue outward from their neighbours. A member at the gait's own speed, x_0 and
+    /// transcription is the gait itself.
+    #[arg(long, value_name = "GAIT.json")]
+    pub init: Option<PathBuf>,
+    /// Skip each member's ρ and Poincaré spectral radius.
+    #[arg(long)]
+    pub no_stability: bool,
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug)]

@@ -1,7 +1,7 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{batch, load_robot, plan, reproduce, robot, simulate, verify};
+use gaitlab::commands::{batch, library, load_robot, plan, reproduce, robot, simulate, verify};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -21,6 +21,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
     if let Command::Plan(a) = &cli.command {
         return plan::run(model, a);
     }
+    if let Command::Library(c) = &cli.command {
+        return library::run(model, c);
+    }
     match cli.command {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
@@ -29,7 +32,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         | Command::Plan(_)
         | Command::Verify(_)
         | Command::Reproduce(_)
-        | Command::Batch(_) => {
+        | Command::Batch(_)
+        | Command::Library(_) => {
             unreachable!("handled above")
         }
     }

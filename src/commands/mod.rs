@@ -1,6 +1,7 @@
 //! One module per command group.
 
 pub mod batch;
+pub mod library;
 pub mod plan;
 pub mod reproduce;
 pub mod robot;

@@ -3,7 +3,7 @@
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, Globalization, SqpSettings, SqpStatus};
+use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpStatus};
 use gaitlab_sim::gait::{Gait, PlannerRecord};
 use gaitlab_sim::RobotModel;
 
@@ -12,7 +12,7 @@ use crate::error::CliError;
 use crate::files::write_atomic;
 
 /// Checks the arguments; the error names the option, the value and what was expected.
-fn check(args: &PlanArgs) -> Result<(), CliError> {
+pub fn check(args: &PlanRequest) -> Result<(), CliError> {
     let bad = |name: &str, value: String, expected: &str| {
         Err(CliError::BadInput(format!(
             "--{name} {value}: expected {expected}"
@@ -49,48 +49,62 @@ fn status_name(s: SqpStatus) -> &'static str {
     }
 }
 
-/// The initial guess: `--init`'s gait walked and resampled, else the simulated seed, else (when
-/// the seed's gait cannot walk a step) the kinematic seed.
-fn initial_guess(problem: &GaitProblem, args: &PlanArgs) -> Result<Vec<f64>, CliError> {
-    let shape = SeedShape::for_speed(args.speed, args.x0);
-    match &args.init {
-        Some(path) => {
-            let gait = Gait::from_file(path)
-                .map_err(|e| CliError::BadInput(format!("--init {}: {e}", path.display())))?;
+/// What to plan (the options of `gaitlab plan` other than files).
+#[derive(Clone, Debug)]
+pub struct PlanRequest {
+    pub speed: f64,
+    pub x0: f64,
+    pub intervals: usize,
+    pub bezier_order: usize,
+    pub max_iterations: usize,
+    pub line_search: LineSearch,
+}
+
+/// A planned gait (with its planner record) and how the solve went.
+pub struct Planned {
+    pub gait: Gait,
+    pub log: Vec<IterationLog>,
+    pub status: SqpStatus,
+    pub seconds: f64,
+}
+
+/// The initial guess: the `init` gait walked and resampled (`label` names it in errors), else
+/// the simulated seed, else (when the seed's gait cannot walk a step) the kinematic seed.
+fn initial_guess(
+    problem: &GaitProblem,
+    req: &PlanRequest,
+    init: Option<(&Gait, &str)>,
+) -> Result<Vec<f64>, CliError> {
+    let shape = SeedShape::for_speed(req.speed, req.x0);
+    match init {
+        Some((gait, label)) => {
             if gait.robot != problem.model {
                 return Err(CliError::BadInput(format!(
-                    "--init {}: the gait was planned for another robot than the one given",
-                    path.display()
+                    "{label}: the gait was planned for another robot than the one given"
                 )));
             }
-            from_gait(problem, &gait).map_err(|e| {
-                CliError::BadInput(format!(
-                    "--init {}: the gait does not walk one step ({e})",
-                    path.display()
-                ))
+            from_gait(problem, gait).map_err(|e| {
+                CliError::BadInput(format!("{label}: the gait does not walk one step ({e})"))
             })
         }
         None => Ok(simulated_seed(problem, &shape).unwrap_or_else(|_| seed(problem, &shape))),
     }
 }
 
-/// `gaitlab plan`.
-pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
-    check(args)?;
-    let problem = GaitProblem::new(
-        model,
-        args.speed,
-        args.x0,
-        args.intervals,
-        args.bezier_order,
-    );
-    let x = initial_guess(&problem, args)?;
+/// Plans one gait (SPEC §7) from `init` or the seed.
+pub fn plan_gait(
+    model: RobotModel,
+    req: &PlanRequest,
+    init: Option<(&Gait, &str)>,
+) -> Result<Planned, CliError> {
+    let problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
+    let x = initial_guess(&problem, req, init)?;
     // The cost is O(1e4) in SI units; at 1e-3 it is O(10), like the rows (README, "Solver").
     let settings = SqpSettings {
-        max_iterations: args.max_iterations,
+        max_iterations: req.max_iterations,
         proximal: 1e-2,
         objective_scale: 1e-3,
-        globalization: match args.line_search {
+        globalization: match req.line_search {
             LineSearch::Filter => Globalization::Filter,
             LineSearch::Merit => Globalization::Merit,
         },
@@ -99,18 +113,6 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     let start = std::time::Instant::now();
     let result = solve(&problem, &x, &settings);
     let seconds = start.elapsed().as_secs_f64();
-    if !args.quiet {
-        println!(
-            "{:>4} {:>14} {:>10} {:>10} {:>9} {:>8} {:>8}",
-            "iter", "objective", "violation", "optimality", "step", "eval s", "qp s"
-        );
-        for l in &result.log {
-            println!(
-                "{:>4} {:>14.6e} {:>10.3e} {:>10.3e} {:>9.2e} {:>8.3} {:>8.3}",
-                l.iteration, l.objective, l.violation, l.optimality, l.step, l.eval_time, l.qp_time
-            );
-        }
-    }
     let mut gait = to_gait(&problem, &result.x);
     gait.planner = Some(PlannerRecord {
         status: status_name(result.status).into(),
@@ -118,25 +120,75 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         objective: result.objective,
         violation: result.violation,
         optimality: result.optimality,
-        intervals: args.intervals,
-        bezier_order: args.bezier_order,
+        intervals: req.intervals,
+        bezier_order: req.bezier_order,
     });
     gait.validate().map_err(|e| {
         CliError::Failed(format!(
             "the planner's last iterate is not a valid gait ({e}); nothing written"
         ))
     })?;
-    write_atomic(&args.out, gait.to_json().as_bytes())?;
+    Ok(Planned {
+        gait,
+        log: result.log,
+        status: result.status,
+        seconds,
+    })
+}
+
+/// `gaitlab plan`.
+pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
+    let init = match &args.init {
+        Some(path) => Some(
+            Gait::from_file(path)
+                .map_err(|e| CliError::BadInput(format!("--init {}: {e}", path.display())))?,
+        ),
+        None => None,
+    };
+    let label = args
+        .init
+        .as_ref()
+        .map(|p| format!("--init {}", p.display()))
+        .unwrap_or_default();
+    let req = PlanRequest {
+        speed: args.speed,
+        x0: args.x0,
+        intervals: args.intervals,
+        bezier_order: args.bezier_order,
+        max_iterations: args.max_iterations,
+        line_search: args.line_search,
+    };
+    check(&req)?;
+    let planned = plan_gait(model, &req, init.as_ref().map(|g| (g, label.as_str())))?;
+    if !args.quiet {
+        println!(
+            "{:>4} {:>14} {:>10} {:>10} {:>9} {:>8} {:>8}",
+            "iter", "objective", "violation", "optimality", "step", "eval s", "qp s"
+        );
+        for l in &planned.log {
+            println!(
+                "{:>4} {:>14.6e} {:>10.3e} {:>10.3e} {:>9.2e} {:>8.3} {:>8.3}",
+                l.iteration, l.objective, l.violation, l.optimality, l.step, l.eval_time, l.qp_time
+            );
+        }
+    }
+    write_atomic(&args.out, planned.gait.to_json().as_bytes())?;
+    let rec = planned
+        .gait
+        .planner
+        .as_ref()
+        .expect("a planned gait has its record");
     println!(
-        "{}: {} iterations in {seconds:.2} s, objective {:.6e}, violation {:.3e}, optimality {:.3e}; wrote {}",
-        status_name(result.status),
-        result.log.len(),
-        result.objective,
-        result.violation,
-        result.optimality,
+        "{}: {} iterations in {:.2} s, objective {:.6e}, violation {:.3e}, optimality {:.3e}; wrote {}",
+        rec.status,
+        rec.iterations,
+        planned.seconds,
+        rec.objective,
+        rec.violation,
+        rec.optimality,
         args.out.display()
     );
-    Ok(if result.status == SqpStatus::Converged {
+    Ok(if planned.status == SqpStatus::Converged {
         0
     } else {
         1

@@ -1,0 +1,225 @@
+//! `gaitlab library build`: a gait family by continuation over speed, each member verified.
+
+use gaitlab_sim::gait::Gait;
+use gaitlab_sim::simulate::SimOptions;
+use gaitlab_sim::stability::{lyapunov_ratio, poincare, RatioOptions};
+use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::RobotModel;
+
+use super::plan::{check, plan_gait, PlanRequest};
+use crate::cli::{LibraryBuildArgs, LibraryCommand};
+use crate::error::CliError;
+use crate::files::write_atomic;
+use crate::library::{LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
+
+/// `gaitlab library …`.
+pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError> {
+    match command {
+        LibraryCommand::Build(a) => build(model, a),
+    }
+}
+
+/// A:B:STEP → A, A + STEP, …, B (rounded to µm/s so that names are clean).
+pub fn parse_speeds(text: &str) -> Result<Vec<f64>, CliError> {
+    let bad = || {
+        CliError::BadInput(format!(
+            "--speeds `{text}`: expected A:B:STEP with 0 < A ≤ B and STEP > 0 (m/s)"
+        ))
+    };
+    let v: Vec<f64> = text
+        .split(':')
+        .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<_>>()
+        .ok_or_else(bad)?;
+    let [a, b, step] = v[..] else {
+        return Err(bad());
+    };
+    if !(a > 0.0 && b >= a && step > 0.0) {
+        return Err(bad());
+    }
+    let n = ((b - a) / step + 1e-9).floor() as usize + 1;
+    if n > 1000 {
+        return Err(CliError::BadInput(format!(
+            "--speeds `{text}`: {n} members, at most 1000"
+        )));
+    }
+    Ok((0..n)
+        .map(|k| ((a + k as f64 * step) * 1e6).round() / 1e6)
+        .collect())
+}
+
+/// The planning order: the member nearest `start` first, then outward, each from its neighbour
+/// toward `start`. Pairs (member, neighbour it is warm-started from).
+fn continuation_order(speeds: &[f64], start: f64) -> Vec<(usize, Option<usize>)> {
+    let first = (0..speeds.len())
+        .min_by(|&i, &j| {
+            (speeds[i] - start)
+                .abs()
+                .total_cmp(&(speeds[j] - start).abs())
+        })
+        .expect("at least one speed");
+    let mut order = vec![(first, None)];
+    order.extend((first + 1..speeds.len()).map(|i| (i, Some(i - 1))));
+    order.extend((0..first).rev().map(|i| (i, Some(i + 1))));
+    order
+}
+
+fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
+    let speeds = parse_speeds(&args.speeds)?;
+    let request = |speed: f64| PlanRequest {
+        speed,
+        x0: args.x0,
+        intervals: args.intervals,
+        bezier_order: args.bezier_order,
+        max_iterations: args.max_iterations,
+        line_search: args.line_search,
+    };
+    check(&request(speeds[0]))?;
+    let init = match &args.init {
+        Some(p) => Some(
+            Gait::from_file(p)
+                .map_err(|e| CliError::BadInput(format!("--init {}: {e}", p.display())))?,
+        ),
+        None => None,
+    };
+    std::fs::create_dir_all(&args.out).map_err(|e| CliError::Write {
+        path: args.out.display().to_string(),
+        source: e,
+    })?;
+    let order = continuation_order(&speeds, init.as_ref().map_or(speeds[0], |g| g.speed));
+    let mut planned: Vec<Option<Gait>> = vec![None; speeds.len()];
+    let mut members: Vec<Option<LibraryMember>> = vec![None; speeds.len()];
+    let clock = std::time::Instant::now();
+    println!(
+        "{:<8} {:>8} {:>6} {:>16} {:>12} {:>10} {:>8} {:>9} {:>11} {:>8}  verified",
+        "member",
+        "from",
+        "iters",
+        "status",
+        "objective",
+        "violation",
+        "L (m)",
+        "T (s)",
+        "ρ",
+        "|λ|max"
+    );
+    for (i, from) in order {
+        let req = request(speeds[i]);
+        let (warm, from_name) = match from {
+            Some(j) => (planned[j].as_ref(), format!("v{:.2}", speeds[j])),
+            None => (
+                init.as_ref(),
+                if init.is_some() {
+                    "init".into()
+                } else {
+                    "seed".into()
+                },
+            ),
+        };
+        let label = format!("warm start from {from_name}");
+        // The given gait is the member at its own speed (same x_0 and transcription); a
+        // neighbour that does not walk a step is no warm start: fall back to the seed.
+        let anchor = init.as_ref().filter(|g| {
+            from.is_none()
+                && (g.speed - req.speed).abs() < 1e-9
+                && (g.x0 - req.x0).abs() < 1e-12
+                && g.planner.as_ref().is_some_and(|r| {
+                    r.intervals == req.intervals && r.bezier_order == req.bezier_order
+                })
+        });
+        let (gait, from_name) = match anchor {
+            Some(g) => (g.clone(), "copy".to_string()),
+            None => {
+                let result = match plan_gait(model.clone(), &req, warm.map(|g| (g, label.as_str())))
+                {
+                    Err(CliError::BadInput(_)) if warm.is_some() => {
+                        plan_gait(model.clone(), &req, None)?
+                    }
+                    other => other?,
+                };
+                (result.gait, from_name)
+            }
+        };
+        let member = describe(&gait, args.no_stability);
+        let file = format!("{}-v{:.2}.json", gait.robot.name, speeds[i]);
+        write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
+        let rec = gait
+            .planner
+            .as_ref()
+            .expect("a planned gait has its record");
+        println!(
+            "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",
+            format!("v{:.2}", speeds[i]),
+            from_name,
+            rec.iterations,
+            rec.status,
+            rec.objective,
+            rec.violation,
+            gait.step_length,
+            gait.period(),
+            member.2.map_or("—".into(), |r| format!("{r:.3e}")),
+            member.3.map_or("—".into(), |r| format!("{r:.4}")),
+            if member.0 {
+                "yes".to_string()
+            } else {
+                format!("NO: {}", member.1.as_deref().unwrap_or(""))
+            }
+        );
+        members[i] = Some(LibraryMember {
+            member: format!("v{:.2}", speeds[i]),
+            file,
+            speed: speeds[i],
+            x0: args.x0,
+            status: rec.status.clone(),
+            objective: rec.objective,
+            violation: rec.violation,
+            step_length: gait.step_length,
+            period: gait.period(),
+            verified: member.0,
+            failed_condition: member.1,
+            rho: member.2,
+            spectral_radius: member.3,
+        });
+        planned[i] = Some(gait);
+    }
+    let index = LibraryIndex {
+        schema: LIBRARY_SCHEMA.into(),
+        robot: model.name.clone(),
+        members: members
+            .into_iter()
+            .map(|m| m.expect("every member planned"))
+            .collect(),
+    };
+    let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
+    write_atomic(&args.out.join("index.json"), text.as_bytes())?;
+    let failed = index.members.iter().filter(|m| !m.verified).count();
+    println!(
+        "{} members in {:.1} s, {} verified; wrote {}",
+        index.members.len(),
+        clock.elapsed().as_secs_f64(),
+        index.members.len() - failed,
+        args.out.join("index.json").display()
+    );
+    Ok(if failed == 0 { 0 } else { 1 })
+}
+
+/// (verified, first failing condition, ρ, Poincaré spectral radius) of a member.
+fn describe(gait: &Gait, no_stability: bool) -> (bool, Option<String>, Option<f64>, Option<f64>) {
+    let base = SimOptions::default();
+    let report = verify(gait, &base, &VerifyTolerances::default());
+    let failed = report
+        .conditions
+        .iter()
+        .find(|c| !c.holds)
+        .map(|c| c.name.clone());
+    if no_stability {
+        return (failed.is_none(), failed, None, None);
+    }
+    let rho = lyapunov_ratio(gait, &base, &RatioOptions::default())
+        .ok()
+        .map(|r| r.rho);
+    let radius = poincare(gait, &walk_options(&base), 1e-6)
+        .ok()
+        .map(|p| p.spectral_radius);
+    (failed.is_none(), failed, rho, radius)
+}

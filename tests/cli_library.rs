@@ -1,0 +1,85 @@
+//! `gaitlab library build` on a small family anchored at the shipped P1 gait, and a batch over
+//! its index.
+
+use std::process::{Command, Output};
+
+fn gaitlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lib");
+    let p1 = format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"));
+    let o = gaitlab(&[
+        "library",
+        "build",
+        "--speeds",
+        "0.20:0.21:0.01",
+        "--init",
+        &p1,
+        "--max-iterations",
+        "2",
+        "--no-stability",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["schema"], "gaitlab.library/1");
+    let members = index["members"].as_array().unwrap();
+    assert_eq!(members.len(), 2, "{text}");
+    // The anchor is P1 itself and verifies; its neighbour, after 2 SQP iterations from it, is
+    // written with its record and does not (yet) verify, so the build exits 1.
+    assert_eq!(members[0]["member"], "v0.20");
+    assert_eq!(members[0]["verified"], true, "{text}");
+    assert_eq!(members[1]["member"], "v0.21");
+    assert_eq!(members[1]["verified"], false, "{text}");
+    assert!(members[1]["failed_condition"].is_string());
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    for m in members {
+        let gait = gaitlab::sim::gait::Gait::from_file(&out.join(m["file"].as_str().unwrap()))
+            .expect("each member file reads");
+        assert!((gait.speed - m["speed"].as_f64().unwrap()).abs() < 1e-12);
+        assert_eq!(gait.planner.unwrap().status, m["status"].as_str().unwrap());
+    }
+    // The index feeds a batch: one row per member and scenario.
+    let results = dir.path().join("results");
+    let index_path = out.join("index.json");
+    let o = gaitlab(&[
+        "batch",
+        "--index",
+        index_path.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--no-rho",
+        "--out",
+        results.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let rows = std::fs::read_to_string(dir.path().join("results.jsonl")).unwrap();
+    assert_eq!(rows.lines().count(), 2);
+    assert!(rows.lines().next().unwrap().contains("\"gait\":\"v0.20\""));
+}
+
+#[test]
+fn bad_speeds_are_exit_2() {
+    for bad in ["0.2", "0.3:0.2:0.05", "0.2:0.3:0", "a:b:c", "0:0.1:0.05"] {
+        let o = gaitlab(&["library", "build", "--speeds", bad, "--out", "/tmp/never"]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("--speeds"),
+            "{bad}"
+        );
+    }
+}
