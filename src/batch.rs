@@ -265,6 +265,7 @@ fn evaluate(
         steps: opts.steps,
         pushes: scenario.push.into_iter().collect(),
         ground_offset: scenario.ground_offset,
+        keep_trace: false,
         ..opts.sim.clone()
     };
     let run = simulate(

@@ -49,6 +49,9 @@ pub struct SimOptions {
     /// Integration steps (accepted and rejected) allowed per domain before the run stops as a
     /// model failure; a nominal domain takes tens to a few hundred.
     pub max_domain_steps: usize,
+    /// Keep every sample in [`SimResult::trace`]; when false only the last one (batches, which
+    /// need the per-step records alone, save ~8 MB per 40-step walk).
+    pub keep_trace: bool,
 }
 
 impl Default for SimOptions {
@@ -74,6 +77,7 @@ impl Default for SimOptions {
             pushes: Vec::new(),
             ground_offset: 0.0,
             max_domain_steps: 20_000,
+            keep_trace: true,
         }
     }
 }
@@ -699,6 +703,9 @@ impl Run<'_> {
                 let p = row.point as usize;
                 let a = matches!(row.axis, crate::domain::Axis::Z) as usize;
                 lambda[2 * p + a] = ctrl.dynamics.lambda.as_slice()[i];
+            }
+            if !self.opts.keep_trace {
+                self.trace.clear();
             }
             self.trace.push(TraceRow {
                 t,
