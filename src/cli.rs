@@ -47,6 +47,25 @@ pub enum Command {
     /// one gait file per member and an index.
     #[command(subcommand)]
     Library(LibraryCommand),
+    /// Draw the figures of a trace (SPEC §8 CSV): the paper's Figs. 3 and 4, torques, contact
+    /// forces, tracking errors, a stick-figure strip and an HTML animation of the walk.
+    Plot(PlotArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PlotArgs {
+    /// Trace file written by `gaitlab simulate --trace`.
+    pub trace: PathBuf,
+    /// The gait that was walked, for x_d(t); without it x_d is fitted to the FA rows
+    /// (x_b − y₀ = v t + x₀ holds there exactly).
+    #[arg(long, value_name = "GAIT.json")]
+    pub gait: Option<PathBuf>,
+    /// The step drawn as a stick-figure strip.
+    #[arg(long, default_value_t = 0)]
+    pub step: usize,
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
 }
 
 #[derive(Subcommand, Debug)]
@@ -55,6 +74,18 @@ pub enum LibraryCommand {
     /// them and write DIR/<robot>-v<speed>.json and DIR/index.json (exit 1 when a member does
     /// not verify).
     Build(LibraryBuildArgs),
+    /// Draw a library against speed: objective, step length, durations and ρ
+    /// (writes DIR/library.svg unless --out is given).
+    Plot(LibraryPlotArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct LibraryPlotArgs {
+    /// The library folder (holding index.json).
+    pub dir: PathBuf,
+    /// Where to write the SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -289,6 +320,9 @@ pub struct SimulateArgs {
     /// Write the trace (SPEC §8 CSV) here.
     #[arg(long, value_name = "FILE")]
     pub trace: Option<PathBuf>,
+    /// Write the figures of the walk into this folder (as `gaitlab plot`).
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
     /// Write the report as JSON here.
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,

@@ -12,5 +12,6 @@ pub mod batch;
 pub mod cli;
 pub mod commands;
 pub mod error;
+pub mod figures;
 pub mod files;
 pub mod library;

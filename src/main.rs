@@ -1,7 +1,9 @@
 use clap::Parser;
 
 use gaitlab::cli::{Cli, Command, RobotCommand};
-use gaitlab::commands::{batch, library, load_robot, plan, reproduce, robot, simulate, verify};
+use gaitlab::commands::{
+    batch, library, load_robot, plan, plot, reproduce, robot, simulate, verify,
+};
 use gaitlab::error::CliError;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
@@ -24,6 +26,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
     if let Command::Library(c) = &cli.command {
         return library::run(model, c);
     }
+    if let Command::Plot(a) = &cli.command {
+        return plot::run(model, a);
+    }
     match cli.command {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
@@ -33,7 +38,8 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         | Command::Verify(_)
         | Command::Reproduce(_)
         | Command::Batch(_)
-        | Command::Library(_) => {
+        | Command::Library(_)
+        | Command::Plot(_) => {
             unreachable!("handled above")
         }
     }

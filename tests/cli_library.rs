@@ -48,6 +48,25 @@ fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
         assert!((gait.speed - m["speed"].as_f64().unwrap()).abs() < 1e-12);
         assert_eq!(gait.planner.unwrap().status, m["status"].as_str().unwrap());
     }
+    // `library plot` draws the family: a marker per member in the cost, step-length and three
+    // duration series (ρ was not computed with --no-stability).
+    let o = gaitlab(&["library", "plot", out.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let svg = std::fs::read_to_string(out.join("library.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let circles = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("circle"))
+        .count();
+    assert_eq!(circles, 2 * 5);
+    for caption in ["Step length", "Domain durations", "Lyapunov ratio"] {
+        assert!(svg.contains(caption), "{caption}");
+    }
     // The index feeds a batch: one row per member and scenario.
     let results = dir.path().join("results");
     let index_path = out.join("index.json");

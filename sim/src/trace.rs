@@ -50,3 +50,85 @@ pub fn trace_csv(rows: &[TraceRow]) -> String {
     }
     s
 }
+
+/// Reads a trace written by [`trace_csv`] (SPEC §8). Errors name the line and the column.
+pub fn parse_trace_csv(text: &str) -> Result<Vec<TraceRow>, String> {
+    use crate::domain::Domain;
+    use crate::kinematics::VectorQ;
+    let mut lines = text.lines();
+    let header = lines.next().ok_or("the trace is empty")?;
+    if header.trim() != trace_header() {
+        return Err("line 1: not a gaitlab trace header (SPEC §8 columns)".into());
+    }
+    let names: Vec<String> = trace_header().split(',').map(String::from).collect();
+    let mut rows = Vec::new();
+    for (k, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let n = k + 2;
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.len() != names.len() {
+            return Err(format!(
+                "line {n}: {} columns, expected {}",
+                cells.len(),
+                names.len()
+            ));
+        }
+        let num = |i: usize| -> Result<f64, String> {
+            cells[i]
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| {
+                    format!(
+                        "line {n}, column `{}`: `{}` is not a finite number",
+                        names[i], cells[i]
+                    )
+                })
+        };
+        let step = cells[1].parse::<usize>().map_err(|_| {
+            format!(
+                "line {n}, column `step`: `{}` is not a step number",
+                cells[1]
+            )
+        })?;
+        let domain: Domain = cells[2].parse().map_err(|_| {
+            format!(
+                "line {n}, column `domain`: `{}` is not FA, UA or OA",
+                cells[2]
+            )
+        })?;
+        let vec9 = |first: usize| -> Result<VectorQ, String> {
+            let mut v = VectorQ::zeros();
+            for i in 0..9 {
+                v[i] = num(first + i)?;
+            }
+            Ok(v)
+        };
+        let mut u = [0.0; 6];
+        for (i, x) in u.iter_mut().enumerate() {
+            *x = num(30 + i)?;
+        }
+        let mut lambda = [0.0; 8];
+        for (i, x) in lambda.iter_mut().enumerate() {
+            *x = num(36 + i)?;
+        }
+        let optional = |first: usize| -> Result<Vec<f64>, String> {
+            (first..first + 6)
+                .take_while(|&i| !cells[i].is_empty())
+                .map(num)
+                .collect()
+        };
+        rows.push(TraceRow {
+            t: num(0)?,
+            step,
+            domain,
+            q: vec9(3)?,
+            dq: vec9(12)?,
+            ddq: vec9(21)?,
+            u,
+            lambda,
+            y: optional(44)?,
+            dy: optional(50)?,
+        });
+    }
+    Ok(rows)
+}

@@ -581,3 +581,29 @@ fn a_ground_offset_is_where_the_feet_land() {
     let fa = run.trace.iter().find(|r| r.step == 0).unwrap();
     assert!(height(fa, ContactPoint::StHeel).abs() < 1e-9);
 }
+
+/// A written trace reads back to the same samples, bit for bit.
+#[test]
+fn a_trace_round_trips_through_its_csv() {
+    use gaitlab_sim::gait::Gait;
+    use gaitlab_sim::trace::{parse_trace_csv, trace_csv};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../gaits/p1-planar7-v0.20.json"
+    );
+    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let opts = SimOptions {
+        steps: 1,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.01), &opts);
+    let back = parse_trace_csv(&trace_csv(&run.trace)).expect("our own trace reads");
+    assert_eq!(back.len(), run.trace.len());
+    for (a, b) in run.trace.iter().zip(&back) {
+        assert_eq!((a.t, a.step, a.domain), (b.t, b.step, b.domain));
+        assert_eq!((a.q, a.dq, a.ddq), (b.q, b.dq, b.ddq));
+        assert_eq!((a.u, a.lambda), (b.u, b.lambda));
+        assert_eq!((&a.y, &a.dy), (&b.y, &b.dy));
+    }
+    assert!(parse_trace_csv("t,step\n1,2\n").is_err());
+}

@@ -7,8 +7,9 @@ use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
 use gaitlab_sim::RobotModel;
 
 use super::plan::{check, plan_gait, PlanRequest};
-use crate::cli::{LibraryBuildArgs, LibraryCommand};
+use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
+use crate::figures::{family, FamilyPoint};
 use crate::files::write_atomic;
 use crate::library::{LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
 
@@ -16,7 +17,35 @@ use crate::library::{LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
 pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError> {
     match command {
         LibraryCommand::Build(a) => build(model, a),
+        LibraryCommand::Plot(a) => plot(a),
     }
+}
+
+/// `gaitlab library plot DIR`.
+fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
+    let index_path = args.dir.join("index.json");
+    let index = LibraryIndex::from_file(&index_path).map_err(CliError::BadInput)?;
+    let mut points = Vec::new();
+    for (m, (_, path)) in index.members.iter().zip(index.member_paths(&index_path)) {
+        let gait = Gait::from_file(&path)
+            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
+        points.push(FamilyPoint {
+            speed: m.speed,
+            objective: m.objective,
+            step_length: m.step_length,
+            durations: [gait.durations.fa, gait.durations.ua, gait.durations.oa],
+            rho: m.rho,
+        });
+    }
+    points.sort_by(|a, b| a.speed.total_cmp(&b.speed));
+    let svg = family(&points).map_err(CliError::BadInput)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.dir.join("library.svg"));
+    write_atomic(&out, svg.as_bytes())?;
+    println!("wrote {}", out.display());
+    Ok(0)
 }
 
 /// A:B:STEP → A, A + STEP, …, B (rounded to µm/s so that names are clean).

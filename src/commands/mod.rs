@@ -3,6 +3,7 @@
 pub mod batch;
 pub mod library;
 pub mod plan;
+pub mod plot;
 pub mod reproduce;
 pub mod robot;
 pub mod simulate;

@@ -125,6 +125,13 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
     if let Some(path) = &args.trace {
         write_atomic(path, trace_csv(&result.trace).as_bytes())?;
     }
+    if let Some(dir) = &args.plot {
+        for path in
+            super::plot::write_figures(dir, &result.trace, &gait.robot, gait.speed, gait.x0, 0)?
+        {
+            println!("wrote {path}");
+        }
+    }
     if let Some(path) = &args.json {
         let mut report = report_json(&result);
         if let Some(st) = stability {
