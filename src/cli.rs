@@ -207,6 +207,13 @@ pub struct ReproduceArgs {
     /// Steps to walk.
     #[arg(long, default_value_t = 40)]
     pub steps: usize,
+    /// Blend the reference from the initial state over the first FA (beyond the paper, which
+    /// modifies x_d in OA only).
+    #[arg(long)]
+    pub blend_start: bool,
+    /// OA's torques by the QP that keeps limits and friction cones (the paper: minimum norm).
+    #[arg(long)]
+    pub torque_qp: bool,
     #[command(flatten)]
     pub sampling: StabilityArgs,
 }
@@ -302,6 +309,10 @@ pub struct SimulateArgs {
     /// Track the original x_d in OA instead of the modified x̄_d.
     #[arg(long)]
     pub no_modified_xd: bool,
+    /// Also blend the reference from the initial state over the first FA (as x̄_d does in OA),
+    /// so that an initial error is taken out smoothly.
+    #[arg(long)]
+    pub blend_start: bool,
     /// In OA, choose torques by a QP that also keeps them within limits and the contact forces
     /// in their friction cones (default: the minimum-norm solution).
     #[arg(long)]
@@ -311,10 +322,10 @@ pub struct SimulateArgs {
     pub kp: f64,
     #[arg(long, default_value_t = 15.0)]
     pub kd: f64,
-    /// After the walk, the stability report of the gait under these gains: Lyapunov constants,
-    /// the Lyapunov ratio ρ, step-to-step map eigenvalues, measured contraction (a few seconds).
+    /// Skip the stability report that ends every run (Lyapunov constants, the Lyapunov ratio
+    /// ρ, step-to-step map eigenvalues, measured contraction; about 3 s).
     #[arg(long)]
-    pub stability: bool,
+    pub no_stability: bool,
     #[command(flatten)]
     pub sampling: StabilityArgs,
     /// Write the trace (SPEC §8 CSV) here.

@@ -594,17 +594,17 @@ function draw(f) {{
   }});
   document.getElementById("info").textContent = ` t = ${{f.t.toFixed(2)}} s, step ${{f.s}}, ${{f.d}}`;
 }}
-function tick(now) {{
+function tick() {{
+  const now = performance.now();
   if (last !== null && playing) clock += (now - last) / 1000 * parseFloat(document.getElementById("speed").value);
   last = now;
   const i = Math.floor(clock * 30) % frames.length;
   draw(frames[i]);
-  window.gaitlabFrame = i;
-  requestAnimationFrame(tick);
+  document.body.dataset.frame = i;
 }}
-window.gaitlabFrames = frames.length;
+document.body.dataset.frames = frames.length;
 draw(frames[0]);
-requestAnimationFrame(tick);
+setInterval(tick, 1000 / 30);
 </script></body></html>
 "##,
         duration = t1 - t0

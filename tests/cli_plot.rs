@@ -55,6 +55,7 @@ fn every_figure_is_written_parses_and_holds_its_series() {
     let o = gaitlab(&[
         "simulate",
         &p1(),
+        "--no-stability",
         "--steps",
         "3",
         "--initial-error",
@@ -158,6 +159,7 @@ fn bad_plot_input_is_exit_2() {
     gaitlab(&[
         "simulate",
         &p1(),
+        "--no-stability",
         "--steps",
         "1",
         "--trace",
@@ -173,4 +175,61 @@ fn bad_plot_input_is_exit_2() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no step 7"));
+}
+
+/// The animation page plays in a browser: headless Chromium loads it, the script runs, and after
+/// two seconds of virtual time it shows a later frame. Without a Chromium the test says so and
+/// passes, unless GAITLAB_REQUIRE_BROWSER is set (CI installs Chromium and sets it).
+#[test]
+fn the_animation_plays_in_headless_chromium() {
+    let browser = std::env::var("GAITLAB_CHROMIUM").unwrap_or_else(|_| "chromium".into());
+    let required = std::env::var_os("GAITLAB_REQUIRE_BROWSER").is_some();
+    if Command::new(&browser).arg("--version").output().is_err() {
+        assert!(
+            !required,
+            "GAITLAB_REQUIRE_BROWSER is set but `{browser}` does not run"
+        );
+        eprintln!("SKIPPED: no `{browser}` to open the animation in (set GAITLAB_CHROMIUM)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let figs = dir.path().join("figs");
+    let o = gaitlab(&[
+        "simulate",
+        &p1(),
+        "--no-stability",
+        "--steps",
+        "3",
+        "--plot",
+        figs.to_str().unwrap(),
+    ]);
+    assert!(o.status.code().is_some());
+    let page = format!("file://{}", figs.join("walk.html").display());
+    let out = Command::new(&browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=2000",
+            "--dump-dom",
+            &page,
+        ])
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let attr = |name: &str| -> usize {
+        dom.split(&format!("{name}=\""))
+            .nth(1)
+            .and_then(|r| r.split('"').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {name} in the page: {dom}"))
+    };
+    // Three steps of 1.015 s at 30 frames per second.
+    assert_eq!(attr("data-frames"), 93);
+    let frame = attr("data-frame");
+    assert!(
+        frame > 30,
+        "the animation advanced to frame {frame} after 2 s"
+    );
+    assert!(dom.contains("t = "), "the frame's time is shown");
 }

@@ -1,4 +1,4 @@
-//! `gaitlab verify` (and `simulate --stability`) on the shipped P1 gait: it verifies, a nudged Bézier coefficient breaks
+//! `gaitlab verify` (and the stability report that ends `simulate`) on the shipped P1 gait: it verifies, a nudged Bézier coefficient breaks
 //! impact invariance at the switch it belongs to, and the step-to-step map tells a stable
 //! controller from an unstable one.
 
@@ -104,7 +104,7 @@ fn bad_input_is_exit_2() {
 }
 
 #[test]
-fn simulate_appends_the_stability_report_on_request() {
+fn simulate_ends_with_the_stability_report() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("run.json");
     let o = gaitlab(&[
@@ -113,7 +113,6 @@ fn simulate_appends_the_stability_report_on_request() {
         "--steps",
         "2",
         "--torque-qp",
-        "--stability",
         "--json",
         json.to_str().unwrap(),
     ]);

@@ -60,3 +60,47 @@ fn every_shipped_gait_is_feasible_and_walks_its_orbit() {
         }
     }
 }
+
+/// Issue 3's experiment on the shipped P1 gait: from a 0.05 m initial global-position error the
+/// robot converges to the desired trajectory and walks 40 steps. With the reference blended from
+/// the start over the first FA (as x̄_d does in OA) and OA's torques by the QP, no violation
+/// occurs; with the paper's controller alone (x̄_d in OA only, minimum-norm torques) it still
+/// converges, but the first step's ÿ = −K_p e₀ asks more of the feet than friction gives.
+#[test]
+fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
+    let (_, gait) = shipped()
+        .into_iter()
+        .find(|(name, _)| name.contains("p1"))
+        .expect("P1 ships");
+    let init = InitialCondition::from_gait(&gait, 0.05);
+    let blended = SimOptions {
+        steps: 40,
+        blend_start: true,
+        torque_solver: TorqueSolver::Qp,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &init, &blended);
+    assert_eq!(run.termination, Termination::Completed);
+    assert_eq!(run.steps_completed(), 40);
+    let violations: Vec<_> = run.violations().collect();
+    assert!(violations.is_empty(), "{violations:?}");
+    assert!(
+        run.final_position_error < 1e-8,
+        "{}",
+        run.final_position_error
+    );
+    let paper = simulate(
+        &gait,
+        &init,
+        &SimOptions {
+            steps: 40,
+            ..SimOptions::default()
+        },
+    );
+    assert_eq!(paper.steps_completed(), 40);
+    assert!(paper.final_position_error < 1e-8);
+    assert!(paper.steps[0]
+        .violations
+        .iter()
+        .any(|v| v.kind == gaitlab::sim::simulate::ViolationKind::FrictionCone));
+}

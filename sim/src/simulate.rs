@@ -52,6 +52,10 @@ pub struct SimOptions {
     /// Keep every sample in [`SimResult::trace`]; when false only the last one (batches, which
     /// need the per-step records alone, save ~8 MB per 40-step walk).
     pub keep_trace: bool,
+    /// Blend x_d from the initial state as x̄_d does in OA, over the whole first domain: a start
+    /// off x_d is then brought onto it smoothly instead of by ÿ = −K_p e₀, which at e₀ = 5 cm
+    /// asks 11 m/s² of the hip, beyond what friction can give (an extension of SPEC §4).
+    pub blend_start: bool,
 }
 
 impl Default for SimOptions {
@@ -78,6 +82,7 @@ impl Default for SimOptions {
             ground_offset: 0.0,
             max_domain_steps: 20_000,
             keep_trace: true,
+            blend_start: false,
         }
     }
 }
@@ -191,8 +196,9 @@ impl SimResult {
     }
 }
 
-/// The modified desired position of an OA phase (SPEC §4):
-/// x̄_d(t) = x_d(t) + (e₀ + ė₀ (t − t₀)) b(σ), σ = (t − t₀)/(T_O/2), b = 1 − 3σ² + 2σ³ on [0, 1].
+/// A modified desired position (SPEC §4): x̄_d(t) = x_d(t) + (e₀ + ė₀ (t − t₀)) b(σ),
+/// σ = (t − t₀)/half, with the cubic blend b(σ) = 1 − 3σ² + 2σ³ on [0, 1] and 0 afterwards
+/// (`half` = T_O/2 in OA).
 #[derive(Clone, Copy, Debug)]
 pub struct ModifiedPosition {
     pub t0: f64,
@@ -332,14 +338,23 @@ impl Run<'_> {
             });
             let first = if step == 0 { init.domain as usize } else { 0 };
             for domain in Domain::ALL.into_iter().skip(first) {
-                let modified = (domain == Domain::OA && self.opts.modified_xd).then(|| {
+                let blend = (domain == Domain::OA && self.opts.modified_xd)
+                    || (step == 0 && domain == init.domain && self.opts.blend_start);
+                let modified = blend.then(|| {
                     let (q, dq) = split(&x);
                     let base = self.gait.desired_position(t);
                     ModifiedPosition {
                         t0: t,
                         e0: q[0] - base.x,
                         de0: dq[0] - base.dx,
-                        half: self.gait.durations.oa / 2.0,
+                        // OA: SPEC §4's half phase. The start: the whole first domain; over
+                        // its first half the jump of x̄_d's acceleration at σ = 1,
+                        // e₀·6/(T_F/2)², pulled the stance toe (−47 N, measured at 5 cm).
+                        half: if domain == Domain::OA {
+                            self.gait.durations.oa / 2.0
+                        } else {
+                            *self.gait.durations.get(domain)
+                        },
                     }
                 });
                 let nominal = *self.gait.durations.get(domain);

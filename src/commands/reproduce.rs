@@ -2,6 +2,7 @@
 //! P1 gait, walk it 40 steps from an initial global-position error under K_p = 225, K_d = 15
 //! with the modified x̄_d in OA, and print the tracking and stability report.
 
+use gaitlab_sim::controller::TorqueSolver;
 use gaitlab_sim::gait::Gait;
 use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
 use gaitlab_sim::verify::{verify, VerifyTolerances};
@@ -57,11 +58,20 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
         println!("NOT verified: {}", failed.join("; "));
     }
     println!(
-        "\n== 2. walk {} steps from a {} m global-position error (K_p = 225, K_d = 15, modified x̄_d in OA)",
-        args.steps, args.initial_error
+        "\n== 2. walk {} steps from a {} m global-position error (K_p = 225, K_d = 15, modified x̄_d in OA{}{})",
+        args.steps,
+        args.initial_error,
+        if args.blend_start { " and from the start" } else { "" },
+        if args.torque_qp { ", OA torques by the QP" } else { "" }
     );
     let opts = SimOptions {
         steps: args.steps,
+        blend_start: args.blend_start,
+        torque_solver: if args.torque_qp {
+            TorqueSolver::Qp
+        } else {
+            TorqueSolver::MinimumNorm
+        },
         ..base.clone()
     };
     let walk = simulate(

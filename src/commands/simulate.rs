@@ -94,6 +94,7 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             oa: gains,
         },
         modified_xd: !args.no_modified_xd,
+        blend_start: args.blend_start,
         torque_solver: if args.torque_qp {
             TorqueSolver::Qp
         } else {
@@ -108,19 +109,28 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
     };
     let result = simulate(&gait, &init, &opts);
     print!("{}", report_text(&gait, &result));
-    let stability = if args.stability {
+    // The stability report of the gait under this controller ends every run (SPEC §6); a
+    // report that cannot be computed is said so, and the run's own outcome stands.
+    let stability = if args.no_stability {
+        None
+    } else {
+        println!(
+            "\nstability of the gait under this controller (SPEC §6; --no-stability skips it):"
+        );
         let base = SimOptions {
             gains: opts.gains.clone(),
             modified_xd: opts.modified_xd,
             ..SimOptions::default()
         };
-        Some(super::verify::stability_report(
-            &gait,
-            &base,
-            &ratio_options,
-        )?)
-    } else {
-        None
+        Some(
+            match super::verify::stability_report(&gait, &base, &ratio_options) {
+                Ok(v) => v,
+                Err(e) => {
+                    println!("stability report not computed: {e}");
+                    json!({ "error": e.to_string() })
+                }
+            },
+        )
     };
     if let Some(path) = &args.trace {
         write_atomic(path, trace_csv(&result.trace).as_bytes())?;
