@@ -102,3 +102,35 @@ fn bad_speeds_are_exit_2() {
         );
     }
 }
+
+/// Continuation works: from P1, the 0.25 m/s member is feasible and verifies within 10 SQP
+/// iterations. (Before the second-order correction covered the inequality rows a full step
+/// violates, this warm start stalled at violation 3.3e-6 on a heel-impulse cone row, with steps
+/// of 1/128, and failed verification.)
+#[test]
+fn a_warm_started_neighbour_verifies_within_ten_iterations() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lib");
+    let p1 = format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"));
+    let o = gaitlab(&[
+        "library",
+        "build",
+        "--speeds",
+        "0.20:0.25:0.05",
+        "--init",
+        &p1,
+        "--max-iterations",
+        "10",
+        "--no-stability",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    let v025 = &index["members"][1];
+    assert_eq!(v025["member"], "v0.25");
+    assert_eq!(v025["verified"], true, "{text}");
+    assert!(v025["violation"].as_f64().unwrap() <= 1e-6);
+}

@@ -369,23 +369,35 @@ fn solve_qp(
     }
 }
 
-/// Second-order correction: the minimum-norm d_c with J_E(x) d_c = −g_E(x + d), so that
-/// x + d + d_c removes the second-order constraint error of a full step (against the Maratos
-/// effect of the ℓ1 merit function). `None` if the projection fails.
+/// Second-order correction: the minimum-norm d_c with J_E(x) d_c = −g_E(x + d) and, for the
+/// inequality rows that the full step violates, J_I(x) d_c ≥ −g_I(x + d), so that x + d + d_c
+/// removes the second-order constraint error of a full step (against the Maratos effect of the
+/// ℓ1 merit function and the filter alike). `None` if the projection fails.
 fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<Vec<f64>> {
     let (n, ne) = (nlp.n(), nlp.n_eq());
+    let violated: Vec<usize> = (ne..g_trial.len()).filter(|&i| g_trial[i] < 0.0).collect();
+    let mut row_of = vec![usize::MAX; g_trial.len()];
+    for (k, &i) in violated.iter().enumerate() {
+        row_of[i] = ne + k;
+    }
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
     for &(i, j, v) in &p.jac {
         if i < ne {
             ar.push(i);
             ac.push(j);
             av.push(v);
+        } else if row_of[i] != usize::MAX {
+            // g_I + J_I d_c ≥ 0 as −J_I d_c + s = g_I, s ≥ 0.
+            ar.push(row_of[i]);
+            ac.push(j);
+            av.push(-v);
         }
     }
-    let a = CscMatrix::new_from_triplets(ne, n, ar, ac, av);
+    let a = CscMatrix::new_from_triplets(ne + violated.len(), n, ar, ac, av);
     let identity = CscMatrix::identity(n);
-    let b: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
-    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne)];
+    let mut b: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
+    b.extend(violated.iter().map(|&i| g_trial[i]));
+    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(violated.len())];
     let settings = DefaultSettings {
         verbose: false,
         ..DefaultSettings::default()
