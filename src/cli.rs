@@ -70,9 +70,10 @@ pub struct PlotArgs {
 
 #[derive(Subcommand, Debug)]
 pub enum LibraryCommand {
-    /// Plan members at speeds A, A + STEP, …, B, each warm-started from its neighbour, verify
-    /// them and write DIR/<robot>-v<speed>.json and DIR/index.json (exit 1 when a member does
-    /// not verify).
+    /// Plan members at speeds A, A + STEP, …, B, each warm-started from its neighbour (a step
+    /// that does not verify is retried through the midpoint speed, twice at most), verify them
+    /// and write DIR/<robot>-v<speed>.json and DIR/index.json (exit 1 when a member does not
+    /// verify).
     Build(LibraryBuildArgs),
     /// Draw a library against speed: objective, step length, durations and ρ
     /// (writes DIR/library.svg unless --out is given).

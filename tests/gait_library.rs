@@ -104,3 +104,44 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
         .iter()
         .any(|v| v.kind == gaitlab::sim::simulate::ViolationKind::FrictionCone));
 }
+
+/// The shipped family F1 (`gaits/f1`, built by `gaitlab library build`): its index is true to
+/// its files (each member's `verified` is what `verify` finds now), and every verified member
+/// is feasible by its record and walks 40 steps on its orbit with no violation.
+#[test]
+fn the_shipped_family_f1_is_what_its_index_says() {
+    use gaitlab::library::LibraryIndex;
+    use gaitlab::sim::verify::{verify, VerifyTolerances};
+    let index_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/f1/index.json");
+    let index = LibraryIndex::from_file(&index_path).expect("F1 ships with its index");
+    let speeds: Vec<f64> = index.members.iter().map(|m| m.speed).collect();
+    assert_eq!(
+        speeds,
+        [0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45, 0.50],
+        "SPEC §7's F1"
+    );
+    for (member, (name, path)) in index.members.iter().zip(index.member_paths(&index_path)) {
+        let gait = Gait::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!((gait.speed - member.speed).abs() < 1e-12, "{name}");
+        let report = verify(&gait, &SimOptions::default(), &VerifyTolerances::default());
+        let holds = report.conditions.iter().all(|c| c.holds);
+        assert_eq!(
+            holds, member.verified,
+            "{name}: the index says verified = {}",
+            member.verified
+        );
+        if !holds {
+            continue;
+        }
+        assert!(member.violation <= 1e-6, "{name}");
+        let opts = SimOptions {
+            steps: 40,
+            torque_solver: TorqueSolver::Qp,
+            ..SimOptions::default()
+        };
+        let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+        assert_eq!(run.termination, Termination::Completed, "{name}");
+        let violations: Vec<_> = run.violations().collect();
+        assert!(violations.is_empty(), "{name}: {violations:?}");
+    }
+}

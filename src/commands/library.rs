@@ -77,6 +77,16 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f64>, CliError> {
         .collect())
 }
 
+/// A member's name: `v0.20`, or `v0.175` when the speed needs a third decimal.
+fn member_name(speed: f64) -> String {
+    let cents = speed * 100.0;
+    if (cents - cents.round()).abs() < 1e-6 {
+        format!("v{speed:.2}")
+    } else {
+        format!("v{speed:.3}")
+    }
+}
+
 /// The planning order: the member nearest `start` first, then outward, each from its neighbour
 /// toward `start`. Pairs (member, neighbour it is warm-started from).
 fn continuation_order(speeds: &[f64], start: f64) -> Vec<(usize, Option<usize>)> {
@@ -135,7 +145,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     for (i, from) in order {
         let req = request(speeds[i]);
         let (warm, from_name) = match from {
-            Some(j) => (planned[j].as_ref(), format!("v{:.2}", speeds[j])),
+            Some(j) => (planned[j].as_ref(), member_name(speeds[j])),
             None => (
                 init.as_ref(),
                 if init.is_some() {
@@ -159,18 +169,15 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         let (gait, from_name) = match anchor {
             Some(g) => (g.clone(), "copy".to_string()),
             None => {
-                let result = match plan_gait(model.clone(), &req, warm.map(|g| (g, label.as_str())))
-                {
-                    Err(CliError::BadInput(_)) if warm.is_some() => {
-                        plan_gait(model.clone(), &req, None)?
-                    }
-                    other => other?,
+                let gait = match warm {
+                    Some(w) => continue_to(&model, &request, req.speed, w, &label, REFINEMENTS)?,
+                    None => plan_gait(model.clone(), &req, None)?.gait,
                 };
-                (result.gait, from_name)
+                (gait, from_name)
             }
         };
         let member = describe(&gait, args.no_stability);
-        let file = format!("{}-v{:.2}.json", gait.robot.name, speeds[i]);
+        let file = format!("{}-{}.json", gait.robot.name, member_name(speeds[i]));
         write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
         let rec = gait
             .planner
@@ -178,7 +185,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
             .expect("a planned gait has its record");
         println!(
             "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",
-            format!("v{:.2}", speeds[i]),
+            member_name(speeds[i]),
             from_name,
             rec.iterations,
             rec.status,
@@ -195,7 +202,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
             }
         );
         members[i] = Some(LibraryMember {
-            member: format!("v{:.2}", speeds[i]),
+            member: member_name(speeds[i]),
             file,
             speed: speeds[i],
             x0: args.x0,
@@ -230,6 +237,49 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         args.out.join("index.json").display()
     );
     Ok(if failed == 0 { 0 } else { 1 })
+}
+
+/// How many times a failed continuation step is halved (a step from `from` to `speed` that
+/// does not verify is retried through the midpoint speed).
+const REFINEMENTS: usize = 2;
+
+fn verifies(gait: &Gait) -> bool {
+    verify(gait, &SimOptions::default(), &VerifyTolerances::default())
+        .conditions
+        .iter()
+        .all(|c| c.holds)
+}
+
+/// The gait at `speed` planned by continuation from `from`: warm-started from it; when that does
+/// not verify, through the midpoint speed first (up to `depth` halvings). A neighbour that does
+/// not walk a step is no warm start: then the seed.
+fn continue_to(
+    model: &RobotModel,
+    request: &dyn Fn(f64) -> PlanRequest,
+    speed: f64,
+    from: &Gait,
+    label: &str,
+    depth: usize,
+) -> Result<Gait, CliError> {
+    let req = request(speed);
+    let direct = match plan_gait(model.clone(), &req, Some((from, label))) {
+        Err(CliError::BadInput(_)) => plan_gait(model.clone(), &req, None)?.gait,
+        other => other?.gait,
+    };
+    if depth == 0 || verifies(&direct) {
+        return Ok(direct);
+    }
+    let mid = ((speed + from.speed) / 2.0 * 1e6).round() / 1e6;
+    let via = continue_to(model, request, mid, from, label, depth - 1)?;
+    let refined = continue_to(model, request, speed, &via, &format!("v{mid}"), depth - 1)?;
+    let violation = |g: &Gait| g.planner.as_ref().map_or(f64::INFINITY, |r| r.violation);
+    Ok(
+        if verifies(&refined) || violation(&refined) < violation(&direct) {
+            refined
+        } else {
+            direct
+        },
+    )
 }
 
 /// (verified, first failing condition, ρ, Poincaré spectral radius) of a member.
