@@ -87,20 +87,15 @@ fn member_name(speed: f64) -> String {
     }
 }
 
-/// The planning order: the member nearest `start` first, then outward, each from its neighbour
-/// toward `start`. Pairs (member, neighbour it is warm-started from).
-fn continuation_order(speeds: &[f64], start: f64) -> Vec<(usize, Option<usize>)> {
-    let first = (0..speeds.len())
+/// The member nearest `start` (m/s): where the continuation begins.
+fn nearest(speeds: &[f64], start: f64) -> usize {
+    (0..speeds.len())
         .min_by(|&i, &j| {
             (speeds[i] - start)
                 .abs()
                 .total_cmp(&(speeds[j] - start).abs())
         })
-        .expect("at least one speed");
-    let mut order = vec![(first, None)];
-    order.extend((first + 1..speeds.len()).map(|i| (i, Some(i - 1))));
-    order.extend((0..first).rev().map(|i| (i, Some(i + 1))));
-    order
+        .expect("at least one speed")
 }
 
 fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
@@ -125,10 +120,37 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         path: args.out.display().to_string(),
         source: e,
     })?;
-    let order = continuation_order(&speeds, init.as_ref().map_or(speeds[0], |g| g.speed));
-    let mut planned: Vec<Option<Gait>> = vec![None; speeds.len()];
-    let mut members: Vec<Option<LibraryMember>> = vec![None; speeds.len()];
     let clock = std::time::Instant::now();
+    let ctx = Context {
+        model: &model,
+        speeds: &speeds,
+        request: &request,
+        args,
+    };
+    // The anchor first; then the faster and the slower members as two chains in parallel, each
+    // member warm-started from its neighbour toward the anchor (the same results as one chain).
+    let first = nearest(&speeds, init.as_ref().map_or(speeds[0], |g| g.speed));
+    let anchor_name = if init.is_some() { "init" } else { "seed" };
+    let anchor = ctx.member(
+        first,
+        init.as_ref().map(|g| (g, anchor_name.to_string())),
+        true,
+    )?;
+    let chain = |indices: Vec<usize>| -> Result<Vec<Planned>, CliError> {
+        let mut out: Vec<Planned> = Vec::new();
+        for i in indices {
+            let from = out.last().unwrap_or(&anchor);
+            let warm = (&from.gait, member_name(speeds[from.index]));
+            out.push(ctx.member(i, Some(warm), false)?);
+        }
+        Ok(out)
+    };
+    let up: Vec<usize> = (first + 1..speeds.len()).collect();
+    let down: Vec<usize> = (0..first).rev().collect();
+    let (faster, slower) = rayon::join(|| chain(up), || chain(down));
+    let mut all = vec![anchor];
+    all.extend(faster?);
+    all.extend(slower?);
     println!(
         "{:<8} {:>8} {:>6} {:>16} {:>12} {:>10} {:>8} {:>9} {:>11} {:>8}  verified",
         "member",
@@ -142,89 +164,15 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         "ρ",
         "|λ|max"
     );
-    for (i, from) in order {
-        let req = request(speeds[i]);
-        let (warm, from_name) = match from {
-            Some(j) => (planned[j].as_ref(), member_name(speeds[j])),
-            None => (
-                init.as_ref(),
-                if init.is_some() {
-                    "init".into()
-                } else {
-                    "seed".into()
-                },
-            ),
-        };
-        let label = format!("warm start from {from_name}");
-        // The given gait is the member at its own speed (same x_0 and transcription); a
-        // neighbour that does not walk a step is no warm start: fall back to the seed.
-        let anchor = init.as_ref().filter(|g| {
-            from.is_none()
-                && (g.speed - req.speed).abs() < 1e-9
-                && (g.x0 - req.x0).abs() < 1e-12
-                && g.planner.as_ref().is_some_and(|r| {
-                    r.intervals == req.intervals && r.bezier_order == req.bezier_order
-                })
-        });
-        let (gait, from_name) = match anchor {
-            Some(g) => (g.clone(), "copy".to_string()),
-            None => {
-                let gait = match warm {
-                    Some(w) => continue_to(&model, &request, req.speed, w, &label, REFINEMENTS)?,
-                    None => plan_gait(model.clone(), &req, None)?.gait,
-                };
-                (gait, from_name)
-            }
-        };
-        let member = describe(&gait, args.no_stability);
-        let file = format!("{}-{}.json", gait.robot.name, member_name(speeds[i]));
-        write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
-        let rec = gait
-            .planner
-            .as_ref()
-            .expect("a planned gait has its record");
-        println!(
-            "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",
-            member_name(speeds[i]),
-            from_name,
-            rec.iterations,
-            rec.status,
-            rec.objective,
-            rec.violation,
-            gait.step_length,
-            gait.period(),
-            member.2.map_or("—".into(), |r| format!("{r:.3e}")),
-            member.3.map_or("—".into(), |r| format!("{r:.4}")),
-            if member.0 {
-                "yes".to_string()
-            } else {
-                format!("NO: {}", member.1.as_deref().unwrap_or(""))
-            }
-        );
-        members[i] = Some(LibraryMember {
-            member: member_name(speeds[i]),
-            file,
-            speed: speeds[i],
-            x0: args.x0,
-            status: rec.status.clone(),
-            objective: rec.objective,
-            violation: rec.violation,
-            step_length: gait.step_length,
-            period: gait.period(),
-            verified: member.0,
-            failed_condition: member.1,
-            rho: member.2,
-            spectral_radius: member.3,
-        });
-        planned[i] = Some(gait);
+    for p in &all {
+        println!("{}", p.line);
     }
+    all.sort_by_key(|p| p.index);
+    let members: Vec<LibraryMember> = all.into_iter().map(|p| p.member).collect();
     let index = LibraryIndex {
         schema: LIBRARY_SCHEMA.into(),
         robot: model.name.clone(),
-        members: members
-            .into_iter()
-            .map(|m| m.expect("every member planned"))
-            .collect(),
+        members,
     };
     let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
     write_atomic(&args.out.join("index.json"), text.as_bytes())?;
@@ -237,6 +185,102 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         args.out.join("index.json").display()
     );
     Ok(if failed == 0 { 0 } else { 1 })
+}
+
+/// What every member's planning shares.
+struct Context<'a> {
+    model: &'a RobotModel,
+    speeds: &'a [f64],
+    request: &'a (dyn Fn(f64) -> PlanRequest + Sync),
+    args: &'a LibraryBuildArgs,
+}
+
+/// A planned member: its index, gait, index entry and table line.
+struct Planned {
+    index: usize,
+    gait: Gait,
+    member: LibraryMember,
+    line: String,
+}
+
+impl Context<'_> {
+    /// Plans member `i` from `warm` (a gait and its name; the seed when absent), writes its file
+    /// and describes it. With `anchor`, a warm gait at the member's own speed, x_0 and
+    /// transcription is taken as the member itself.
+    fn member(
+        &self,
+        i: usize,
+        warm: Option<(&Gait, String)>,
+        anchor: bool,
+    ) -> Result<Planned, CliError> {
+        let (speeds, args) = (self.speeds, self.args);
+        let req = (self.request)(speeds[i]);
+        let same = |g: &Gait| {
+            anchor
+                && (g.speed - req.speed).abs() < 1e-9
+                && (g.x0 - req.x0).abs() < 1e-12
+                && g.planner.as_ref().is_some_and(|r| {
+                    r.intervals == req.intervals && r.bezier_order == req.bezier_order
+                })
+        };
+        let (gait, from_name) = match warm {
+            Some((g, _)) if same(g) => (g.clone(), "copy".to_string()),
+            Some((g, name)) => {
+                let label = format!("warm start from {name}");
+                let gait =
+                    continue_to(self.model, self.request, req.speed, g, &label, REFINEMENTS)?;
+                (gait, name)
+            }
+            None => (
+                plan_gait(self.model.clone(), &req, None)?.gait,
+                "seed".into(),
+            ),
+        };
+        let (verified, failed, rho, radius) = describe(&gait, args.no_stability);
+        let name = member_name(speeds[i]);
+        let file = format!("{}-{name}.json", gait.robot.name);
+        write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
+        let rec = gait.planner.clone().expect("a planned gait has its record");
+        let line = format!(
+            "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",
+            name,
+            from_name,
+            rec.iterations,
+            rec.status,
+            rec.objective,
+            rec.violation,
+            gait.step_length,
+            gait.period(),
+            rho.map_or("—".into(), |r| format!("{r:.3e}")),
+            radius.map_or("—".into(), |r| format!("{r:.4}")),
+            if verified {
+                "yes".to_string()
+            } else {
+                format!("NO: {}", failed.as_deref().unwrap_or(""))
+            }
+        );
+        let member = LibraryMember {
+            member: name,
+            file,
+            speed: speeds[i],
+            x0: args.x0,
+            status: rec.status.clone(),
+            objective: rec.objective,
+            violation: rec.violation,
+            step_length: gait.step_length,
+            period: gait.period(),
+            verified,
+            failed_condition: failed,
+            rho,
+            spectral_radius: radius,
+        };
+        Ok(Planned {
+            index: i,
+            gait,
+            member,
+            line,
+        })
+    }
 }
 
 /// How many times a failed continuation step is halved (a step from `from` to `speed` that
@@ -255,7 +299,7 @@ fn verifies(gait: &Gait) -> bool {
 /// not walk a step is no warm start: then the seed.
 fn continue_to(
     model: &RobotModel,
-    request: &dyn Fn(f64) -> PlanRequest,
+    request: &(dyn Fn(f64) -> PlanRequest + Sync),
     speed: f64,
     from: &Gait,
     label: &str,
