@@ -178,22 +178,6 @@ fn push_text(p: &Option<Push>) -> String {
     })
 }
 
-fn termination_text(t: &Termination) -> String {
-    match t {
-        Termination::Completed => "completed".into(),
-        Termination::Fell { step, reason, .. } => format!("fell in step {step}: {reason}"),
-        Termination::GuardNotReached { step, domain, .. } => {
-            format!("guard of {domain} not reached in step {step}")
-        }
-        Termination::ModelFailure {
-            step,
-            domain,
-            message,
-            ..
-        } => format!("model failure in step {step}, {domain}: {message}"),
-    }
-}
-
 /// The simulated plant of a scenario: the gait's robot with scaled masses and inertias.
 pub fn plant(gait: &Gait, s: &Scenario) -> Gait {
     let mut g = gait.clone();
@@ -281,7 +265,7 @@ fn evaluate(
     }
     .into();
     row.steps_walked = run.steps_completed();
-    row.termination = termination_text(&run.termination);
+    row.termination = run.termination.to_string();
     row.max_position_error = Some(
         run.steps
             .iter()
@@ -291,12 +275,7 @@ fn evaluate(
     row.final_position_error = Some(run.final_position_error);
     row.final_modified_position_error = Some(run.final_modified_position_error);
     row.violations = violations.len();
-    row.first_violation = violations.first().map(|v| {
-        format!(
-            "step {} {} t = {:.4} s: {:?} {} = {:.4e} (limit {:.4e})",
-            v.step, v.domain, v.t, v.kind, v.detail, v.value, v.limit
-        )
-    });
+    row.first_violation = violations.first().map(|v| v.to_string());
     row
 }
 
@@ -314,19 +293,20 @@ pub fn run(
     let selected: Vec<usize> = (0..tasks).filter(|t| t % n == k - 1).collect();
     let mut needed: Vec<usize> = selected.iter().map(|t| t / scenarios.len()).collect();
     needed.dedup();
-    let loaded: Vec<(usize, Loaded)> = needed
+    // Each needed member read (and its ρ computed) once, indexed by member.
+    let mut loaded: Vec<Option<Loaded>> = members.iter().map(|_| None).collect();
+    let read: Vec<(usize, Loaded)> = needed
         .par_iter()
         .map(|&m| (m, load(&members[m], opts)))
         .collect();
+    for (m, l) in read {
+        loaded[m] = Some(l);
+    }
     selected
         .par_iter()
         .map(|&task| {
             let (m, s) = (task / scenarios.len(), task % scenarios.len());
-            let l = &loaded
-                .iter()
-                .find(|(i, _)| *i == m)
-                .expect("every needed member is loaded")
-                .1;
+            let l = loaded[m].as_ref().expect("every needed member is loaded");
             let row = evaluate(task, tasks, &members[m], l, s, &scenarios[s], opts);
             progress();
             row

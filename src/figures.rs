@@ -9,6 +9,8 @@ use std::fmt::Write;
 use gaitlab_sim::kinematics::{Body, ContactPoint, Kinematics, Leg};
 use gaitlab_sim::simulate::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::CoordTranslate;
 use plotters::prelude::*;
 
 /// A walk to draw: its trace, the robot, and x_d(t) = v t + x_0.
@@ -76,6 +78,41 @@ fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A chart of f64 × f64 on the SVG backend.
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A named, coloured curve.
+type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+/// A line series with its legend entry.
+fn labelled_line(
+    chart: &mut Chart,
+    name: &str,
+    c: RGBColor,
+    pts: Vec<(f64, f64)>,
+) -> Result<(), String> {
+    chart
+        .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+        .map_err(err)?
+        .label(name)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+    Ok(())
+}
+
+/// The legend box of a chart, at `position` (plotters' default is `MiddleRight`).
+fn legend<'a, 'b: 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, SVGBackend<'b>, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .position(position)
+        .draw()
+        .map_err(err)
+}
+
 /// Consecutive runs of one (step, domain): (t start, t end, domain).
 fn domain_spans(rows: &[TraceRow]) -> Vec<(f64, f64, Domain)> {
     let mut out: Vec<(f64, f64, Domain, usize)> = Vec::new();
@@ -139,7 +176,7 @@ pub fn global_position(walk: &Walk) -> Result<String, String> {
                 )))
                 .map_err(err)?;
         }
-        let series: [(&str, RGBColor, Vec<(f64, f64)>); 3] = [
+        let series: [Series; 3] = [
             (
                 "x_b",
                 colour(0),
@@ -157,20 +194,10 @@ pub fn global_position(walk: &Walk) -> Result<String, String> {
             ),
         ];
         for (name, c, pts) in series {
-            chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+            labelled_line(&mut chart, name, c, pts)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()
-            .map_err(err)?;
-        let errors: [(&str, RGBColor, Vec<(f64, f64)>); 2] = [
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        let errors: [Series; 2] = [
             (
                 "x_b − x_d",
                 colour(1),
@@ -196,18 +223,9 @@ pub fn global_position(walk: &Walk) -> Result<String, String> {
             .draw()
             .map_err(err)?;
         for (name, c, pts) in errors {
-            chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+            labelled_line(&mut chart, name, c, pts)?;
         }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::MiddleRight)?;
         root.present().map_err(err)?;
     }
     Ok(svg)
@@ -353,12 +371,7 @@ pub fn contact_forces(walk: &Walk) -> Result<String, String> {
             chart
                 .draw_series(LineSeries::new([(t0, 0.0), (t1, 0.0)], BLACK))
                 .map_err(err)?;
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::MiddleRight)?;
         }
         root.present().map_err(err)?;
     }
@@ -686,21 +699,12 @@ pub fn family(points: &[FamilyPoint]) -> Result<String, String> {
                     .zip(&values)
                     .map(|(p, v)| (p.speed, v[k]))
                     .collect();
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
-                    .map_err(err)?
-                    .label(*name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                labelled_line(&mut chart, name, c, pts.clone())?;
                 chart
                     .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
                     .map_err(err)?;
             }
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.9))
-                .border_style(BLACK)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::MiddleRight)?;
         }
         let rho: Vec<(f64, f64)> = points
             .iter()

@@ -3,21 +3,12 @@
 //! is a row with its error while the batch goes on, and bad options as exit 2.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use gaitlab::batch::{plant, Scenario};
 use gaitlab::sim::gait::Gait;
 
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn p1() -> String {
-    format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{gaitlab, p1};
 
 /// A batch of P1 and a corrupt member × 2 initial errors × 2 ground offsets, 2 steps.
 fn batch(dir: &Path, prefix: &str, extra: &[&str]) -> (String, String) {

@@ -1,20 +1,14 @@
 //! `gaitlab library build` on a small family anchored at the shipped P1 gait, and a batch over
 //! its index.
 
-use std::process::{Command, Output};
-
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::{gaitlab, p1};
 
 #[test]
 fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
-    let p1 = format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"));
+    let p1 = p1();
     let o = gaitlab(&[
         "library",
         "build",
@@ -111,7 +105,7 @@ fn bad_speeds_are_exit_2() {
 fn a_warm_started_neighbour_verifies_within_ten_iterations() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
-    let p1 = format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"));
+    let p1 = p1();
     let o = gaitlab(&[
         "library",
         "build",

@@ -1,16 +1,10 @@
 //! End-to-end tests of `gaitlab plan` on a coarse transcription (2 intervals per domain, a few
 //! iterations): the written file, its planner record, exit codes, warm starts and bad input.
 
-use std::process::{Command, Output};
-
 use gaitlab::sim::gait::Gait;
 
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::gaitlab;
 
 #[test]
 fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {

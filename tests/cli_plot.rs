@@ -2,18 +2,10 @@
 //! and holds the expected series; the animation page holds every frame.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn p1() -> String {
-    format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{gaitlab, p1};
 
 /// Data curves of an SVG: polylines of more than two points (mesh and limit lines have two).
 fn curves(path: &Path) -> Vec<usize> {
@@ -42,7 +34,7 @@ fn texts(path: &Path) -> String {
     let doc = roxmltree::Document::parse(&text).unwrap();
     doc.descendants()
         .filter(|n| n.has_tag_name("text"))
-        .filter_map(|n| n.text())
+        .filter_map(|n| n.text().map(str::trim))
         .collect::<Vec<_>>()
         .join("|")
 }
@@ -96,13 +88,17 @@ fn every_figure_is_written_parses_and_holds_its_series() {
     for d in ["FA", "UA", "OA"] {
         assert!(texts(&errors).contains(&format!("Tracking error in {d}")));
     }
-    // Stick figures: torso, stance and swing leg per frame (about 10 frames).
-    let sticks = long(&figs.join("stick_figures.svg"))
-        + curves(&figs.join("stick_figures.svg"))
-            .iter()
-            .filter(|&&n| n == 2)
-            .count();
-    assert!(sticks >= 30, "{sticks}");
+    // Stick figures: a labelled frame ("FA 0.42 s") per instant, at least 10, and per frame a
+    // stance and a swing leg (hip, knee, ankle, heel, toe, ankle: six points each).
+    let strip = figs.join("stick_figures.svg");
+    let labels = texts(&strip);
+    let frames = labels
+        .split('|')
+        .filter(|t| ["FA ", "UA ", "OA "].iter().any(|d| t.starts_with(d)) && t.ends_with(" s"))
+        .count();
+    let legs = curves(&strip).iter().filter(|&&n| n == 6).count();
+    assert!(frames >= 10, "{labels}");
+    assert_eq!(legs, 2 * frames);
     // The animation holds ⌈30 T⌉ + 1 frames of three polylines each.
     let html = std::fs::read_to_string(figs.join("walk.html")).unwrap();
     let json = html

@@ -1,16 +1,12 @@
 //! End-to-end tests of `gaitlab robot …` and of the CLI's input handling.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
 use gaitlab::sim::RobotModel;
 
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .expect("the gaitlab binary runs")
-}
+mod common;
+use common::gaitlab;
 
 fn stdout(o: &Output) -> String {
     String::from_utf8(o.stdout.clone()).unwrap()

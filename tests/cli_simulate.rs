@@ -1,8 +1,6 @@
 //! End-to-end tests of `gaitlab simulate` that need no planned gait: a gait file holding the
 //! standing pose (constant Bézier outputs) while x_d(t) moves on, which cannot be walked.
 
-use std::process::{Command, Output};
-
 use gaitlab::sim::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab::sim::kinematics::standing_configuration;
 use gaitlab::sim::outputs::{
@@ -11,12 +9,8 @@ use gaitlab::sim::outputs::{
 };
 use gaitlab::sim::{Domain, RobotModel, VectorQ};
 
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::gaitlab;
 
 /// A gait that holds pose `q` (stance sole flat on the ground, stance toe at x = 0).
 fn posed_gait(joints: [f64; 6]) -> Gait {

@@ -2,18 +2,8 @@
 //! impact invariance at the switch it belongs to, and the step-to-step map tells a stable
 //! controller from an unstable one.
 
-use std::process::{Command, Output};
-
-fn gaitlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn p1() -> String {
-    format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{gaitlab, p1};
 
 #[test]
 fn the_shipped_gait_verifies() {

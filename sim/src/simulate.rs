@@ -50,7 +50,7 @@ pub struct SimOptions {
     /// model failure; a nominal domain takes tens to a few hundred.
     pub max_domain_steps: usize,
     /// Keep every sample in [`SimResult::trace`]; when false only the last one (batches, which
-    /// need the per-step records alone, save ~8 MB per 40-step walk).
+    /// need the per-step records alone, save the 3.8 MB of a 40-step walk of P1).
     pub keep_trace: bool,
     /// Blend x_d from the initial state as x̄_d does in OA, over the whole first domain: a start
     /// off x_d is then brought onto it smoothly instead of by ÿ = −K_p e₀, which at e₀ = 5 cm
@@ -196,6 +196,43 @@ impl SimResult {
     }
 }
 
+impl std::fmt::Display for Violation {
+    /// One line: where, when, what, the value and its limit.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "step {} {} t = {:.4} s: {:?} {} = {:.4e} (limit {:.4e})",
+            self.step, self.domain, self.t, self.kind, self.detail, self.value, self.limit
+        )
+    }
+}
+
+impl std::fmt::Display for Termination {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Termination::Completed => write!(f, "completed"),
+            Termination::Fell { step, t, reason } => {
+                write!(f, "fell in step {step} at t = {t:.4} s: {reason}")
+            }
+            Termination::GuardNotReached { step, domain, t } => {
+                write!(
+                    f,
+                    "guard of {domain} not reached in step {step} by t = {t:.4} s"
+                )
+            }
+            Termination::ModelFailure {
+                step,
+                domain,
+                t,
+                message,
+            } => write!(
+                f,
+                "model failure in step {step}, {domain} at t = {t:.4} s: {message}"
+            ),
+        }
+    }
+}
+
 /// A modified desired position (SPEC §4): x̄_d(t) = x_d(t) + (e₀ + ė₀ (t − t₀)) b(σ),
 /// σ = (t − t₀)/half, with the cubic blend b(σ) = 1 − 3σ² + 2σ³ on [0, 1] and 0 afterwards
 /// (`half` = T_O/2 in OA).
@@ -208,6 +245,17 @@ pub struct ModifiedPosition {
 }
 
 impl ModifiedPosition {
+    /// The blend that starts at (t, q, q̇): x̄_d meets the actual position and velocity there.
+    pub fn anchored(gait: &Gait, t: f64, q: &VectorQ, dq: &VectorQ, half: f64) -> Self {
+        let base = gait.desired_position(t);
+        ModifiedPosition {
+            t0: t,
+            e0: q[0] - base.x,
+            de0: dq[0] - base.dx,
+            half,
+        }
+    }
+
     pub fn apply(&self, base: DesiredPosition, t: f64) -> DesiredPosition {
         let tau = t - self.t0;
         let sigma = tau / self.half;
@@ -342,20 +390,15 @@ impl Run<'_> {
                     || (step == 0 && domain == init.domain && self.opts.blend_start);
                 let modified = blend.then(|| {
                     let (q, dq) = split(&x);
-                    let base = self.gait.desired_position(t);
-                    ModifiedPosition {
-                        t0: t,
-                        e0: q[0] - base.x,
-                        de0: dq[0] - base.dx,
-                        // OA: SPEC §4's half phase. The start: the whole first domain; over
-                        // its first half the jump of x̄_d's acceleration at σ = 1,
-                        // e₀·6/(T_F/2)², pulled the stance toe (−47 N, measured at 5 cm).
-                        half: if domain == Domain::OA {
-                            self.gait.durations.oa / 2.0
-                        } else {
-                            *self.gait.durations.get(domain)
-                        },
-                    }
+                    // OA: SPEC §4's half phase. The start: the whole first domain; over its
+                    // first half the jump of x̄_d's acceleration at σ = 1, e₀·6/(T_F/2)²,
+                    // pulled the stance toe (−47 N, measured at 5 cm).
+                    let half = if domain == Domain::OA {
+                        self.gait.durations.oa / 2.0
+                    } else {
+                        *self.gait.durations.get(domain)
+                    };
+                    ModifiedPosition::anchored(self.gait, t, &q, &dq, half)
                 });
                 let nominal = *self.gait.durations.get(domain);
                 self.record().desired_switch_times.push(t + nominal);

@@ -182,7 +182,8 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
         ratio: (!args.no_rho).then(RatioOptions::default),
         shard,
     };
-    let tasks = members.len() * grid.scenarios().len();
+    let scenarios = grid.scenarios().len();
+    let tasks = members.len() * scenarios;
     let mine = (0..tasks).filter(|t| t % shard.1 == shard.0 - 1).count() as u64;
     let bar = if std::io::stderr().is_terminal() {
         let bar = ProgressBar::new(mine);
@@ -208,7 +209,7 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
         rows.len(),
         args.steps,
         members.len(),
-        grid.scenarios().len(),
+        scenarios,
         if shard.1 > 1 {
             format!(", shard {}/{}", shard.0, shard.1)
         } else {

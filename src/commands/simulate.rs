@@ -229,7 +229,7 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
         r.steps_completed(),
         r.steps.len().max(1)
     );
-    let _ = writeln!(s, "termination: {}", termination_text(&r.termination));
+    let _ = writeln!(s, "termination: {}", r.termination);
     let _ = writeln!(
         s,
         "global position error vs x_d:  max {max_e:.3e} m, final {:.3e} m",
@@ -243,33 +243,9 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
     let violations: Vec<_> = r.violations().collect();
     let _ = writeln!(s, "violations: {}", violations.len());
     for v in violations.iter().take(20) {
-        let _ = writeln!(
-            s,
-            "  step {} {} t = {:.4} s: {:?} {} = {:.4e} (limit {:.4e})",
-            v.step, v.domain, v.t, v.kind, v.detail, v.value, v.limit
-        );
+        let _ = writeln!(s, "  {v}");
     }
     s
-}
-
-fn termination_text(t: &Termination) -> String {
-    match t {
-        Termination::Completed => "completed".into(),
-        Termination::Fell { step, t, reason } => {
-            format!("fell in step {step} at t = {t:.4} s: {reason}")
-        }
-        Termination::GuardNotReached { step, domain, t } => {
-            format!("guard of {domain} not reached in step {step} by t = {t:.4} s")
-        }
-        Termination::ModelFailure {
-            step,
-            domain,
-            t,
-            message,
-        } => {
-            format!("model failure in step {step}, {domain} at t = {t:.4} s: {message}")
-        }
-    }
 }
 
 /// The report as JSON.

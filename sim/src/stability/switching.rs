@@ -68,11 +68,21 @@ pub struct ErrorFrame<'a> {
     foot_pitch: Vec<[f64; 4]>,
 }
 
-/// ψ, ψ̇, ψ̈ of the stance foot at a trace row (the pitch is linear in q).
-fn stance_pitch(row: &TraceRow) -> [f64; 4] {
+/// The stance foot's pitch, or its rate or acceleration, from q, q̇ or q̈ (the pitch is linear
+/// in q).
+fn stance_foot_pitch(v: &VectorQ) -> f64 {
     let sel = pitch_selector(Body::Foot(Leg::Stance));
-    let dot = |v: &VectorQ| (0..9).filter(|&k| sel[k]).map(|k| v[k]).sum::<f64>();
-    [row.t, dot(&row.q), dot(&row.dq), dot(&row.ddq)]
+    (0..9).filter(|&k| sel[k]).map(|k| v[k]).sum()
+}
+
+/// (t, ψ, ψ̇, ψ̈) of the stance foot at a trace row.
+fn stance_pitch(row: &TraceRow) -> [f64; 4] {
+    [
+        row.t,
+        stance_foot_pitch(&row.q),
+        stance_foot_pitch(&row.dq),
+        stance_foot_pitch(&row.ddq),
+    ]
 }
 
 impl<'a> ErrorFrame<'a> {
@@ -139,13 +149,7 @@ pub fn error_coordinates(
     let gait = frame.gait;
     let base = gait.desired_position(t);
     let xd = if domain == Domain::OA && entering && frame.modified_xd {
-        let anchor = ModifiedPosition {
-            t0: t,
-            e0: q[0] - base.x,
-            de0: dq[0] - base.dx,
-            half: gait.durations.oa / 2.0,
-        };
-        anchor.apply(base, t)
+        ModifiedPosition::anchored(gait, t, q, dq, gait.durations.oa / 2.0).apply(base, t)
     } else {
         base
     };
@@ -154,11 +158,9 @@ pub fn error_coordinates(
     let n = out.n;
     let mut x = Vec::with_capacity(2 * n + 2);
     if domain == Domain::UA {
-        let sel = pitch_selector(Body::Foot(Leg::Stance));
-        let dot = |v: &VectorQ| (0..9).filter(|&k| sel[k]).map(|k| v[k]).sum::<f64>();
         let [psi_d, dpsi_d, _] = frame.nominal_foot_pitch(t);
-        x.push(dot(q) - psi_d);
-        x.push(dot(dq) - dpsi_d);
+        x.push(stance_foot_pitch(q) - psi_d);
+        x.push(stance_foot_pitch(dq) - dpsi_d);
     }
     x.extend_from_slice(&out.y.as_slice()[..n]);
     x.extend_from_slice(&out.dy.as_slice()[..n]);
