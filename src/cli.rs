@@ -104,8 +104,11 @@ pub struct LibraryBuildArgs {
     /// SQP iterations per member at most.
     #[arg(long, default_value_t = 40)]
     pub max_iterations: usize,
-    #[arg(long, value_enum, default_value_t = LineSearch::Filter)]
-    pub line_search: LineSearch,
+    /// Step acceptance (default: merit with --step-space reduced, filter with full).
+    #[arg(long, value_enum)]
+    pub line_search: Option<LineSearch>,
+    #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
+    pub step_space: StepSpaceArg,
     /// Warm start the member nearest this gait's speed from it (else from the seed); the
     /// others continue outward from their neighbours. A member at the gait's own speed, x_0 and
     /// transcription is the gait itself.
@@ -253,6 +256,13 @@ pub struct StabilityArgs {
     pub seed: u64,
 }
 
+/// `gaitlab plan --step-space`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepSpaceArg {
+    Reduced,
+    Full,
+}
+
 /// `gaitlab plan --line-search`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LineSearch {
@@ -277,9 +287,14 @@ pub struct PlanArgs {
     /// SQP iterations at most.
     #[arg(long, default_value_t = 200)]
     pub max_iterations: usize,
-    /// Step acceptance of the SQP: the Wächter–Biegler filter or the ℓ1 merit function.
-    #[arg(long, value_enum, default_value_t = LineSearch::Filter)]
-    pub line_search: LineSearch,
+    /// Step acceptance of the SQP: the ℓ1 merit function or the Wächter–Biegler filter
+    /// (default: merit with --step-space reduced, filter with full).
+    #[arg(long, value_enum)]
+    pub line_search: Option<LineSearch>,
+    /// Where the SQP computes its step: in the null space of the equality Jacobian (reduced
+    /// SQP, dense BFGS on the 77 degrees of freedom of P1) or over all variables.
+    #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
+    pub step_space: StepSpaceArg,
     /// Warm start from this gait (e.g. one planned at a neighbouring speed).
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,

@@ -1,6 +1,6 @@
 //! Development run of benchmark problem P1 from the automatic seed, printing the SQP log.
 //! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
-//! [kinematic|simulated] [merit|filter] [OUT.json] [OBJECTIVE_SCALE] [scaled]`
+//! [kinematic|simulated|init=GAIT.json] [merit|filter] [OUT.json] [OBJECTIVE_SCALE] [scaled|unscaled] [full|reduced] [TOL_OPTIMALITY]`
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
@@ -11,7 +11,10 @@ use gaitlab_sim::RobotModel;
 fn main() {
     let arg = |i: usize| std::env::args().nth(i);
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
-    let x = if arg(4).as_deref() == Some("simulated") {
+    let x = if let Some(path) = arg(4).as_deref().and_then(|a| a.strip_prefix("init=")) {
+        let gait = gaitlab_sim::gait::Gait::from_file(std::path::Path::new(path)).expect("gait");
+        gaitlab_planner::seed::from_gait(&p, &gait).expect("warm start")
+    } else if arg(4).as_deref() == Some("simulated") {
         gaitlab_planner::seed::simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14))
             .unwrap_or_else(|e| panic!("the seed gait does not walk: {e}"))
     } else {
@@ -57,6 +60,12 @@ fn main() {
         },
         objective_scale: arg(7).map_or(1.0, |s| s.parse().expect("SCALE")),
         scale_variables: arg(8).as_deref() == Some("scaled"),
+        space: if arg(9).as_deref() == Some("reduced") {
+            gaitlab_planner::sqp::StepSpace::Reduced
+        } else {
+            gaitlab_planner::sqp::StepSpace::Full
+        },
+        tol_optimality: arg(10).map_or(1e-4, |s| s.parse().expect("TOL")),
         ..SqpSettings::default()
     };
     let t = std::time::Instant::now();

@@ -20,6 +20,7 @@ pub mod bfgs;
 pub mod check;
 pub mod layout;
 pub mod nlp;
+pub mod nullspace;
 pub mod problem;
 pub mod seed;
 pub mod solution;

@@ -58,6 +58,7 @@ use num_dual::DualSVec64;
 
 use crate::layout::{DomainLayout, Layout, LAMBDA};
 use crate::nlp::{HessianBlock, Nlp};
+use crate::sqp::{Globalization, SqpSettings, StepSpace};
 
 /// Problem data of one gait optimization (immutable).
 #[derive(Clone, Debug)]
@@ -171,6 +172,28 @@ impl GaitProblem {
         p.n_ineq = g.len() - n_eq;
         p.elements = elements;
         p
+    }
+
+    /// The SQP settings `gaitlab plan` solves gait problems with (README, "Solver"): the cost
+    /// (O(1e4) in SI units) scaled by 1e-3 to O(10) like the rows, and per step space its
+    /// measured best line search and proximal term. Reduced: the ℓ1 merit function, and
+    /// 1e-3·I added to the first reduced Hessian; P1 from its seed converged at cost
+    /// 13 635 / 10 997 / 10 368 / 8 893 with 1e-1 / 1e-2 / 3e-3 / 1e-3 and failed with 1e-4
+    /// (the flat optimum has many local minima; a small term explores further). Full: the filter
+    /// and a 1e-2 proximal term.
+    pub fn sqp_settings(space: StepSpace, max_iterations: usize) -> SqpSettings {
+        let (globalization, proximal) = match space {
+            StepSpace::Reduced => (Globalization::Merit, 1e-3),
+            StepSpace::Full => (Globalization::Filter, 1e-2),
+        };
+        SqpSettings {
+            max_iterations,
+            proximal,
+            objective_scale: 1e-3,
+            globalization,
+            space,
+            ..SqpSettings::default()
+        }
     }
 
     /// The block a constraint row belongs to and its index within the block.

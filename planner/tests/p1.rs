@@ -1,29 +1,23 @@
-//! Benchmark P1 end to end: from the automatic seed the SQP reaches a feasible gait, and the
-//! simulator, code the solver never ran, walks that gait on its planned orbit.
+//! Benchmark P1 end to end: from the automatic seed the SQP converges to SPEC §7's tolerances,
+//! and the simulator, code the solver never ran, walks that gait on its planned orbit.
 
 use gaitlab_planner::nlp::Nlp;
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, SqpSettings};
+use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
 use gaitlab_sim::controller::TorqueSolver;
 use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
 use gaitlab_sim::RobotModel;
 
 #[test]
-fn p1_reaches_a_feasible_gait_that_the_simulator_walks_as_planned() {
+fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
-    // `gaitlab plan`'s settings (filter line search). Its iterates are feasible to ≤ 1e-6 from
-    // iteration 16 on, often but not always (measured); the solver returns the best feasible one.
-    let settings = SqpSettings {
-        max_iterations: 25,
-        proximal: 1e-2,
-        objective_scale: 1e-3,
-        globalization: gaitlab_planner::sqp::Globalization::Filter,
-        ..SqpSettings::default()
-    };
-    let r = solve(&p, &x0, &settings);
+    // `gaitlab plan`'s settings (reduced space). Measured: converged in 20 iterations.
+    let r = solve(&p, &x0, &GaitProblem::sqp_settings(StepSpace::Reduced, 40));
+    assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());
+    assert!(r.optimality <= 1e-4, "optimality {}", r.optimality);
     // Re-evaluated here rather than taken from the solver's report.
     let mut g = vec![0.0; p.n_eq() + p.n_ineq()];
     p.constraints(&r.x, &mut g);

@@ -107,6 +107,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
         line_search: args.line_search,
+        step_space: args.step_space,
     };
     check(&request(speeds[0]))?;
     let init = match &args.init {

@@ -3,11 +3,11 @@
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpStatus};
+use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpStatus, StepSpace};
 use gaitlab_sim::gait::{Gait, PlannerRecord};
 use gaitlab_sim::RobotModel;
 
-use crate::cli::{LineSearch, PlanArgs};
+use crate::cli::{LineSearch, PlanArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
@@ -57,7 +57,9 @@ pub struct PlanRequest {
     pub intervals: usize,
     pub bezier_order: usize,
     pub max_iterations: usize,
-    pub line_search: LineSearch,
+    /// None: the step space's default (see `GaitProblem::sqp_settings`).
+    pub line_search: Option<LineSearch>,
+    pub step_space: StepSpaceArg,
 }
 
 /// A planned gait (with its planner record) and how the solve went.
@@ -99,16 +101,17 @@ pub fn plan_gait(
 ) -> Result<Planned, CliError> {
     let problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
     let x = initial_guess(&problem, req, init)?;
-    // The cost is O(1e4) in SI units; at 1e-3 it is O(10), like the rows (README, "Solver").
+    let space = match req.step_space {
+        StepSpaceArg::Reduced => StepSpace::Reduced,
+        StepSpaceArg::Full => StepSpace::Full,
+    };
     let settings = SqpSettings {
-        max_iterations: req.max_iterations,
-        proximal: 1e-2,
-        objective_scale: 1e-3,
         globalization: match req.line_search {
-            LineSearch::Filter => Globalization::Filter,
-            LineSearch::Merit => Globalization::Merit,
+            Some(LineSearch::Filter) => Globalization::Filter,
+            Some(LineSearch::Merit) => Globalization::Merit,
+            None => GaitProblem::sqp_settings(space, 1).globalization,
         },
-        ..SqpSettings::default()
+        ..GaitProblem::sqp_settings(space, req.max_iterations)
     };
     let start = std::time::Instant::now();
     let result = solve(&problem, &x, &settings);
@@ -157,6 +160,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
         line_search: args.line_search,
+        step_space: args.step_space,
     };
     check(&req)?;
     let planned = plan_gait(model, &req, init.as_ref().map(|g| (g, label.as_str())))?;

@@ -19,8 +19,13 @@ use clarabel::solver::{
     ZeroConeT,
 };
 
-use crate::bfgs::PartitionedBfgs;
 use crate::nlp::{HessianBlock, Nlp};
+
+mod full_space;
+mod reduced_space;
+
+use full_space::FullSpaceQp;
+use reduced_space::ReducedSpaceQp;
 
 /// Settings of the SQP.
 #[derive(Clone, Debug)]
@@ -39,6 +44,9 @@ pub struct SqpSettings {
     pub nonmonotone: usize,
     /// How steps are accepted: an ℓ1 merit function or a filter.
     pub globalization: Globalization,
+    /// Where the QP step is computed: in the full space of the variables or in the null space of
+    /// the equality Jacobian.
+    pub space: StepSpace,
     /// Approximate the curvature of the rows that [`Nlp::quasi_newton_elements`] names by
     /// partitioned damped BFGS; without it those rows contribute no curvature (Gauss–Newton-like).
     pub quasi_newton: bool,
@@ -65,6 +73,7 @@ impl Default for SqpSettings {
             max_proximal: 1e2,
             nonmonotone: 1,
             quasi_newton: true,
+            space: StepSpace::Full,
             globalization: Globalization::Merit,
             armijo: 1e-4,
             min_step: 1e-10,
@@ -72,6 +81,20 @@ impl Default for SqpSettings {
             scale_variables: false,
         }
     }
+}
+
+/// How the QP step is computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepSpace {
+    /// The QP over all variables: exact Hessian blocks convexified, partitioned BFGS for the
+    /// quasi-Newton rows, an adaptive proximal term (module `full_space`).
+    Full,
+    /// Reduced (null-space) SQP: the step is d = p_y + Z p_z with p_y the minimum-norm
+    /// solution of the linearized equalities and Z an orthonormal basis of null(J_E); p_z
+    /// solves a dense QP with a damped BFGS approximation of the reduced Hessian ZᵀWZ
+    /// (module `reduced_space`). For problems with few degrees of freedom beside many
+    /// equalities, as collocation on the constraint manifold is (P1: 2372 − 2295 = 77).
+    Reduced,
 }
 
 /// Step acceptance.
@@ -171,6 +194,66 @@ struct Point {
     jac: Vec<(usize, usize, f64)>,
 }
 
+/// Variable bounds (lower, upper; ±∞ where there is none).
+type Bounds = (Vec<f64>, Vec<f64>);
+
+/// A QP step and the multipliers the QP estimates.
+struct Step {
+    d: Vec<f64>,
+    /// Multipliers of g (= [z_E; −z_I]) and of the variables' bounds (z_U − z_L per variable).
+    w: Vec<f64>,
+    bound_z: Vec<f64>,
+    /// dᵀHd with the model's Hessian (for the penalty update).
+    curvature: f64,
+    /// Whether a trust region of the model limited the step (then a step that does not reduce
+    /// the infeasibility does not show local infeasibility).
+    restricted: bool,
+    status: SolverStatus,
+}
+
+impl Step {
+    fn failed(n: usize, m: usize, status: SolverStatus) -> Step {
+        Step {
+            d: vec![0.0; n],
+            w: vec![0.0; m],
+            bound_z: vec![0.0; n],
+            curvature: 0.0,
+            restricted: false,
+            status,
+        }
+    }
+}
+
+/// What computes the SQP step and keeps the second-order model between iterations.
+trait StepModel {
+    /// The step at x (with the current multipliers w); `elastic` is the penalty of the elastic
+    /// inequality variables.
+    fn step(
+        &mut self,
+        nlp: &dyn Nlp,
+        x: &[f64],
+        p: &Point,
+        w: &[f64],
+        bounds: &Bounds,
+        elastic: f64,
+    ) -> Step;
+    /// The second-order correction after a rejected full step whose constraints are `g_trial`
+    /// (see [`second_order_correction`]).
+    fn correction(&self, nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<Vec<f64>> {
+        second_order_correction(nlp, p, g_trial)
+    }
+    /// Updates the model after the line search accepted x_new = x + α d (+ a correction).
+    fn accepted(
+        &mut self,
+        x: &[f64],
+        x_new: &[f64],
+        p: &Point,
+        p_new: &Point,
+        step: &Step,
+        alpha: f64,
+    );
+}
+
 fn evaluate(nlp: &dyn Nlp, x: &[f64]) -> Point {
     let mut grad = vec![0.0; nlp.n()];
     let mut g = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
@@ -215,158 +298,6 @@ fn lagrangian_gradient(p: &Point, w: &[f64], bound_z: &[f64]) -> Vec<f64> {
 
 fn inf_norm(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |m, x| m.max(x.abs()))
-}
-
-/// Upper triangle of Σ convexified blocks + proximal·I, as triplets.
-fn convexified_hessian(n: usize, blocks: &[HessianBlock], proximal: f64) -> CscMatrix<f64> {
-    let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-    for b in blocks {
-        let eig = b.values.clone().symmetric_eigen();
-        let clipped = eig.eigenvalues.map(|l| l.max(0.0));
-        let psd = &eig.eigenvectors
-            * nalgebra::DMatrix::from_diagonal(&clipped)
-            * eig.eigenvectors.transpose();
-        for (a, &r) in b.indices.iter().enumerate() {
-            for (c, &s) in b.indices.iter().enumerate() {
-                if r <= s && psd[(a, c)] != 0.0 {
-                    rows.push(r);
-                    cols.push(s);
-                    vals.push(psd[(a, c)]);
-                }
-            }
-        }
-    }
-    for i in 0..n {
-        rows.push(i);
-        cols.push(i);
-        vals.push(proximal);
-    }
-    CscMatrix::new_from_triplets(n, n, rows, cols, vals)
-}
-
-/// dᵀ H d for H stored as its upper triangle.
-fn quadratic_form(h: &CscMatrix<f64>, d: &[f64]) -> f64 {
-    let mut sum = 0.0;
-    for j in 0..h.n {
-        for k in h.colptr[j]..h.colptr[j + 1] {
-            let i = h.rowval[k];
-            let v = h.nzval[k] * d[i] * d[j];
-            sum += if i == j { v } else { 2.0 * v };
-        }
-    }
-    sum
-}
-
-struct QpOutcome {
-    d: Vec<f64>,
-    /// Multipliers of g (= [z_E; −z_I]) and of the variables' bounds (z_U − z_L per variable).
-    w: Vec<f64>,
-    bound_z: Vec<f64>,
-    status: SolverStatus,
-}
-
-/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
-/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
-/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
-/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
-/// is what the merit function measures. Equality rows stay hard.
-fn solve_qp(
-    nlp: &dyn Nlp,
-    x: &[f64],
-    p: &Point,
-    hessian: &CscMatrix<f64>,
-    bounds: &(Vec<f64>, Vec<f64>),
-    elastic: f64,
-) -> QpOutcome {
-    let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
-    let (lo, hi) = bounds;
-    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    let mut b = Vec::with_capacity(ne + 2 * ni + 2 * n);
-    for &(i, j, v) in &p.jac {
-        ar.push(i);
-        ac.push(j);
-        av.push(if i < ne { v } else { -v });
-    }
-    b.extend(p.g[..ne].iter().map(|v| -v));
-    b.extend_from_slice(&p.g[ne..]);
-    for k in 0..ni {
-        ar.push(ne + k);
-        ac.push(n + k);
-        av.push(-1.0);
-    }
-    let mut row = ne + ni;
-    for k in 0..ni {
-        ar.push(row);
-        ac.push(n + k);
-        av.push(-1.0);
-        b.push(0.0);
-        row += 1;
-    }
-    let mut bound_rows = Vec::new();
-    for j in 0..n {
-        if hi[j].is_finite() {
-            ar.push(row);
-            ac.push(j);
-            av.push(1.0);
-            b.push(hi[j] - x[j]);
-            bound_rows.push((row, j, 1.0));
-            row += 1;
-        }
-        if lo[j].is_finite() {
-            ar.push(row);
-            ac.push(j);
-            av.push(-1.0);
-            b.push(x[j] - lo[j]);
-            bound_rows.push((row, j, -1.0));
-            row += 1;
-        }
-    }
-    let a = CscMatrix::new_from_triplets(row, n + ni, ar, ac, av);
-    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(row - ne)];
-    let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    for j in 0..n {
-        for k in hessian.colptr[j]..hessian.colptr[j + 1] {
-            pr.push(hessian.rowval[k]);
-            pc.push(j);
-            pv.push(hessian.nzval[k]);
-        }
-    }
-    let hessian = CscMatrix::new_from_triplets(n + ni, n + ni, pr, pc, pv);
-    let mut linear = p.grad.clone();
-    linear.extend(std::iter::repeat_n(elastic, ni));
-    let settings = DefaultSettings {
-        verbose: false,
-        max_iter: 200,
-        ..DefaultSettings::default()
-    };
-    let mut qp = match DefaultSolver::new(&hessian, &linear, &a, &b, &cones, settings) {
-        Ok(s) => s,
-        Err(_) => {
-            return QpOutcome {
-                d: vec![0.0; n],
-                w: vec![0.0; ne + ni],
-                bound_z: vec![0.0; n],
-                status: SolverStatus::NumericalError,
-            }
-        }
-    };
-    qp.solve();
-    let z = &qp.solution.z;
-    let mut w = vec![0.0; ne + ni];
-    w[..ne].copy_from_slice(&z[..ne]);
-    for i in 0..ni {
-        w[ne + i] = -z[ne + i];
-    }
-    let mut bound_z = vec![0.0; n];
-    for &(r, j, sign) in &bound_rows {
-        bound_z[j] += sign * z[r];
-    }
-    QpOutcome {
-        d: qp.solution.x[..n].to_vec(),
-        w,
-        bound_z,
-        status: qp.solution.status,
-    }
 }
 
 /// Second-order correction: the minimum-norm d_c with J_E(x) d_c = −g_E(x + d) and, for the
@@ -557,21 +488,27 @@ fn solve_scaled(
     let mut w = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
     let mut bound_z = vec![0.0; n];
     let mut nu: f64 = 1.0;
-    let mut proximal = settings.proximal;
     let mut history: Vec<(f64, f64)> = Vec::new();
     let mut filter: Vec<(f64, f64)> = Vec::new();
     let mut theta_max: Option<f64> = None;
     let mut log = Vec::new();
-    let mut blocks = Vec::new();
     let mut t0 = Instant::now();
     let mut p = evaluate(nlp, &x);
     let mut have_multipliers = false;
-    let elements = if settings.quasi_newton {
-        nlp.quasi_newton_elements()
-    } else {
-        vec![None; nlp.n_eq() + nlp.n_ineq()]
+    let mut model: Box<dyn StepModel> = match settings.space {
+        StepSpace::Full => Box::new(FullSpaceQp::new(
+            nlp,
+            &p,
+            settings.quasi_newton,
+            settings.proximal,
+            settings.max_proximal,
+        )),
+        StepSpace::Reduced => Box::new(ReducedSpaceQp::new(
+            nlp,
+            settings.quasi_newton,
+            settings.proximal,
+        )),
     };
-    let mut bfgs = PartitionedBfgs::new(&elements, &p.jac, |j| nlp.quasi_newton_column(j));
     for iteration in 0..settings.max_iterations {
         let viol = violation(nlp, &p.g);
         let grad_l = lagrangian_gradient(&p, &w, &bound_z);
@@ -587,9 +524,6 @@ fn solve_scaled(
                 log: Vec::new(),
             });
         }
-        blocks.clear();
-        nlp.hessian(&x, 1.0, &w, &mut blocks);
-        bfgs.blocks(&mut blocks);
         let eval_time = t0.elapsed().as_secs_f64();
         let entry = IterationLog {
             iteration,
@@ -608,21 +542,7 @@ fn solve_scaled(
             return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
         }
         let tq = Instant::now();
-        let (qp, hessian) = loop {
-            let hessian = convexified_hessian(n, &blocks, proximal);
-            let qp = solve_qp(nlp, &x, &p, &hessian, &bounds, (10.0 * nu).clamp(1e3, 1e5));
-            let failed = matches!(
-                qp.status,
-                SolverStatus::NumericalError
-                    | SolverStatus::InsufficientProgress
-                    | SolverStatus::MaxIterations
-            );
-            if failed && proximal < settings.max_proximal {
-                proximal = (proximal * 100.0).min(settings.max_proximal);
-                continue;
-            }
-            break (qp, hessian);
-        };
+        let qp = model.step(nlp, &x, &p, &w, &bounds, (10.0 * nu).clamp(1e3, 1e5));
         let qp_time = tq.elapsed().as_secs_f64();
         match qp.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
@@ -668,8 +588,12 @@ fn solve_scaled(
         }
         let reduction = (infeasibility - infeasibility_l1(nlp, &linear)).max(0.0);
         // Infeasible, and no step reduces the linearized violation: a stationary point of the
-        // infeasibility, which is what "locally infeasible" means for the elastic QP.
-        if viol > settings.tol_feasibility && reduction <= 1e-10 * (1.0 + infeasibility) {
+        // infeasibility, which is what "locally infeasible" means for the elastic QP. "No step"
+        // allows for the interior-point QP's accuracy (1e-8, relative).
+        if viol > settings.tol_feasibility
+            && !qp.restricted
+            && reduction <= 1e-8 * (1.0 + infeasibility)
+        {
             log.push(IterationLog { qp_time, ..entry });
             return finish(
                 SqpStatus::LocallyInfeasible,
@@ -683,7 +607,7 @@ fn solve_scaled(
         }
         if reduction > 0.0 {
             let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
-            let need = (gd + 0.5 * quadratic_form(&hessian, &qp.d)) / (0.9 * reduction);
+            let need = (gd + 0.5 * qp.curvature) / (0.9 * reduction);
             nu = nu.max(need);
         }
         nu = nu.max(1.1 * inf_norm(&qp.w));
@@ -733,7 +657,7 @@ fn solve_scaled(
         let full_point = evaluate(nlp, &full);
         let mut corrected = None;
         if !accept(&full_point, 1.0) {
-            if let Some(dc) = second_order_correction(nlp, &p, &full_point.g) {
+            if let Some(dc) = model.correction(nlp, &p, &full_point.g) {
                 let trial = clamp(full.iter().zip(&dc).map(|(a, b)| a + b).collect());
                 let pt = evaluate(nlp, &trial);
                 if accept(&pt, 1.0) {
@@ -785,13 +709,7 @@ fn solve_scaled(
                         filter.push(((1.0 - FILTER_GAMMA) * theta, p.f - FILTER_GAMMA * theta));
                     }
                 }
-                if alpha == 1.0 {
-                    proximal = (proximal / 10.0).max(settings.proximal);
-                }
-                if !bfgs.is_empty() {
-                    let step: Vec<f64> = trial.iter().zip(&x).map(|(a, b)| a - b).collect();
-                    bfgs.update(&step, &qp.w, &p.jac, &pt.jac, &elements);
-                }
+                model.accepted(&x, &trial, &p, &pt, &qp, alpha);
                 x = trial;
                 p = pt;
                 w = qp.w;

@@ -1,0 +1,646 @@
+//! The reduced-space (null-space) QP step.
+//!
+//! At x the step is d = p_y + Z p_z. p_y is the minimum-norm solution of J_E p = −g_E and Z
+//! (n × r, r = n − m_E) an orthonormal basis of null(J_E), both from one factorization of the
+//! augmented matrix ([`crate::nullspace`]). p_z solves the dense QP
+//!
+//! min ½ p_zᵀ B p_z + (Zᵀ∇f)ᵀ p_z + ρ Σ t
+//! s.t. g_I + J_I p_y + J_I Z p_z + t ≥ 0,  lo − t ≤ x + p_y + Z p_z ≤ hi + t,  t ≥ 0,
+//!
+//! with B ≈ ZᵀWZ the reduced Hessian of the Lagrangian. Every inequality and bound row is
+//! elastic, since p_y ignores the bounds and the rows may then contradict each other. The
+//! multipliers of the inequalities and bounds come from the QP; those of the equalities are the
+//! least-squares multipliers of ∇f + J_Iᵀw_I + z_bounds, so ∇L is exactly the part of the
+//! gradient in null(J_E).
+//!
+//! B: when the problem gives its whole Hessian (no quasi-Newton rows), the exact reduced
+//! Hessian with negative eigenvalues raised to a small positive floor; otherwise damped BFGS
+//! (Powell) on the reduced Lagrangian gradient, started from the problem's exact part. Z moves
+//! continuously: each iteration projects the previous basis onto the new null space and
+//! re-orthonormalizes it (QR, positive diagonal), and B is carried over as T B Tᵀ with
+//! T = Z_newᵀ Z_old. Curvature pairs: s = Zᵀ(x⁺ − x), y = Zᵀ(∇L(x⁺, w⁺) − ∇L(x, w⁺)).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
+    ZeroConeT,
+};
+use faer::Mat;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::{Bounds, Point, Step, StepModel};
+use crate::nlp::{HessianBlock, Nlp};
+use crate::nullspace::NullSpace;
+
+/// Smallest eigenvalue of B relative to its largest (and absolute, for a zero Hessian).
+const RELATIVE_FLOOR: f64 = 1e-6;
+const ABSOLUTE_FLOOR: f64 = 1e-8;
+/// Smallest trust radius.
+const TRUST_FLOOR: f64 = 1e-8;
+/// Smallest screening radius (so that a zero step does not drop every row).
+const RADIUS_FLOOR: f64 = 1e-6;
+/// Seed of the first basis' random directions.
+const BASIS_SEED: u64 = 1;
+
+/// The reduced model's state across iterations.
+pub(super) struct ReducedSpaceQp {
+    null_space: Option<NullSpace>,
+    /// Z at the last step.
+    basis: Option<DMatrix<f64>>,
+    /// B in the coordinates of `basis`.
+    hessian: DMatrix<f64>,
+    /// Whether B is the problem's exact reduced Hessian (recomputed each iteration).
+    exact: bool,
+    /// The last ‖p_z‖, for the screening of the QP's rows (∞ before the first step).
+    radius: f64,
+    /// Trust region ‖p_z‖∞ ≤ Δ: cut to the accepted length after a shortened step, doubled
+    /// after a full step that reached it. B underestimates the constraints' curvature until
+    /// BFGS has seen it, and the box keeps the QP's step where the model holds.
+    trust: f64,
+    /// J_I Z of the last step (n_I × r), for its second-order correction.
+    inequality_jacobian: DMatrix<f64>,
+    /// ‖p_z‖∞ and ‖p_y‖∞ of the last QP step.
+    last_step: f64,
+    last_range: f64,
+    /// Added to the first B (quasi-Newton) as proximal·I: the curvature the problem's exact part
+    /// lacks until BFGS has seen it.
+    proximal: f64,
+}
+
+impl ReducedSpaceQp {
+    pub(super) fn new(nlp: &dyn Nlp, quasi_newton: bool, proximal: f64) -> Self {
+        let exact = !quasi_newton || nlp.quasi_newton_elements().iter().all(Option::is_none);
+        ReducedSpaceQp {
+            null_space: None,
+            basis: None,
+            hessian: DMatrix::zeros(0, 0),
+            exact,
+            proximal,
+            radius: f64::INFINITY,
+            trust: f64::INFINITY,
+            inequality_jacobian: DMatrix::zeros(0, 0),
+            last_step: 0.0,
+            last_range: 0.0,
+        }
+    }
+
+    /// Factors the augmented matrix at p and moves the basis to the new null space.
+    fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<(), String> {
+        let (n, ne) = (nlp.n(), nlp.n_eq());
+        match &mut self.null_space {
+            Some(ns) => ns.refactor(&p.jac).map_err(|e| e.to_string())?,
+            None => {
+                self.null_space = Some(NullSpace::new(n, ne, &p.jac).map_err(|e| e.to_string())?)
+            }
+        }
+        let ns = self.null_space.as_ref().expect("factored above");
+        let r = n.saturating_sub(ne);
+        let start = self
+            .basis
+            .clone()
+            .unwrap_or_else(|| random_directions(n, r));
+        let projected = ns.project(&to_faer(&start));
+        let z = orthonormal(&from_faer(&projected));
+        if let Some(old) = &self.basis {
+            let t = z.transpose() * old;
+            self.hessian = &t * &self.hessian * t.transpose();
+        }
+        self.basis = Some(z);
+        Ok(())
+    }
+
+    /// Zᵀ H Z (convexified) with H the problem's exact Hessian blocks at (x, w).
+    fn exact_reduced_hessian(&self, nlp: &dyn Nlp, x: &[f64], w: &[f64]) -> DMatrix<f64> {
+        let z = self.basis.as_ref().expect("basis set before the Hessian");
+        let mut blocks: Vec<HessianBlock> = Vec::new();
+        nlp.hessian(x, 1.0, w, &mut blocks);
+        let mut hz = DMatrix::<f64>::zeros(z.nrows(), z.ncols());
+        for b in &blocks {
+            for (a, &i) in b.indices.iter().enumerate() {
+                for (c, &j) in b.indices.iter().enumerate() {
+                    let v = b.values[(a, c)];
+                    if v != 0.0 {
+                        for k in 0..z.ncols() {
+                            hz[(i, k)] += v * z[(j, k)];
+                        }
+                    }
+                }
+            }
+        }
+        convexified(z.transpose() * hz)
+    }
+}
+
+impl StepModel for ReducedSpaceQp {
+    fn step(
+        &mut self,
+        nlp: &dyn Nlp,
+        x: &[f64],
+        p: &Point,
+        w: &[f64],
+        bounds: &Bounds,
+        elastic: f64,
+    ) -> Step {
+        let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
+        let first = self.basis.is_none();
+        if self.update_basis(nlp, p).is_err() {
+            return Step::failed(n, ne + ni, SolverStatus::NumericalError);
+        }
+        if self.exact || first {
+            self.hessian = self.exact_reduced_hessian(nlp, x, w);
+        }
+        if first && !self.exact {
+            for k in 0..self.hessian.nrows() {
+                self.hessian[(k, k)] += self.proximal;
+            }
+        }
+        let ns = self.null_space.as_ref().expect("factored");
+        let z = self.basis.as_ref().expect("basis set");
+        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
+        let mut p_y = ns.minimum_norm(&minus_g);
+        if leaves_bounds(x, &p_y, bounds) {
+            if let Some(bounded) = bounded_range_step(nlp, x, p, bounds) {
+                p_y = bounded;
+            }
+        }
+        let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
+        let Some(solution) = qp.solve(self.radius, self.trust) else {
+            return Step::failed(n, ne + ni, SolverStatus::NumericalError);
+        };
+        let p_z = &solution.p_z;
+        self.radius = p_z.norm().max(RADIUS_FLOOR);
+        self.last_step = p_z.amax();
+        self.last_range = p_y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let restricted = self.last_step >= 0.99 * self.trust;
+        let mut d = p_y;
+        let dz = z * p_z;
+        for (di, v) in d.iter_mut().zip(dz.iter()) {
+            *di += v;
+        }
+        let (mut w_new, bound_z) = qp.multipliers(&solution, n, ni);
+        self.inequality_jacobian = qp.jz.clone();
+        let mut c = p.grad.clone();
+        for &(i, j, v) in &p.jac {
+            if i >= ne {
+                c[j] += v * w_new[i];
+            }
+        }
+        for (ci, zi) in c.iter_mut().zip(&bound_z) {
+            *ci += zi;
+        }
+        let (mu, _) = ns.least_squares_multipliers(&c);
+        w_new[..ne].copy_from_slice(&mu);
+        Step {
+            d,
+            w: w_new,
+            bound_z,
+            curvature: p_z.dot(&(&self.hessian * p_z)),
+            restricted,
+            status: solution.status,
+        }
+    }
+
+    /// When the full step violates no inequality row, the correction is the minimum-norm
+    /// solution of J_E d_c = −g_E(x + d) from the factorization this step already holds (one
+    /// solve instead of a QP).
+    /// For the inequality rows the full step violates, a null-space part Z q of least norm with
+    /// J_I (p_c + Z q) ≥ −g_I(x + d) follows from a dense QP in q (J_I Z is the step's).
+    fn correction(&self, nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<Vec<f64>> {
+        let ne = nlp.n_eq();
+        let (Some(ns), Some(z)) = (&self.null_space, &self.basis) else {
+            return super::second_order_correction(nlp, p, g_trial);
+        };
+        let minus_g: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
+        let mut d = ns.minimum_norm(&minus_g);
+        let violated: Vec<usize> = (0..nlp.n_ineq())
+            .filter(|&k| g_trial[ne + k] < 0.0)
+            .collect();
+        if violated.is_empty() {
+            return Some(d);
+        }
+        let mut jd = vec![0.0; nlp.n_ineq()];
+        for &(i, j, v) in &p.jac {
+            if i >= ne {
+                jd[i - ne] += v * d[j];
+            }
+        }
+        // jz_k q ≥ −g_k − (J_I p_c)_k  ⇔  −jz_k q + s = g_k + (J_I p_c)_k.
+        let r = z.ncols();
+        let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
+        let mut b = Vec::new();
+        for (row, &k) in violated.iter().enumerate() {
+            for c in 0..r {
+                ar.push(row);
+                ac.push(c);
+                av.push(-self.inequality_jacobian[(k, c)]);
+            }
+            b.push(g_trial[ne + k] + jd[k]);
+        }
+        let a = CscMatrix::new_from_triplets(violated.len(), r, ar, ac, av);
+        let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(violated.len())];
+        let settings = DefaultSettings {
+            verbose: false,
+            ..DefaultSettings::default()
+        };
+        let identity = CscMatrix::identity(r);
+        let mut qp = DefaultSolver::new(&identity, &vec![0.0; r], &a, &b, &cones, settings).ok()?;
+        qp.solve();
+        if !matches!(
+            qp.solution.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) {
+            return None;
+        }
+        let dz = z * DVector::from_column_slice(&qp.solution.x);
+        for (di, v) in d.iter_mut().zip(dz.iter()) {
+            *di += v;
+        }
+        Some(d)
+    }
+
+    fn accepted(
+        &mut self,
+        x: &[f64],
+        x_new: &[f64],
+        p: &Point,
+        p_new: &Point,
+        step: &Step,
+        alpha: f64,
+    ) {
+        // A shortened step shrinks the region only when the null-space part dominated it; when
+        // the range step p_y was the longer, the line search's cut is about the equalities'
+        // curvature, and a shrinking region would only stop p_z from mending the inequalities.
+        if alpha < 1.0 {
+            if self.last_step >= self.last_range {
+                self.trust = (alpha * self.last_step).max(TRUST_FLOOR);
+            }
+        } else if self.last_step >= 0.99 * self.trust {
+            self.trust *= 2.0;
+        }
+        if self.exact {
+            return;
+        }
+        let z = self.basis.as_ref().expect("a step was taken");
+        let dx = DVector::from_iterator(x.len(), x_new.iter().zip(x).map(|(a, b)| a - b));
+        let mut dg: Vec<f64> = p_new.grad.iter().zip(&p.grad).map(|(a, b)| a - b).collect();
+        for (jac, sign) in [(&p_new.jac, 1.0), (&p.jac, -1.0)] {
+            for &(i, j, v) in jac.iter() {
+                dg[j] += sign * v * step.w[i];
+            }
+        }
+        let s = z.tr_mul(&dx);
+        let y = z.tr_mul(&DVector::from_vec(dg));
+        damped_bfgs(&mut self.hessian, &s, &y);
+    }
+}
+
+/// One inequality-type row of the reduced QP: `a_kᵀ p_z + slack ≥ 0`.
+#[derive(Clone, Copy, Debug)]
+enum RowKind {
+    /// Inequality row k of g_I: a_k = (J_I Z)_k.
+    Inequality(usize),
+    /// x_j + d_j ≤ hi_j: a_k = −Z_j.
+    Upper(usize),
+    /// x_j + d_j ≥ lo_j: a_k = Z_j.
+    Lower(usize),
+}
+
+/// The reduced QP's rows and data, before screening.
+struct ReducedQp<'a> {
+    z: &'a DMatrix<f64>,
+    /// J_I Z (n_I × r).
+    jz: DMatrix<f64>,
+    rows: Vec<(RowKind, f64)>,
+    hessian: &'a DMatrix<f64>,
+    gradient: DVector<f64>,
+    elastic: f64,
+    ne: usize,
+}
+
+/// The QP's solution: p_z and the multiplier (≥ 0) of every row it kept.
+struct ReducedSolution {
+    p_z: DVector<f64>,
+    status: SolverStatus,
+    multipliers: Vec<(RowKind, f64)>,
+}
+
+/// Screening: a row whose slack exceeds ‖a_k‖ · `SCREEN_FACTOR` · ‖p_z,prev‖ cannot be active
+/// for a step up to that length (Cauchy–Schwarz) and is left out; a row that the solution
+/// violates is added back and the QP solved again.
+const SCREEN_FACTOR: f64 = 3.0;
+const MAX_SCREEN_ROUNDS: usize = 8;
+
+impl<'a> ReducedQp<'a> {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        nlp: &dyn Nlp,
+        x: &[f64],
+        p: &Point,
+        z: &'a DMatrix<f64>,
+        p_y: &[f64],
+        hessian: &'a DMatrix<f64>,
+        bounds: &Bounds,
+        elastic: f64,
+    ) -> Self {
+        let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
+        let r = z.ncols();
+        let (lo, hi) = bounds;
+        let mut jz = DMatrix::<f64>::zeros(ni, r);
+        let mut jpy = vec![0.0; ni];
+        for &(i, j, v) in &p.jac {
+            if i >= ne {
+                for k in 0..r {
+                    jz[(i - ne, k)] += v * z[(j, k)];
+                }
+                jpy[i - ne] += v * p_y[j];
+            }
+        }
+        let mut rows: Vec<(RowKind, f64)> = (0..ni)
+            .map(|k| (RowKind::Inequality(k), p.g[ne + k] + jpy[k]))
+            .collect();
+        for j in 0..n {
+            if hi[j].is_finite() {
+                rows.push((RowKind::Upper(j), hi[j] - x[j] - p_y[j]));
+            }
+            if lo[j].is_finite() {
+                rows.push((RowKind::Lower(j), x[j] + p_y[j] - lo[j]));
+            }
+        }
+        ReducedQp {
+            z,
+            jz,
+            rows,
+            hessian,
+            gradient: z.tr_mul(&DVector::from_column_slice(&p.grad)),
+            elastic,
+            ne,
+        }
+    }
+
+    fn coefficients(&self, kind: RowKind) -> DVector<f64> {
+        match kind {
+            RowKind::Inequality(k) => self.jz.row(k).transpose(),
+            RowKind::Upper(j) => -self.z.row(j).transpose(),
+            RowKind::Lower(j) => self.z.row(j).transpose(),
+        }
+    }
+
+    /// Solves with the rows that can be active within `radius` of p_z = 0, adding any row the
+    /// solution violates. None when clarabel fails.
+    fn solve(&self, radius: f64, trust: f64) -> Option<ReducedSolution> {
+        let coefficients: Vec<DVector<f64>> = self
+            .rows
+            .iter()
+            .map(|&(k, _)| self.coefficients(k))
+            .collect();
+        let mut kept: Vec<bool> = self
+            .rows
+            .iter()
+            .zip(&coefficients)
+            .map(|(&(_, slack), a)| slack < SCREEN_FACTOR * radius * a.norm())
+            .collect();
+        for _ in 0..MAX_SCREEN_ROUNDS {
+            let (solution, violated) = self.solve_kept(&kept, &coefficients, trust)?;
+            if violated.is_empty() {
+                return Some(solution);
+            }
+            for k in violated {
+                kept[k] = true;
+            }
+        }
+        kept.iter_mut().for_each(|k| *k = true);
+        self.solve_kept(&kept, &coefficients, trust).map(|s| s.0)
+    }
+
+    /// The QP over the kept rows; also the left-out rows its solution violates.
+    fn solve_kept(
+        &self,
+        kept: &[bool],
+        coefficients: &[DVector<f64>],
+        trust: f64,
+    ) -> Option<(ReducedSolution, Vec<usize>)> {
+        let r = self.z.ncols();
+        let active: Vec<usize> = (0..self.rows.len()).filter(|&k| kept[k]).collect();
+        // Elastic variables only where p_z = 0 violates the row.
+        let elastic_of: Vec<Option<usize>> = {
+            let mut next = r;
+            active
+                .iter()
+                .map(|&k| {
+                    (self.rows[k].1 < 0.0).then(|| {
+                        next += 1;
+                        next - 1
+                    })
+                })
+                .collect()
+        };
+        let nv = r + elastic_of.iter().flatten().count();
+        let (mut ar, mut ac, mut av, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        // a_kᵀ p_z + t_k + slack_k ≥ 0  ⇔  −a_kᵀ p_z − t_k + s = slack_k, s ≥ 0.
+        for (row, (&k, t)) in active.iter().zip(&elastic_of).enumerate() {
+            for (c, v) in coefficients[k].iter().enumerate() {
+                if *v != 0.0 {
+                    ar.push(row);
+                    ac.push(c);
+                    av.push(-v);
+                }
+            }
+            if let Some(t) = t {
+                ar.push(row);
+                ac.push(*t);
+                av.push(-1.0);
+            }
+            b.push(self.rows[k].1);
+        }
+        let mut row = active.len();
+        for t in r..nv {
+            ar.push(row);
+            ac.push(t);
+            av.push(-1.0);
+            b.push(0.0);
+            row += 1;
+        }
+        if trust.is_finite() {
+            for c in 0..r {
+                for sign in [1.0, -1.0] {
+                    ar.push(row);
+                    ac.push(c);
+                    av.push(sign);
+                    b.push(trust);
+                    row += 1;
+                }
+            }
+        }
+        let a = CscMatrix::new_from_triplets(row, nv, ar, ac, av);
+        let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+        for j in 0..r {
+            for i in 0..=j {
+                let v = 0.5 * (self.hessian[(i, j)] + self.hessian[(j, i)]);
+                if v != 0.0 {
+                    pr.push(i);
+                    pc.push(j);
+                    pv.push(v);
+                }
+            }
+        }
+        let pm = CscMatrix::new_from_triplets(nv, nv, pr, pc, pv);
+        let mut q: Vec<f64> = self.gradient.iter().copied().collect();
+        q.resize(nv, self.elastic);
+        let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(row)];
+        let settings = DefaultSettings {
+            verbose: false,
+            max_iter: 200,
+            ..DefaultSettings::default()
+        };
+        let mut solver = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings).ok()?;
+        solver.solve();
+        let status = solver.solution.status;
+        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            return None;
+        }
+        let p_z = DVector::from_column_slice(&solver.solution.x[..r]);
+        let violated = (0..self.rows.len())
+            .filter(|&k| !kept[k])
+            .filter(|&k| coefficients[k].dot(&p_z) + self.rows[k].1 < 0.0)
+            .collect();
+        let multipliers = active
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| (self.rows[k].0, solver.solution.z[i]))
+            .collect();
+        Some((
+            ReducedSolution {
+                p_z,
+                status,
+                multipliers,
+            },
+            violated,
+        ))
+    }
+
+    /// w_I = −z of the inequality rows (the equality entries are left 0) and the bound
+    /// multipliers z_U − z_L per variable.
+    fn multipliers(&self, solution: &ReducedSolution, n: usize, ni: usize) -> (Vec<f64>, Vec<f64>) {
+        let mut w = vec![0.0; self.ne + ni];
+        let mut bound_z = vec![0.0; n];
+        for &(kind, z) in &solution.multipliers {
+            match kind {
+                RowKind::Inequality(k) => w[self.ne + k] = -z,
+                RowKind::Upper(j) => bound_z[j] += z,
+                RowKind::Lower(j) => bound_z[j] -= z,
+            }
+        }
+        (w, bound_z)
+    }
+}
+
+/// Whether x + p leaves the bounds by more than round-off.
+fn leaves_bounds(x: &[f64], p: &[f64], (lo, hi): &Bounds) -> bool {
+    x.iter().zip(p).enumerate().any(|(j, (xj, pj))| {
+        let slack = 1e-9 * (1.0 + xj.abs());
+        xj + pj < lo[j] - slack || xj + pj > hi[j] + slack
+    })
+}
+
+/// The shortest p with J_E p = −g_E and lo ≤ x + p ≤ hi (a sparse QP), for when the
+/// minimum-norm step leaves the bounds: the line search clamps x into its bounds, and a
+/// clamped step would undo the equalities' Newton step. None when the QP fails (the bounds
+/// and the linearized equalities contradict each other).
+fn bounded_range_step(nlp: &dyn Nlp, x: &[f64], p: &Point, (lo, hi): &Bounds) -> Option<Vec<f64>> {
+    let (n, ne) = (nlp.n(), nlp.n_eq());
+    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    for &(i, j, v) in &p.jac {
+        if i < ne {
+            ar.push(i);
+            ac.push(j);
+            av.push(v);
+        }
+    }
+    let mut b: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
+    for j in 0..n {
+        for (bound, sign) in [(hi[j], 1.0), (lo[j], -1.0)] {
+            if bound.is_finite() {
+                ar.push(b.len());
+                ac.push(j);
+                av.push(sign);
+                b.push(sign * (bound - x[j]));
+            }
+        }
+    }
+    let a = CscMatrix::new_from_triplets(b.len(), n, ar, ac, av);
+    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(b.len() - ne)];
+    let settings = DefaultSettings {
+        verbose: false,
+        ..DefaultSettings::default()
+    };
+    let identity = CscMatrix::identity(n);
+    let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], &a, &b, &cones, settings).ok()?;
+    qp.solve();
+    matches!(
+        qp.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    )
+    .then(|| qp.solution.x.clone())
+}
+
+/// Powell-damped BFGS update of B with the pair (s, y).
+fn damped_bfgs(b: &mut DMatrix<f64>, s: &DVector<f64>, y: &DVector<f64>) {
+    let bs = &*b * s;
+    let sbs = s.dot(&bs);
+    // Also catches NaN.
+    if sbs.is_nan() || sbs <= 1e-300 {
+        return;
+    }
+    let sy = s.dot(y);
+    let theta = if sy >= 0.2 * sbs {
+        1.0
+    } else {
+        0.8 * sbs / (sbs - sy)
+    };
+    let r = y * theta + &bs * (1.0 - theta);
+    let sr = s.dot(&r);
+    *b -= &bs * bs.transpose() / sbs;
+    *b += &r * r.transpose() / sr;
+}
+
+/// Symmetric part of h with eigenvalues raised to the floor.
+fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
+    let sym = (&h + h.transpose()) * 0.5;
+    if sym.nrows() == 0 {
+        return sym;
+    }
+    let eig = sym.symmetric_eigen();
+    let top = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let floor = (RELATIVE_FLOOR * top).max(ABSOLUTE_FLOOR);
+    let clipped = eig.eigenvalues.map(|l| l.max(floor));
+    &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
+}
+
+/// Orthonormal columns spanning those of a (QR with a positive diagonal of R, so a basis
+/// that is already orthonormal maps to itself).
+fn orthonormal(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let qr = a.clone().qr();
+    let mut q = qr.q();
+    let r = qr.r();
+    for k in 0..q.ncols() {
+        if r[(k, k)] < 0.0 {
+            q.column_mut(k).neg_mut();
+        }
+    }
+    q
+}
+
+fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
+    DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
+}
+
+fn to_faer(a: &DMatrix<f64>) -> Mat<f64> {
+    Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
+}
+
+fn from_faer(a: &Mat<f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
+}
