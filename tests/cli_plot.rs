@@ -220,8 +220,10 @@ fn the_animation_plays_in_headless_chromium() {
             .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("no {name} in the page: {dom}"))
     };
-    // Three steps of 1.015 s at 30 frames per second.
-    assert_eq!(attr("data-frames"), 93);
+    // Three steps at 30 frames per second: the frames at 0, 1/30, … up to the walk's end.
+    let gait = gaitlab::sim::gait::Gait::from_file(Path::new(&p1())).unwrap();
+    let frames = (3.0 * gait.period() * 30.0).ceil() as usize + 1;
+    assert_eq!(attr("data-frames"), frames);
     let frame = attr("data-frame");
     assert!(
         frame > 30,

@@ -23,7 +23,6 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-    ZeroConeT,
 };
 use faer::Mat;
 use nalgebra::{DMatrix, DVector};
@@ -159,12 +158,7 @@ impl StepModel for ReducedSpaceQp {
         let ns = self.null_space.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
         let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-        let mut p_y = ns.minimum_norm(&minus_g);
-        if leaves_bounds(x, &p_y, bounds) {
-            if let Some(bounded) = bounded_range_step(nlp, x, p, bounds) {
-                p_y = bounded;
-            }
-        }
+        let p_y = ns.minimum_norm(&minus_g);
         let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
         let Some(solution) = qp.solve(self.radius, self.trust) else {
             return Step::failed(n, ne + ni, SolverStatus::NumericalError);
@@ -534,55 +528,6 @@ impl<'a> ReducedQp<'a> {
         }
         (w, bound_z)
     }
-}
-
-/// Whether x + p leaves the bounds by more than round-off.
-fn leaves_bounds(x: &[f64], p: &[f64], (lo, hi): &Bounds) -> bool {
-    x.iter().zip(p).enumerate().any(|(j, (xj, pj))| {
-        let slack = 1e-9 * (1.0 + xj.abs());
-        xj + pj < lo[j] - slack || xj + pj > hi[j] + slack
-    })
-}
-
-/// The shortest p with J_E p = −g_E and lo ≤ x + p ≤ hi (a sparse QP), for when the
-/// minimum-norm step leaves the bounds: the line search clamps x into its bounds, and a
-/// clamped step would undo the equalities' Newton step. None when the QP fails (the bounds
-/// and the linearized equalities contradict each other).
-fn bounded_range_step(nlp: &dyn Nlp, x: &[f64], p: &Point, (lo, hi): &Bounds) -> Option<Vec<f64>> {
-    let (n, ne) = (nlp.n(), nlp.n_eq());
-    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    for &(i, j, v) in &p.jac {
-        if i < ne {
-            ar.push(i);
-            ac.push(j);
-            av.push(v);
-        }
-    }
-    let mut b: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-    for j in 0..n {
-        for (bound, sign) in [(hi[j], 1.0), (lo[j], -1.0)] {
-            if bound.is_finite() {
-                ar.push(b.len());
-                ac.push(j);
-                av.push(sign);
-                b.push(sign * (bound - x[j]));
-            }
-        }
-    }
-    let a = CscMatrix::new_from_triplets(b.len(), n, ar, ac, av);
-    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(b.len() - ne)];
-    let settings = DefaultSettings {
-        verbose: false,
-        ..DefaultSettings::default()
-    };
-    let identity = CscMatrix::identity(n);
-    let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], &a, &b, &cones, settings).ok()?;
-    qp.solve();
-    matches!(
-        qp.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    )
-    .then(|| qp.solution.x.clone())
 }
 
 /// Powell-damped BFGS update of B with the pair (s, y).

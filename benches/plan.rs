@@ -1,0 +1,47 @@
+//! Planner speed (reduced-space SQP, `gaitlab plan`'s settings): P1 from its automatic seed, and
+//! a warm start at 0.25 m/s from F1's v0.20 member. Both must converge; the seed and the warm
+//! start's resampling are outside the timed part.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use gaitlab::sim::gait::Gait;
+use gaitlab::sim::RobotModel;
+use gaitlab_planner::problem::GaitProblem;
+use gaitlab_planner::seed::{from_gait, simulated_seed, SeedShape};
+use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
+
+fn bench_plan(c: &mut Criterion) {
+    let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 200);
+    let p1 = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let seed = simulated_seed(&p1, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let neighbour =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/f1/planar7-v0.20.json");
+    let neighbour = Gait::from_file(&neighbour).expect("F1's v0.20");
+    let p025 = GaitProblem::new(RobotModel::planar7(), 0.25, -0.14, 10, 5);
+    let warm = from_gait(&p025, &neighbour).expect("the warm start walks");
+    for (name, problem, x0) in [
+        ("P1 from the seed", &p1, &seed),
+        ("0.25 m/s warm-started", &p025, &warm),
+    ] {
+        let r = solve(problem, x0, &settings);
+        assert_eq!(r.status, SqpStatus::Converged, "{name}");
+        eprintln!(
+            "{name}: {} iterations, cost {:.1}",
+            r.log.len(),
+            r.objective
+        );
+    }
+    let mut group = c.benchmark_group("plan");
+    group.sample_size(10);
+    group.bench_function("P1 from the seed", |b| {
+        b.iter(|| solve(black_box(&p1), &seed, &settings))
+    });
+    group.bench_function("0.25 m/s warm-started from v0.20", |b| {
+        b.iter(|| solve(black_box(&p025), &warm, &settings))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_plan);
+criterion_main!(benches);
