@@ -11,10 +11,11 @@
 //! Every model quantity and every derivative comes from `gaitlab-sim`, the same code the
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
-//! Status: the NLP interface ([`nlp`]), the elastic SQP ([`sqp`]), the finite-difference checker
-//! ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and warm start
-//! ([`seed`]) and the gait-file writer ([`solution`]) are written and tested; benchmark P1 does
-//! not converge yet (see the README).
+//! Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
+//! equality Jacobian's null space ([`nullspace`]) and its full-space step, the finite-difference
+//! checker ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and
+//! warm start ([`seed`]) and the gait-file writer ([`solution`]) are written and tested.
+//! Benchmark P1 converges from its seed in 23 iterations (see the README).
 
 pub mod bfgs;
 pub mod check;

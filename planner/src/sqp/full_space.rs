@@ -1,6 +1,10 @@
 //! The full-space QP step: the exact Lagrangian Hessian with every dense block convexified
 //! (negative eigenvalues set to 0), partitioned damped BFGS for the rows the problem leaves to
 //! quasi-Newton, and an adaptive proximal term, solved by clarabel's interior point.
+//!
+//! For clarabel the QP is A d + s = b with s in the zero cone (equalities) and the non-negative
+//! cone (A = [J_E; −J_I; I; −I], b = [−g_E; g_I; hi − x; x − lo], finite bounds only); its
+//! multipliers z satisfy H d + ∇f + Aᵀz = 0, so w = [z_E; −z_I].
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{

@@ -1,15 +1,13 @@
-//! Sparse SQP with clarabel QP subproblems and an ℓ1 merit line search.
+//! Sparse SQP with clarabel QP subproblems, an ℓ1 merit (or filter) line search and a
+//! second-order correction.
 //!
 //! At x_k the QP is
-//! min_d ½ dᵀ H d + ∇fᵀ d  s.t.  g_E + J_E d = 0,  g_I + J_I d ≥ 0,  lo ≤ x + d ≤ hi,
-//! written for clarabel as A d + s = b with s in the zero cone (equalities) and the non-negative
-//! cone (A = [J_E; −J_I; I; −I], b = [−g_E; g_I; hi − x; x − lo], finite bounds only).
-//! clarabel's multipliers z satisfy H d + ∇f + Aᵀ z = 0, so the Lagrangian is
-//! f + z_Eᵀ g_E − z_Iᵀ g_I (+ bound terms) and the Hessian weights are w = [z_E; −z_I].
-//! H is the exact Lagrangian Hessian with every dense block convexified (negative eigenvalues
-//! set to 0) plus a small proximal term, so the QP is convex; where the blocks are already
-//! convex it is exact. The step length comes from backtracking on
-//! φ(x) = f + ν (‖g_E‖₁ + ‖min(g_I, 0)‖₁), ν ≥ 1.1 ‖z‖∞.
+//! min_d ½ dᵀ H d + ∇fᵀ d  s.t.  g_E + J_E d = 0,  g_I + J_I d ≥ 0,  lo ≤ x + d ≤ hi.
+//! A [`StepModel`] solves it and keeps the second-order information between iterations: in
+//! the full space of the variables (`full_space`), or in the null space of J_E (`reduced_space`,
+//! d = p_y + Z p_z). Multipliers are w = [z_E; −z_I], so the Lagrangian is f + wᵀg (+ bound
+//! terms). The step length comes from backtracking on
+//! φ(x) = f + ν (‖g_E‖₁ + ‖min(g_I, 0)‖₁), ν ≥ 1.1 ‖w‖∞, or from the filter.
 
 use std::time::Instant;
 
