@@ -46,6 +46,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
 }
 
 fn main() {
+    restore_sigpipe();
     let code = match run(Cli::parse()) {
         Ok(code) => code,
         Err(e) => {
@@ -55,3 +56,16 @@ fn main() {
     };
     std::process::exit(code);
 }
+
+/// Rust ignores SIGPIPE, so a write to a closed pipe fails and println! panics; with the default
+/// action the process ends when the reader goes away.
+#[cfg(unix)]
+fn restore_sigpipe() {
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid action.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(unix))]
+fn restore_sigpipe() {}

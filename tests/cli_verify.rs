@@ -139,3 +139,25 @@ fn stability_sampling_options_are_checked() {
         );
     }
 }
+
+/// A reader that goes away (`gaitlab verify GAIT.json | head -1`) ends the process quietly: no
+/// panic message, and on Unix the death by SIGPIPE that other tools have.
+#[test]
+fn a_closed_stdout_is_no_panic() {
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(["verify", &p1()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
+    }
+}
