@@ -134,7 +134,8 @@ impl NullSpace {
         }
     }
 
-    /// Projections of the columns of `v` (n × k) onto null(J_E).
+    /// Projections of the columns of `v` (n × k) onto null(J_E). The columns are independent
+    /// solves, so two halves run in parallel (rayon) with the same result bit for bit.
     pub fn project(&self, v: &Mat<f64>) -> Mat<f64> {
         let mut rhs = Mat::<f64>::zeros(self.n + self.m, v.ncols());
         for j in 0..v.ncols() {
@@ -142,7 +143,9 @@ impl NullSpace {
                 rhs[(i, j)] = v[(i, j)];
             }
         }
-        self.solve(rhs.as_mut());
+        let half = v.ncols() / 2;
+        let (left, right) = rhs.as_mut().split_at_col_mut(half);
+        rayon::join(|| self.solve(left), || self.solve(right));
         rhs.subrows(0, self.n).to_owned()
     }
 
