@@ -109,6 +109,12 @@ pub struct LibraryBuildArgs {
     pub line_search: Option<LineSearch>,
     #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
     pub step_space: StepSpaceArg,
+    /// The fractions of the friction coefficient and of the torque limits every member keeps
+    /// free (as `gaitlab plan`).
+    #[arg(long, default_value_t = 0.0)]
+    pub friction_margin: f64,
+    #[arg(long, default_value_t = 0.0)]
+    pub torque_margin: f64,
     /// Warm start the member nearest this gait's speed from it (else from the seed); the
     /// others continue outward from their neighbours. A member at the gait's own speed, x_0 and
     /// transcription is the gait itself.
@@ -295,6 +301,13 @@ pub struct PlanArgs {
     /// SQP, dense BFGS on the 77 degrees of freedom of P1) or over all variables.
     #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
     pub step_space: StepSpaceArg,
+    /// Plan with the friction coefficient reduced by this fraction (cones μ(1 − m)), so the
+    /// closed loop has friction to spare away from the orbit.
+    #[arg(long, default_value_t = 0.0)]
+    pub friction_margin: f64,
+    /// Plan with the torque limits reduced by this fraction.
+    #[arg(long, default_value_t = 0.0)]
+    pub torque_margin: f64,
     /// Warm start from this gait (e.g. one planned at a neighbouring speed).
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,

@@ -94,6 +94,8 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--bezier-order", "2"], "--bezier-order 2"),
         (vec!["--speed=-0.1"], "--speed -0.1"),
         (vec!["--x0", "0.1"], "--x0 0.1"),
+        (vec!["--friction-margin", "1"], "--friction-margin 1"),
+        (vec!["--torque-margin=-0.1"], "--torque-margin -0.1"),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
     ] {
         let mut all = vec!["plan"];
@@ -105,4 +107,33 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         assert!(err.contains(needle), "{all:?}: {err}");
     }
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "what the user had");
+}
+
+/// Margins go into the planner's record.
+#[test]
+fn margins_are_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("margins.json");
+    let o = gaitlab(&[
+        "plan",
+        "--intervals",
+        "2",
+        "--max-iterations",
+        "2",
+        "--friction-margin",
+        "0.2",
+        "--torque-margin",
+        "0.1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let record = Gait::from_file(&out).unwrap().planner.unwrap();
+    assert_eq!((record.friction_margin, record.torque_margin), (0.2, 0.1));
 }

@@ -187,8 +187,16 @@ fn a_gait_file_round_trips() {
         optimality: 0.4,
         intervals: 10,
         bezier_order: 5,
+        friction_margin: 0.2,
+        torque_margin: 0.0,
     });
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
+    // A zero margin is left out of the file, so gaits planned without margins keep their bytes.
+    assert!(g.to_json().contains("friction_margin") && !g.to_json().contains("torque_margin"));
+    g.planner.as_mut().unwrap().friction_margin = 1.5;
+    let err = g.validate().unwrap_err().to_string();
+    assert!(err.contains("planner.friction_margin"), "{err}");
+    g.planner.as_mut().unwrap().friction_margin = 0.2;
     g.planner.as_mut().unwrap().violation = f64::INFINITY;
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");

@@ -78,6 +78,8 @@ pub struct GaitProblem {
     /// velocity): a degenerate vertex of the NLP and a guard the simulator can miss, since the
     /// hybrid model assumes guards are crossed transversally. A small margin keeps both well posed.
     pub landing_speed: f64,
+    /// Margins the plan keeps from the robot's limits (see [`Margins`]).
+    pub margins: Margins,
     n_eq: usize,
     n_ineq: usize,
     elements: Vec<Option<usize>>,
@@ -141,6 +143,16 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
     }
 }
 
+/// Fractions of the robot's limits the plan leaves unused, so that the closed loop has room
+/// away from the orbit: the friction cones (contact forces and impact impulses) use
+/// μ (1 − `friction`), the torque bounds |u_i| ≤ u_max,i (1 − `torque`). Both 0 by default (SPEC
+/// §7's P1); each in [0, 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Margins {
+    pub friction: f64,
+    pub torque: f64,
+}
+
 impl GaitProblem {
     /// P1 of SPEC §7 with `intervals` per domain and Bézier `order`, at speed `speed` and x_0.
     pub fn new(
@@ -159,6 +171,7 @@ impl GaitProblem {
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
             landing_speed: 0.01,
+            margins: Margins::default(),
             n_eq: 0,
             n_ineq: 0,
             elements: Vec::new(),
@@ -648,8 +661,13 @@ impl GaitProblem {
         }
     }
 
+    /// The friction coefficient the plan's cones use: μ (1 − friction margin).
+    fn planned_friction(&self) -> f64 {
+        self.model.friction_coefficient * (1.0 - self.margins.friction)
+    }
+
     fn friction_rows(&self, x: &[f64], rows: &mut Rows) {
-        let mu = self.model.friction_coefficient;
+        let mu = self.planned_friction();
         rows.linear();
         for d in &self.layout.domains {
             let cones: &[(usize, &[usize])] = match d.domain {
@@ -704,7 +722,7 @@ impl GaitProblem {
     }
 
     fn impact_admissibility_rows(&self, x: &[f64], rows: &mut Rows) {
-        let mu = self.model.friction_coefficient;
+        let mu = self.planned_friction();
         let h = self.layout.impulse_heel;
         rows.linear();
         for (tx, nz) in [(h, h + 1), (h + 2, h + 3)] {
@@ -761,7 +779,10 @@ impl Nlp for GaitProblem {
         let n = self.layout.n;
         let (mut lo, mut hi) = (vec![f64::NEG_INFINITY; n], vec![f64::INFINITY; n]);
         let joints = self.model.joint_limits_q();
-        let torques = self.model.torque_limits_u();
+        let torques = self
+            .model
+            .torque_limits_u()
+            .map(|t| t * (1.0 - self.margins.torque));
         for d in &self.layout.domains {
             let normals: &[usize] = match d.domain {
                 Domain::FA => &[1, 2],

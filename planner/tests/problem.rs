@@ -169,3 +169,60 @@ fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_bre
     );
     assert!(s < 0.05 * k, "simulated {s} vs kinematic {k}");
 }
+
+/// Margins shrink the friction cones and the torque bounds, and nothing else: a friction row
+/// μ n ∓ t moves by −m μ n (m μ n is m times half the sum of its cone's two rows), the torque
+/// bounds scale by 1 − m, the other rows (but the impact cones) and bounds stay.
+#[test]
+fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
+    use gaitlab_planner::problem::Margins;
+    let plain = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    let mut kept = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    kept.margins = Margins {
+        friction: 0.2,
+        torque: 0.1,
+    };
+    let mut x = probe(&plain);
+    // Positive normal forces, so the cones' normal parts are non-zero.
+    for d in &plain.layout.domains {
+        for k in 0..d.points.len() {
+            for l in [1, 3] {
+                x[d.lambda(k, l)] = 100.0 + 10.0 * k as f64;
+            }
+        }
+    }
+    let m = plain.n_eq() + plain.n_ineq();
+    let (mut g0, mut g1) = (vec![0.0; m], vec![0.0; m]);
+    plain.constraints(&x, &mut g0);
+    kept.constraints(&x, &mut g1);
+    let mut friction_rows = 0;
+    for i in 0..m {
+        let label = plain.row_label(i).0;
+        if label == "friction" {
+            assert!(g1[i] < g0[i], "row {i}");
+            friction_rows += 1;
+        } else if label != "impact admissibility" {
+            assert_eq!(g0[i], g1[i], "row {i} ({label})");
+        }
+    }
+    assert!(friction_rows > 0);
+    // The pair of rows of one cone: (μn − t) + (μn + t) = 2μn, so the shift is m·(their sum)/2.
+    let first = (0..m)
+        .find(|&i| plain.row_label(i).0 == "friction")
+        .unwrap();
+    let shift = g0[first] - g1[first];
+    let pair = g0[first] + g0[first + 1];
+    assert!(
+        (shift - 0.2 * pair / 2.0).abs() < 1e-9 * pair.abs(),
+        "{shift} vs {pair}"
+    );
+    assert!(pair > 0.0);
+    let ((lo0, hi0), (lo1, hi1)) = (plain.bounds(), kept.bounds());
+    let d = &plain.layout.domains[0];
+    for i in 0..6 {
+        let j = d.u(0, i);
+        assert!((hi1[j] - 0.9 * hi0[j]).abs() < 1e-12 && (lo1[j] - 0.9 * lo0[j]).abs() < 1e-12);
+    }
+    let q = d.q(0, 3);
+    assert_eq!((lo0[q], hi0[q]), (lo1[q], hi1[q]), "joint limits stay");
+}

@@ -64,6 +64,16 @@ pub struct PlannerRecord {
     /// Hermite–Simpson intervals per domain and Bézier order of the transcription.
     pub intervals: usize,
     pub bezier_order: usize,
+    /// The fractions of the friction coefficient and of the torque limits the plan kept free
+    /// (`gaitlab plan --friction-margin / --torque-margin`); absent when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub friction_margin: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub torque_margin: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// A periodic gait: everything needed to walk it, verify it and re-plan from it.
@@ -152,6 +162,14 @@ impl Gait {
             ] {
                 if !v.is_finite() {
                     return Err(bad(name, v.to_string(), "a finite number"));
+                }
+            }
+            for (name, v) in [
+                ("planner.friction_margin", r.friction_margin),
+                ("planner.torque_margin", r.torque_margin),
+            ] {
+                if !(0.0..1.0).contains(&v) {
+                    return Err(bad(name, v.to_string(), "a fraction in [0, 1)"));
                 }
             }
         }

@@ -108,6 +108,10 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         max_iterations: args.max_iterations,
         line_search: args.line_search,
         step_space: args.step_space,
+        margins: gaitlab_planner::problem::Margins {
+            friction: args.friction_margin,
+            torque: args.torque_margin,
+        },
     };
     check(&request(speeds[0]))?;
     let init = match &args.init {

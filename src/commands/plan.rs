@@ -1,6 +1,6 @@
 //! `gaitlab plan`: plan a gait by direct collocation and write it with the planner's record.
 
-use gaitlab_planner::problem::GaitProblem;
+use gaitlab_planner::problem::{GaitProblem, Margins};
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpStatus, StepSpace};
@@ -37,6 +37,14 @@ pub fn check(args: &PlanRequest) -> Result<(), CliError> {
     if args.max_iterations == 0 {
         return bad("max-iterations", "0".into(), "at least 1");
     }
+    for (name, v) in [
+        ("friction-margin", args.margins.friction),
+        ("torque-margin", args.margins.torque),
+    ] {
+        if !(0.0..1.0).contains(&v) {
+            return bad(name, v.to_string(), "a fraction in [0, 1)");
+        }
+    }
     Ok(())
 }
 
@@ -60,6 +68,7 @@ pub struct PlanRequest {
     /// None: the step space's default (see `GaitProblem::sqp_settings`).
     pub line_search: Option<LineSearch>,
     pub step_space: StepSpaceArg,
+    pub margins: Margins,
 }
 
 /// A planned gait (with its planner record) and how the solve went.
@@ -99,7 +108,8 @@ pub fn plan_gait(
     req: &PlanRequest,
     init: Option<(&Gait, &str)>,
 ) -> Result<Planned, CliError> {
-    let problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
+    let mut problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
+    problem.margins = req.margins;
     let x = initial_guess(&problem, req, init)?;
     let space = match req.step_space {
         StepSpaceArg::Reduced => StepSpace::Reduced,
@@ -125,6 +135,8 @@ pub fn plan_gait(
         optimality: result.optimality,
         intervals: req.intervals,
         bezier_order: req.bezier_order,
+        friction_margin: req.margins.friction,
+        torque_margin: req.margins.torque,
     });
     gait.validate().map_err(|e| {
         CliError::Failed(format!(
@@ -161,6 +173,10 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         max_iterations: args.max_iterations,
         line_search: args.line_search,
         step_space: args.step_space,
+        margins: Margins {
+            friction: args.friction_margin,
+            torque: args.torque_margin,
+        },
     };
     check(&req)?;
     let planned = plan_gait(model, &req, init.as_ref().map(|g| (g, label.as_str())))?;
