@@ -5,6 +5,7 @@ use gaitlab_sim::simulate::SimOptions;
 use gaitlab_sim::stability::{lyapunov_ratio, poincare, RatioOptions};
 use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
 use gaitlab_sim::RobotModel;
+use rayon::prelude::*;
 
 use super::plan::{check, plan_gait, PlanRequest};
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
@@ -134,9 +135,11 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     };
     // The anchor first; then the faster and the slower members as two chains in parallel, each
     // member warm-started from its neighbour toward the anchor (the same results as one chain).
+    // Verification and stability reports need no neighbour: they run afterwards, all members
+    // in parallel, so a core whose chain finished early is not idle.
     let first = nearest(&speeds, init.as_ref().map_or(speeds[0], |g| g.speed));
     let anchor_name = if init.is_some() { "init" } else { "seed" };
-    let anchor = ctx.member(
+    let anchor = ctx.plan(
         first,
         init.as_ref().map(|g| (g, anchor_name.to_string())),
         true,
@@ -146,16 +149,20 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         for i in indices {
             let from = out.last().unwrap_or(&anchor);
             let warm = (&from.gait, member_name(speeds[from.index]));
-            out.push(ctx.member(i, Some(warm), false)?);
+            out.push(ctx.plan(i, Some(warm), false)?);
         }
         Ok(out)
     };
     let up: Vec<usize> = (first + 1..speeds.len()).collect();
     let down: Vec<usize> = (0..first).rev().collect();
     let (faster, slower) = rayon::join(|| chain(up), || chain(down));
-    let mut all = vec![anchor];
-    all.extend(faster?);
-    all.extend(slower?);
+    let mut planned = vec![anchor];
+    planned.extend(faster?);
+    planned.extend(slower?);
+    let mut all: Vec<Described> = planned
+        .par_iter()
+        .map(|p| ctx.describe(p))
+        .collect::<Result<_, _>>()?;
     println!(
         "{:<8} {:>8} {:>6} {:>16} {:>12} {:>10} {:>8} {:>9} {:>11} {:>8}  verified",
         "member",
@@ -200,26 +207,31 @@ struct Context<'a> {
     args: &'a LibraryBuildArgs,
 }
 
-/// A planned member: its index, gait, index entry and table line.
+/// A planned member: its index, its gait and where it was warm-started from.
 struct Planned {
     index: usize,
     gait: Gait,
+    from: String,
+}
+
+/// A described member: written, with its index entry and table line.
+struct Described {
+    index: usize,
     member: LibraryMember,
     line: String,
 }
 
 impl Context<'_> {
-    /// Plans member `i` from `warm` (a gait and its name; the seed when absent), writes its file
-    /// and describes it. With `anchor`, a warm gait at the member's own speed, x_0 and
-    /// transcription is taken as the member itself.
-    fn member(
+    /// Plans member `i` from `warm` (a gait and its name; the seed when absent). With `anchor`,
+    /// a warm gait at the member's own speed, x_0 and transcription is taken as the member
+    /// itself.
+    fn plan(
         &self,
         i: usize,
         warm: Option<(&Gait, String)>,
         anchor: bool,
     ) -> Result<Planned, CliError> {
-        let (speeds, args) = (self.speeds, self.args);
-        let req = (self.request)(speeds[i]);
+        let req = (self.request)(self.speeds[i]);
         let same = |g: &Gait| {
             anchor
                 && (g.speed - req.speed).abs() < 1e-9
@@ -241,7 +253,19 @@ impl Context<'_> {
                 "seed".into(),
             ),
         };
-        let (verified, failed, rho, radius) = describe(&gait, args.no_stability);
+        Ok(Planned {
+            index: i,
+            gait,
+            from: from_name,
+        })
+    }
+
+    /// Verifies a planned member, computes its stability report, writes its file and makes its
+    /// index entry and table line.
+    fn describe(&self, planned: &Planned) -> Result<Described, CliError> {
+        let (speeds, args) = (self.speeds, self.args);
+        let (i, gait, from_name) = (planned.index, &planned.gait, &planned.from);
+        let (verified, failed, rho, radius) = describe(gait, args.no_stability);
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
         write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
@@ -279,9 +303,8 @@ impl Context<'_> {
             rho,
             spectral_radius: radius,
         };
-        Ok(Planned {
+        Ok(Described {
             index: i,
-            gait,
             member,
             line,
         })
