@@ -113,11 +113,6 @@ impl NullSpace {
         Ok(())
     }
 
-    /// Number of variables n.
-    pub fn n(&self) -> usize {
-        self.n
-    }
-
     /// Solves K X = B in place for every column of `rhs` ((n + m_E) × k).
     pub fn solve(&self, mut rhs: MatMut<'_, f64>) {
         let b = rhs.to_owned();

@@ -174,18 +174,8 @@ impl StepModel for ReducedSpaceQp {
             *di += v;
         }
         let (mut w_new, bound_z) = qp.multipliers(&solution, n, ni);
+        equality_multipliers(ns, p, ne, &mut w_new, &bound_z);
         self.inequality_jacobian = qp.jz.clone();
-        let mut c = p.grad.clone();
-        for &(i, j, v) in &p.jac {
-            if i >= ne {
-                c[j] += v * w_new[i];
-            }
-        }
-        for (ci, zi) in c.iter_mut().zip(&bound_z) {
-            *ci += zi;
-        }
-        let (mu, _) = ns.least_squares_multipliers(&c);
-        w_new[..ne].copy_from_slice(&mu);
         Step {
             d,
             w: w_new,
@@ -528,6 +518,22 @@ impl<'a> ReducedQp<'a> {
         }
         (w, bound_z)
     }
+}
+
+/// Sets w_E to the least-squares multipliers of c = ∇f + J_Iᵀw_I + z_bounds, so that
+/// ∇L = c + J_Eᵀw_E is the part of c in null(J_E).
+fn equality_multipliers(ns: &NullSpace, p: &Point, ne: usize, w: &mut [f64], bound_z: &[f64]) {
+    let mut c = p.grad.clone();
+    for &(i, j, v) in &p.jac {
+        if i >= ne {
+            c[j] += v * w[i];
+        }
+    }
+    for (ci, zi) in c.iter_mut().zip(bound_z) {
+        *ci += zi;
+    }
+    let (mu, _) = ns.least_squares_multipliers(&c);
+    w[..ne].copy_from_slice(&mu);
 }
 
 /// Powell-damped BFGS update of B with the pair (s, y).
