@@ -166,7 +166,8 @@ pub struct IterationLog {
     pub optimality: f64,
     /// Step length α taken after this line's evaluation (0 on the last line).
     pub step: f64,
-    /// Seconds spent evaluating the problem and in the QP.
+    /// Seconds spent evaluating the problem (the line search included) and computing the step:
+    /// the QP and, in the reduced space, the factorization and the basis.
     pub eval_time: f64,
     pub qp_time: f64,
 }
