@@ -161,3 +161,34 @@ fn a_closed_stdout_is_no_panic() {
         assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "{:?}", out.status);
     }
 }
+
+/// The stability report's walks run in parallel; its bytes do not depend on the thread count.
+#[test]
+fn the_stability_report_is_the_same_on_one_and_two_threads() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let report = |threads: &str| {
+        let path = dir.path().join(format!("report-{threads}.json"));
+        let o = Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+            .args([
+                "verify",
+                &p1(),
+                "--stability",
+                "--json",
+                path.to_str().unwrap(),
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        std::fs::read(&path).unwrap()
+    };
+    let one = report("1");
+    assert!(String::from_utf8_lossy(&one).contains("spectral_radius"));
+    assert_eq!(one, report("2"));
+}

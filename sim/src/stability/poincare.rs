@@ -19,6 +19,7 @@
 //! the errors stay at 1e-8 over 40 steps.
 
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::switching::tangent_basis;
@@ -137,14 +138,22 @@ pub fn poincare_jacobian(
 ) -> Result<DMatrix<f64>, StabilityError> {
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
+    // The 26 walks are independent: they run in parallel, and the columns (and the first
+    // failing walk's error) are taken in order, the same bytes on any thread count.
+    let columns: Vec<Result<DVector<f64>, StabilityError>> = (0..SECTION_DIM)
+        .into_par_iter()
+        .map(|k| {
+            let mut z = DVector::zeros(SECTION_DIM);
+            z[k] = h;
+            let plus = step_map(gait, opts, &basis, &z)?;
+            z[k] = -h;
+            let minus = step_map(gait, opts, &basis, &z)?;
+            Ok((plus - minus) / (2.0 * h))
+        })
+        .collect();
     let mut jac = DMatrix::zeros(SECTION_DIM, SECTION_DIM);
-    for k in 0..SECTION_DIM {
-        let mut z = DVector::zeros(SECTION_DIM);
-        z[k] = h;
-        let plus = step_map(gait, opts, &basis, &z)?;
-        z[k] = -h;
-        let minus = step_map(gait, opts, &basis, &z)?;
-        jac.set_column(k, &((plus - minus) / (2.0 * h)));
+    for (k, column) in columns.into_iter().enumerate() {
+        jac.set_column(k, &column?);
     }
     Ok(jac)
 }

@@ -33,6 +33,7 @@ use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::lyapunov::{lyapunov_constants, LyapunovConstants};
@@ -180,6 +181,66 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
     Ok([find(0)?, find(1)?, find(2)?])
 }
 
+/// What one perturbed walk shows: per switch the ratio of the post-switch error to its bound
+/// and |T − τ|; the swing heel's foothold offset; and max ‖f_η‖ over UA.
+struct SampleMeasure {
+    ratio: [f64; 3],
+    time_error: [f64; 3],
+    foothold: f64,
+    k_f: f64,
+}
+
+/// One step walked from the deviation z (section coordinates) and measured against the
+/// linearized switching maps.
+#[allow(clippy::too_many_arguments)]
+fn measure_sample(
+    gait: &Gait,
+    frame: &ErrorFrame,
+    lins: &[SwitchLinearization],
+    basis: &nalgebra::DMatrix<f64>,
+    walk: &SimOptions,
+    sample: usize,
+    z: &DVector<f64>,
+) -> Result<SampleMeasure, StabilityError> {
+    let init = start(
+        gait,
+        &(basis * z.rows(0, 6)),
+        &(basis * z.rows(6, 6)),
+        z[12],
+    )?;
+    let run = simulate(gait, &init, walk);
+    let cross =
+        crossings(gait, &run).map_err(|e| StabilityError(format!("sample {sample}: {}", e.0)))?;
+    let mut m = SampleMeasure {
+        ratio: [0.0; 3],
+        time_error: [0.0; 3],
+        foothold: 0.0,
+        k_f: 0.0,
+    };
+    for (k, c) in cross.iter().enumerate() {
+        let from = Domain::ALL[k];
+        let pre = error_coordinates(frame, from, c.time, &c.pre.0, &c.pre.1, false);
+        let post = error_coordinates(frame, from.next(), c.time, &c.post.0, &c.post.1, true);
+        let dt = (c.time - c.desired).abs();
+        let bound = lins[k].l_t * dt + lins[k].l_x * pre.norm();
+        m.ratio[k] = post.norm() / bound;
+        m.time_error[k] = dt;
+    }
+    if let Some(p0) = lins[2].heel_foothold {
+        let kin = Kinematics::new(&gait.robot, &cross[2].pre.0, &cross[2].pre.1);
+        m.foothold = (kin.contact(&gait.robot, ContactPoint::SwHeel).p.x - p0).abs();
+    }
+    for row in run
+        .trace
+        .iter()
+        .filter(|r| r.step == 0 && r.domain == Domain::UA)
+    {
+        let f = frame.internal_dynamics(row);
+        m.k_f = m.k_f.max(f[0].hypot(f[1]));
+    }
+    Ok(m)
+}
+
 fn check(ro: &RatioOptions) -> Result<(), StabilityError> {
     if ro.samples == 0 {
         return Err(StabilityError(
@@ -249,45 +310,32 @@ pub fn lyapunov_ratio(
 
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
+    // The directions come from one seeded sequence; the walks run in parallel and are folded
+    // in sample order (maxima, and the first failing sample's error), so the report's bytes
+    // do not depend on the thread count.
     let mut rng = ChaCha8Rng::seed_from_u64(ro.seed);
+    let directions: Vec<DVector<f64>> = (0..ro.samples)
+        .map(|_| {
+            DVector::<f64>::from_fn(13, |_, _| rng.sample(StandardNormal)).normalize() * ro.radius
+        })
+        .collect();
+    let measured: Vec<Result<SampleMeasure, StabilityError>> = directions
+        .par_iter()
+        .enumerate()
+        .map(|(sample, z)| measure_sample(gait, &frame, &lins, &basis, &walk, sample, z))
+        .collect();
     let mut ratio = [0.0f64; 3];
     let mut time_error = [0.0f64; 3];
     let mut foothold = 0.0f64;
     let mut k_f = 0.0f64;
-    for sample in 0..ro.samples {
-        let w = DVector::<f64>::from_fn(13, |_, _| rng.sample(StandardNormal));
-        let z = w.normalize() * ro.radius;
-        let init = start(
-            gait,
-            &(&basis * z.rows(0, 6)),
-            &(&basis * z.rows(6, 6)),
-            z[12],
-        )?;
-        let run = simulate(gait, &init, &walk);
-        let cross = crossings(gait, &run)
-            .map_err(|e| StabilityError(format!("sample {sample}: {}", e.0)))?;
-        for (k, c) in cross.iter().enumerate() {
-            let from = Domain::ALL[k];
-            let pre = error_coordinates(&frame, from, c.time, &c.pre.0, &c.pre.1, false);
-            let post = error_coordinates(&frame, from.next(), c.time, &c.post.0, &c.post.1, true);
-            let dt = (c.time - c.desired).abs();
-            let bound = lins[k].l_t * dt + lins[k].l_x * pre.norm();
-            ratio[k] = ratio[k].max(post.norm() / bound);
-            time_error[k] = time_error[k].max(dt);
+    for m in measured {
+        let m = m?;
+        for k in 0..3 {
+            ratio[k] = ratio[k].max(m.ratio[k]);
+            time_error[k] = time_error[k].max(m.time_error[k]);
         }
-        if let Some(p0) = lins[2].heel_foothold {
-            let kin = Kinematics::new(&gait.robot, &cross[2].pre.0, &cross[2].pre.1);
-            foothold =
-                foothold.max((kin.contact(&gait.robot, ContactPoint::SwHeel).p.x - p0).abs());
-        }
-        for row in run
-            .trace
-            .iter()
-            .filter(|r| r.step == 0 && r.domain == Domain::UA)
-        {
-            let f = frame.internal_dynamics(row);
-            k_f = k_f.max(f[0].hypot(f[1]));
-        }
+        foothold = foothold.max(m.foothold);
+        k_f = k_f.max(m.k_f);
     }
 
     let switches: Vec<SwitchEstimate> = lins
