@@ -192,7 +192,6 @@ struct SampleMeasure {
 
 /// One step walked from the deviation z (section coordinates) and measured against the
 /// linearized switching maps.
-#[allow(clippy::too_many_arguments)]
 fn measure_sample(
     gait: &Gait,
     frame: &ErrorFrame,
