@@ -104,17 +104,8 @@ pub struct LibraryBuildArgs {
     /// SQP iterations per member at most.
     #[arg(long, default_value_t = 40)]
     pub max_iterations: usize,
-    /// Step acceptance (default: merit with --step-space reduced, filter with full).
-    #[arg(long, value_enum)]
-    pub line_search: Option<LineSearch>,
-    #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
-    pub step_space: StepSpaceArg,
-    /// The fractions of the friction coefficient and of the torque limits every member keeps
-    /// free (as `gaitlab plan`).
-    #[arg(long, default_value_t = 0.0)]
-    pub friction_margin: f64,
-    #[arg(long, default_value_t = 0.0)]
-    pub torque_margin: f64,
+    #[command(flatten)]
+    pub solver: SolverArgs,
     /// Warm start the member nearest this gait's speed from it (else from the seed); the
     /// others continue outward from their neighbours. A member at the gait's own speed, x_0 and
     /// transcription is the gait itself.
@@ -262,6 +253,26 @@ pub struct StabilityArgs {
     pub seed: u64,
 }
 
+/// How `gaitlab plan` and every member of `gaitlab library build` are solved.
+#[derive(Args, Clone, Copy, Debug)]
+pub struct SolverArgs {
+    /// Step acceptance of the SQP: the ℓ1 merit function or the Wächter–Biegler filter
+    /// (default: merit with --step-space reduced, filter with full).
+    #[arg(long, value_enum)]
+    pub line_search: Option<LineSearch>,
+    /// Where the SQP computes its step: in the null space of the equality Jacobian (reduced
+    /// SQP, dense BFGS on the 77 degrees of freedom of P1) or over all variables.
+    #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
+    pub step_space: StepSpaceArg,
+    /// Plan with the friction coefficient reduced by this fraction (cones μ(1 − m)), so the
+    /// closed loop has friction to spare away from the orbit.
+    #[arg(long, default_value_t = 0.0)]
+    pub friction_margin: f64,
+    /// Plan with the torque limits reduced by this fraction.
+    #[arg(long, default_value_t = 0.0)]
+    pub torque_margin: f64,
+}
+
 /// `gaitlab plan --step-space`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepSpaceArg {
@@ -293,21 +304,8 @@ pub struct PlanArgs {
     /// SQP iterations at most.
     #[arg(long, default_value_t = 200)]
     pub max_iterations: usize,
-    /// Step acceptance of the SQP: the ℓ1 merit function or the Wächter–Biegler filter
-    /// (default: merit with --step-space reduced, filter with full).
-    #[arg(long, value_enum)]
-    pub line_search: Option<LineSearch>,
-    /// Where the SQP computes its step: in the null space of the equality Jacobian (reduced
-    /// SQP, dense BFGS on the 77 degrees of freedom of P1) or over all variables.
-    #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
-    pub step_space: StepSpaceArg,
-    /// Plan with the friction coefficient reduced by this fraction (cones μ(1 − m)), so the
-    /// closed loop has friction to spare away from the orbit.
-    #[arg(long, default_value_t = 0.0)]
-    pub friction_margin: f64,
-    /// Plan with the torque limits reduced by this fraction.
-    #[arg(long, default_value_t = 0.0)]
-    pub torque_margin: f64,
+    #[command(flatten)]
+    pub solver: SolverArgs,
     /// Warm start from this gait (e.g. one planned at a neighbouring speed).
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,

@@ -107,12 +107,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         intervals: args.intervals,
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
-        line_search: args.line_search,
-        step_space: args.step_space,
-        margins: gaitlab_planner::problem::Margins {
-            friction: args.friction_margin,
-            torque: args.torque_margin,
-        },
+        solver: args.solver,
     };
     check(&request(speeds[0]))?;
     let init = match &args.init {

@@ -7,7 +7,7 @@ use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpS
 use gaitlab_sim::gait::{Gait, PlannerRecord};
 use gaitlab_sim::RobotModel;
 
-use crate::cli::{LineSearch, PlanArgs, StepSpaceArg};
+use crate::cli::{LineSearch, PlanArgs, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
@@ -38,8 +38,8 @@ pub fn check(args: &PlanRequest) -> Result<(), CliError> {
         return bad("max-iterations", "0".into(), "at least 1");
     }
     for (name, v) in [
-        ("friction-margin", args.margins.friction),
-        ("torque-margin", args.margins.torque),
+        ("friction-margin", args.solver.friction_margin),
+        ("torque-margin", args.solver.torque_margin),
     ] {
         if !(0.0..1.0).contains(&v) {
             return bad(name, v.to_string(), "a fraction in [0, 1)");
@@ -65,10 +65,7 @@ pub struct PlanRequest {
     pub intervals: usize,
     pub bezier_order: usize,
     pub max_iterations: usize,
-    /// None: the step space's default (see `GaitProblem::sqp_settings`).
-    pub line_search: Option<LineSearch>,
-    pub step_space: StepSpaceArg,
-    pub margins: Margins,
+    pub solver: SolverArgs,
 }
 
 /// A planned gait (with its planner record) and how the solve went.
@@ -109,19 +106,23 @@ pub fn plan_gait(
     init: Option<(&Gait, &str)>,
 ) -> Result<Planned, CliError> {
     let mut problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
-    problem.margins = req.margins;
+    problem.margins = Margins {
+        friction: req.solver.friction_margin,
+        torque: req.solver.torque_margin,
+    };
     let x = initial_guess(&problem, req, init)?;
-    let space = match req.step_space {
+    let space = match req.solver.step_space {
         StepSpaceArg::Reduced => StepSpace::Reduced,
         StepSpaceArg::Full => StepSpace::Full,
     };
+    let defaults = GaitProblem::sqp_settings(space, req.max_iterations);
     let settings = SqpSettings {
-        globalization: match req.line_search {
+        globalization: match req.solver.line_search {
             Some(LineSearch::Filter) => Globalization::Filter,
             Some(LineSearch::Merit) => Globalization::Merit,
-            None => GaitProblem::sqp_settings(space, 1).globalization,
+            None => defaults.globalization,
         },
-        ..GaitProblem::sqp_settings(space, req.max_iterations)
+        ..defaults
     };
     let start = std::time::Instant::now();
     let result = solve(&problem, &x, &settings);
@@ -135,8 +136,8 @@ pub fn plan_gait(
         optimality: result.optimality,
         intervals: req.intervals,
         bezier_order: req.bezier_order,
-        friction_margin: req.margins.friction,
-        torque_margin: req.margins.torque,
+        friction_margin: req.solver.friction_margin,
+        torque_margin: req.solver.torque_margin,
     });
     gait.validate().map_err(|e| {
         CliError::Failed(format!(
@@ -171,12 +172,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         intervals: args.intervals,
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
-        line_search: args.line_search,
-        step_space: args.step_space,
-        margins: Margins {
-            friction: args.friction_margin,
-            torque: args.torque_margin,
-        },
+        solver: args.solver,
     };
     check(&req)?;
     let planned = plan_gait(model, &req, init.as_ref().map(|g| (g, label.as_str())))?;

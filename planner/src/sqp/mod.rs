@@ -324,15 +324,20 @@ fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<
         }
     }
     let a = CscMatrix::new_from_triplets(ne + violated.len(), n, ar, ac, av);
-    let identity = CscMatrix::identity(n);
     let mut b: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
     b.extend(violated.iter().map(|&i| g_trial[i]));
-    let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(violated.len())];
+    least_norm(&a, &b, &[ZeroConeT(ne), NonnegativeConeT(violated.len())])
+}
+
+/// The shortest d with A d + s = b, s in `cones` (clarabel); None when the QP fails.
+fn least_norm(a: &CscMatrix<f64>, b: &[f64], cones: &[SupportedConeT<f64>]) -> Option<Vec<f64>> {
+    let n = a.n;
     let settings = DefaultSettings {
         verbose: false,
         ..DefaultSettings::default()
     };
-    let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], &a, &b, &cones, settings).ok()?;
+    let identity = CscMatrix::identity(n);
+    let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], a, b, cones, settings).ok()?;
     qp.solve();
     matches!(
         qp.solution.status,

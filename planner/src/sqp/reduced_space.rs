@@ -223,21 +223,8 @@ impl StepModel for ReducedSpaceQp {
             b.push(g_trial[ne + k] + jd[k]);
         }
         let a = CscMatrix::new_from_triplets(violated.len(), r, ar, ac, av);
-        let cones: Vec<SupportedConeT<f64>> = vec![NonnegativeConeT(violated.len())];
-        let settings = DefaultSettings {
-            verbose: false,
-            ..DefaultSettings::default()
-        };
-        let identity = CscMatrix::identity(r);
-        let mut qp = DefaultSolver::new(&identity, &vec![0.0; r], &a, &b, &cones, settings).ok()?;
-        qp.solve();
-        if !matches!(
-            qp.solution.status,
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-        ) {
-            return None;
-        }
-        let dz = z * DVector::from_column_slice(&qp.solution.x);
+        let q = super::least_norm(&a, &b, &[NonnegativeConeT(violated.len())])?;
+        let dz = z * DVector::from_column_slice(&q);
         for (di, v) in d.iter_mut().zip(dz.iter()) {
             *di += v;
         }
@@ -297,7 +284,8 @@ struct ReducedQp<'a> {
     /// J_I Z (n_I × r).
     jz: DMatrix<f64>,
     rows: Vec<(RowKind, f64)>,
-    hessian: &'a DMatrix<f64>,
+    /// The upper triangle of B's symmetric part as triplets (the same in every screening round).
+    hessian_upper: (Vec<usize>, Vec<usize>, Vec<f64>),
     gradient: DVector<f64>,
     elastic: f64,
     ne: usize,
@@ -324,7 +312,7 @@ impl<'a> ReducedQp<'a> {
         p: &Point,
         z: &'a DMatrix<f64>,
         p_y: &[f64],
-        hessian: &'a DMatrix<f64>,
+        hessian: &DMatrix<f64>,
         bounds: &Bounds,
         elastic: f64,
     ) -> Self {
@@ -352,11 +340,22 @@ impl<'a> ReducedQp<'a> {
                 rows.push((RowKind::Lower(j), x[j] + p_y[j] - lo[j]));
             }
         }
+        let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+        for j in 0..r {
+            for i in 0..=j {
+                let v = 0.5 * (hessian[(i, j)] + hessian[(j, i)]);
+                if v != 0.0 {
+                    pr.push(i);
+                    pc.push(j);
+                    pv.push(v);
+                }
+            }
+        }
         ReducedQp {
             z,
             jz,
             rows,
-            hessian,
+            hessian_upper: (pr, pc, pv),
             gradient: z.tr_mul(&DVector::from_column_slice(&p.grad)),
             elastic,
             ne,
@@ -458,17 +457,7 @@ impl<'a> ReducedQp<'a> {
             }
         }
         let a = CscMatrix::new_from_triplets(row, nv, ar, ac, av);
-        let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-        for j in 0..r {
-            for i in 0..=j {
-                let v = 0.5 * (self.hessian[(i, j)] + self.hessian[(j, i)]);
-                if v != 0.0 {
-                    pr.push(i);
-                    pc.push(j);
-                    pv.push(v);
-                }
-            }
-        }
+        let (pr, pc, pv) = self.hessian_upper.clone();
         let pm = CscMatrix::new_from_triplets(nv, nv, pr, pc, pv);
         let mut q: Vec<f64> = self.gradient.iter().copied().collect();
         q.resize(nv, self.elastic);
