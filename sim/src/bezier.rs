@@ -8,31 +8,73 @@ use crate::Scalar;
 /// φ' = M Σ (α_{k+1} − α_k) B_{k,M−1}, φ'' = M (M−1) Σ (α_{k+2} − 2α_{k+1} + α_k) B_{k,M−2}.
 pub fn bezier<T: Scalar>(alpha: &[f64], s: T) -> (T, T, T) {
     let m = alpha.len() - 1;
-    let value = bernstein_sum(m, s, |k| cst(alpha[k]));
-    if m == 0 {
-        return (value, T::zero(), T::zero());
+    if m >= STACK_ORDER {
+        return bezier_by_sums(alpha, s);
     }
-    let d1 = bernstein_sum(m - 1, s, |k| cst(alpha[k + 1] - alpha[k])) * cst(m as f64);
-    let d2 = if m >= 2 {
-        bernstein_sum(m - 2, s, |k| {
-            cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k])
-        }) * cst((m * (m - 1)) as f64)
-    } else {
-        T::zero()
-    };
-    (value, d1, d2)
+    // The three de Casteljau recursions (orders m, m − 1, m − 2) run side by side, level by
+    // level: the same operations as three separate sums, in the same order, so the same bits,
+    // but independent chains the processor overlaps.
+    let mut w0 = [T::zero(); STACK_ORDER];
+    let mut w1 = [T::zero(); STACK_ORDER];
+    let mut w2 = [T::zero(); STACK_ORDER];
+    for k in 0..=m {
+        w0[k] = cst(alpha[k]);
+        if k < m {
+            w1[k] = cst(alpha[k + 1] - alpha[k]);
+        }
+        if k + 1 < m {
+            w2[k] = cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k]);
+        }
+    }
+    let one_minus = T::one() - s;
+    for r in 1..=m {
+        for k in 0..=m - r {
+            w0[k] = w0[k] * one_minus + w0[k + 1] * s;
+        }
+        if r < m {
+            for k in 0..m - r {
+                w1[k] = w1[k] * one_minus + w1[k + 1] * s;
+            }
+        }
+        if r + 1 < m {
+            for k in 0..m - 1 - r {
+                w2[k] = w2[k] * one_minus + w2[k + 1] * s;
+            }
+        }
+    }
+    derivatives_of(m, w0[0], w1[0], w2[0])
+}
+
+/// Orders below this evaluate on the stack.
+const STACK_ORDER: usize = 16;
+
+/// Scales the three sums into φ, φ' = M Σ Δα B_{k,M−1}, φ'' = M (M−1) Σ Δ²α B_{k,M−2}.
+fn derivatives_of<T: Scalar>(m: usize, value: T, d1: T, d2: T) -> (T, T, T) {
+    match m {
+        0 => (value, T::zero(), T::zero()),
+        1 => (value, d1 * cst(m as f64), T::zero()),
+        _ => (
+            value,
+            d1 * cst(m as f64),
+            d2 * cst((m * (m - 1)) as f64),
+        ),
+    }
+}
+
+/// [`bezier`] for any order, one de Casteljau sum at a time.
+fn bezier_by_sums<T: Scalar>(alpha: &[f64], s: T) -> (T, T, T) {
+    let m = alpha.len() - 1;
+    let value = bernstein_sum(m, s, |k| cst(alpha[k]));
+    let d1 = bernstein_sum(m - 1, s, |k| cst(alpha[k + 1] - alpha[k]));
+    let d2 = bernstein_sum(m - 2, s, |k| {
+        cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k])
+    });
+    derivatives_of(m, value, d1, d2)
 }
 
 /// Σ_k c(k) B_{k,n}(s), by de Casteljau's algorithm (stable for s in and near [0, 1]).
 fn bernstein_sum<T: Scalar>(n: usize, s: T, c: impl Fn(usize) -> T) -> T {
-    let mut b = [T::zero(); 16];
-    let mut heap;
-    let work: &mut [T] = if n < 16 {
-        &mut b[..=n]
-    } else {
-        heap = vec![T::zero(); n + 1];
-        &mut heap
-    };
+    let mut work = vec![T::zero(); n + 1];
     for (k, w) in work.iter_mut().enumerate() {
         *w = c(k);
     }
@@ -71,8 +113,9 @@ mod tests {
 
     #[test]
     fn matches_the_power_form_and_its_derivatives() {
-        // With α_k = k/M, φ(s) = s for any order (linear precision).
-        for m in 1..9 {
+        // With α_k = k/M, φ(s) = s for any order (linear precision); orders 16 and 20 take
+        // the heap path.
+        for m in (1..9).chain([16, 20]) {
             let a: Vec<f64> = (0..=m).map(|k| k as f64 / m as f64).collect();
             for s in [0.0f64, 0.1, 0.5, 0.77, 1.0, 1.2] {
                 let (v, d, dd) = bezier(&a, s);

@@ -4,14 +4,16 @@
 //! A is 6×6 in FA and UA; in OA it is 5×6 and A⁺ is the Moore–Penrose (minimum-norm) inverse.
 #![allow(non_snake_case)]
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::domain::Domain;
-use crate::dynamics::{constrained_dynamics, reduced_dynamics, ConstrainedDynamics};
+use crate::dynamics::{ConstrainedDynamics, HeldDynamics};
 use crate::error::{Result, SimError};
-use crate::kinematics::{VectorQ, VectorU, NU};
-use crate::outputs::{evaluate_outputs, DesiredPosition, DomainOutputs, OutputState};
+use crate::kinematics::{Kinematics, VectorQ, VectorU, NU};
+use crate::outputs::{
+    evaluate_outputs_with, DesiredPosition, DomainOutputs, OutputState, MAX_OUTPUTS,
+};
 use crate::robot::RobotModel;
 
 /// Condition number of the decoupling matrix above which it counts as singular.
@@ -42,8 +44,9 @@ pub struct ControlOutput {
     /// The closed-loop constrained dynamics under u (q̈, λ).
     pub dynamics: ConstrainedDynamics,
     pub outputs: OutputState,
-    /// Condition number of the decoupling matrix A.
-    pub condition: f64,
+    /// An upper bound of the decoupling matrix A's 2-norm condition number (the exact one is
+    /// computed when this exceeds [`MAX_DECOUPLING_CONDITION`]).
+    pub condition_bound: f64,
 }
 
 /// How the torques are chosen among those that give ÿ = v.
@@ -91,46 +94,84 @@ pub fn control_with(
     dq: &VectorQ,
     xd: &DesiredPosition,
 ) -> Result<ControlOutput> {
-    let red = reduced_dynamics(model, domain, q, dq)?;
-    let out = evaluate_outputs(model, domain, desired, q, dq, xd);
-    let n = out.n;
-    let chol = crate::dynamics::cholesky(&red.M, domain)?;
-    let Minv_Bbar = chol.solve(&red.B_bar);
-    let Minv_cbar = chol.solve(&red.c_bar);
-    let H = out.H.rows(0, n);
-    let A = DMatrix::from_fn(n, NU, |i, j| (H.row(i) * Minv_Bbar.column(j))[0]);
-    let rhs = DVector::from_fn(n, |i, _| {
-        -gains.kp * out.y[i] - gains.kd * out.dy[i] + (H.row(i) * Minv_cbar)[0] - out.drift[i]
-    });
-    let solved = match n {
-        6 => decoupled_solve_6(&A, &rhs),
-        _ => decoupled_solve_5(&A, &rhs),
+    let kin = Kinematics::new(model, q, dq);
+    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
+    let law = Law {
+        model,
+        domain,
+        gains,
+        solver,
+        q,
+        dq,
     };
-    let (mut u, condition) = match solved {
-        Some((u, c)) if c <= MAX_DECOUPLING_CONDITION => (u, c),
-        Some((_, c)) => {
-            return Err(SimError::SingularDecoupling {
-                domain,
-                condition: c,
-            })
-        }
-        None => {
-            return Err(SimError::SingularDecoupling {
-                domain,
-                condition: f64::INFINITY,
-            })
-        }
-    };
-    if solver == TorqueSolver::Qp && domain == Domain::OA {
-        u = torque_qp(model, domain, q, dq, &A, &rhs)?;
+    match domain {
+        Domain::FA => law.apply(&HeldDynamics::<3>::new(model, &kin, domain)?, out),
+        Domain::UA => law.apply(&HeldDynamics::<2>::new(model, &kin, domain)?, out),
+        Domain::OA => law.apply(&HeldDynamics::<4>::new(model, &kin, domain)?, out),
     }
-    let dynamics = constrained_dynamics(model, domain, q, dq, &u)?;
-    Ok(ControlOutput {
-        u,
-        dynamics,
-        outputs: out,
-        condition,
-    })
+}
+
+/// The control law of one domain at one state.
+struct Law<'a> {
+    model: &'a RobotModel,
+    domain: Domain,
+    gains: Gains,
+    solver: TorqueSolver,
+    q: &'a VectorQ,
+    dq: &'a VectorQ,
+}
+
+impl Law<'_> {
+    /// Eqs. (13)/(14) from the domain's factored dynamics: u, then q̈ and λ under u.
+    fn apply<const NH: usize>(
+        &self,
+        held: &HeldDynamics<NH>,
+        out: OutputState,
+    ) -> Result<ControlOutput> {
+        let domain = self.domain;
+        let red = held.reduced()?;
+        let n = out.n;
+        let Minv_Bbar = held.chol.solve(&red.B_bar);
+        let Minv_cbar = held.chol.solve(&red.c_bar);
+        let H = out.H.rows(0, n);
+        // Rows past n stay zero (OA has 5 outputs).
+        let mut A = SMatrix::<f64, MAX_OUTPUTS, NU>::zeros();
+        let mut rhs = SVector::<f64, MAX_OUTPUTS>::zeros();
+        for i in 0..n {
+            for j in 0..NU {
+                A[(i, j)] = (H.row(i) * Minv_Bbar.column(j))[0];
+            }
+            rhs[i] = -self.gains.kp * out.y[i] - self.gains.kd * out.dy[i]
+                + (H.row(i) * Minv_cbar)[0]
+                - out.drift[i];
+        }
+        let solved = match n {
+            6 => decoupled_solve_6(&A, &rhs),
+            _ => decoupled_solve_5(&A, &rhs),
+        };
+        let (mut u, condition_bound) = solved.ok_or(SimError::SingularDecoupling {
+            domain,
+            condition: f64::INFINITY,
+        })?;
+        if condition_bound > MAX_DECOUPLING_CONDITION {
+            // The cheap bound only clears A; its verdict needs the exact condition number.
+            let condition = decoupling_condition(&A, n);
+            if !(condition <= MAX_DECOUPLING_CONDITION) {
+                return Err(SimError::SingularDecoupling { domain, condition });
+            }
+        }
+        if self.solver == TorqueSolver::Qp && domain == Domain::OA {
+            let A = DMatrix::from_fn(n, NU, |i, j| A[(i, j)]);
+            let rhs = DVector::from_fn(n, |i, _| rhs[i]);
+            u = torque_qp(self.model, domain, self.q, self.dq, &A, &rhs)?;
+        }
+        Ok(ControlOutput {
+            u,
+            dynamics: held.solve(&u)?,
+            outputs: out,
+            condition_bound,
+        })
+    }
 }
 
 /// min ‖u‖² s.t. A u = rhs, |u| ≤ limits, λ(u) in the domain's cones, with the contact forces
@@ -235,26 +276,99 @@ fn torque_qp(
     }
 }
 
-/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank): the minimum-norm solution of A u = rhs, and
-/// A⁻¹ rhs when N = 6. Returns u and the 2-norm condition number of A, √(λ_max/λ_min) of A Aᵀ;
-/// `None` when A Aᵀ is not positive definite. One function per size (5: OA, 6: FA and UA),
-/// all on the stack.
+/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank; the first N rows of `A`): the minimum-norm
+/// solution of A u = rhs, and A⁻¹ rhs when N = 6. Returns u and an upper bound of the 2-norm
+/// condition number of A, √(tr G · tr G⁻¹) ≥ √(λ_max/λ_min) of G = A Aᵀ (tr G⁻¹ = ‖L⁻¹‖²_F from
+/// G's Cholesky factor L); `None` when G is not positive definite. One function per size
+/// (5: OA, 6: FA and UA), all on the stack.
 macro_rules! decoupled_solve {
     ($name:ident, $n:literal) => {
-        fn $name(A: &DMatrix<f64>, rhs: &DVector<f64>) -> Option<(VectorU, f64)> {
-            let a = nalgebra::SMatrix::<f64, $n, NU>::from_fn(|i, j| A[(i, j)]);
+        fn $name(
+            A: &SMatrix<f64, MAX_OUTPUTS, NU>,
+            rhs: &SVector<f64, MAX_OUTPUTS>,
+        ) -> Option<(VectorU, f64)> {
+            let a = A.fixed_rows::<$n>(0).into_owned();
             let g = a * a.transpose();
-            let eig = g.symmetric_eigenvalues();
-            let (lmax, lmin) = (eig.max(), eig.min());
-            if !(lmin > 0.0 && lmax.is_finite()) {
-                return None;
-            }
-            let y = g
-                .cholesky()?
-                .solve(&nalgebra::SVector::<f64, $n>::from_fn(|i, _| rhs[i]));
-            Some((a.transpose() * y, (lmax / lmin).sqrt()))
+            let chol = g.cholesky()?;
+            let y = chol.solve(&rhs.fixed_rows::<$n>(0).into_owned());
+            let l_inv = chol
+                .l()
+                .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
+            let bound = (g.trace() * l_inv.norm_squared()).sqrt();
+            Some((a.transpose() * y, if bound.is_finite() { bound } else { f64::INFINITY }))
         }
     };
 }
 decoupled_solve!(decoupled_solve_5, 5);
 decoupled_solve!(decoupled_solve_6, 6);
+
+/// The 2-norm condition number of the first n rows of A, √(λ_max/λ_min) of A Aᵀ (∞ when A Aᵀ
+/// is not positive definite).
+fn decoupling_condition(A: &SMatrix<f64, MAX_OUTPUTS, NU>, n: usize) -> f64 {
+    let a = A.rows(0, n);
+    let eig = (a * a.transpose()).symmetric_eigenvalues();
+    let (lmax, lmin) = (eig.max(), eig.min());
+    if lmin > 0.0 && lmax.is_finite() {
+        (lmax / lmin).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 6×6 matrix with singular values 1 … 1/κ from fixed rotations (entries of a smooth
+    /// sequence), so its exact condition number is known.
+    fn with_condition(kappa: f64, rows: usize) -> SMatrix<f64, MAX_OUTPUTS, NU> {
+        let u = SMatrix::<f64, 6, 6>::from_fn(|i, j| ((i * 7 + j * 3) as f64 * 0.37).sin())
+            .qr()
+            .q();
+        let v = SMatrix::<f64, 6, 6>::from_fn(|i, j| ((i * 5 + j * 11) as f64 * 0.23).cos())
+            .qr()
+            .q();
+        let s = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
+            kappa.powf(-(i as f64) / (rows - 1) as f64)
+        }));
+        let mut a = u * s * v.transpose();
+        for i in rows..MAX_OUTPUTS {
+            a.row_mut(i).fill(0.0);
+        }
+        if rows < MAX_OUTPUTS {
+            // Rows of the 5×6 case: the first five rows of U Σ Vᵀ with σ₆ dropped.
+            let s5 = SMatrix::<f64, 5, 5>::from_diagonal(&SVector::<f64, 5>::from_fn(|i, _| {
+                kappa.powf(-(i as f64) / 4.0)
+            }));
+            let u5 = u.fixed_view::<5, 5>(0, 0).into_owned().qr().q();
+            let a5 = u5 * s5 * v.fixed_columns::<5>(0).transpose();
+            a.fixed_rows_mut::<5>(0).copy_from(&a5);
+        }
+        a
+    }
+
+    #[test]
+    fn the_condition_bound_covers_the_exact_condition_number() {
+        for kappa in [1.0, 10.0, 1e4, 1e6] {
+            for rows in [5, 6] {
+                let a = with_condition(kappa, rows);
+                let rhs = SVector::<f64, MAX_OUTPUTS>::from_fn(|i, _| i as f64 - 2.0);
+                let (u, bound) = match rows {
+                    6 => decoupled_solve_6(&a, &rhs),
+                    _ => decoupled_solve_5(&a, &rhs),
+                }
+                .unwrap();
+                let exact = decoupling_condition(&a, rows);
+                // λ_min of G = A Aᵀ carries a relative error of about ε κ(G) = ε κ².
+                let tol = 10.0 * f64::EPSILON * kappa * kappa + 1e-12;
+                assert!((exact / kappa - 1.0).abs() < tol, "{exact} vs {kappa}");
+                // tr G ≤ n λ_max and tr G⁻¹ ≤ n / λ_min, so the bound is within a factor n.
+                assert!(bound >= exact && bound <= rows as f64 * exact * (1.0 + 1e-9));
+                // u solves A u = rhs.
+                let res = a.rows(0, rows) * u - rhs.rows(0, rows);
+                // The normal equations lose accuracy as ε κ(G) = ε κ².
+                assert!(res.amax() < tol * rhs.amax(), "κ {kappa}: {res}");
+            }
+        }
+    }
+}

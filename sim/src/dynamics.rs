@@ -198,33 +198,73 @@ pub fn constrained_dynamics(
     u: &VectorU,
 ) -> Result<ConstrainedDynamics> {
     let kin = Kinematics::new(model, q, dq);
-    let (M, c) = mass_matrix_and_bias(model, &kin);
-    let tau = actuate(u) - c;
     match domain {
-        Domain::FA => solve_held::<3>(model, &kin, domain, &M, &tau),
-        Domain::UA => solve_held::<2>(model, &kin, domain, &M, &tau),
-        Domain::OA => solve_held::<4>(model, &kin, domain, &M, &tau),
+        Domain::FA => HeldDynamics::<3>::new(model, &kin, domain)?.solve(u),
+        Domain::UA => HeldDynamics::<2>::new(model, &kin, domain)?.solve(u),
+        Domain::OA => HeldDynamics::<4>::new(model, &kin, domain)?.solve(u),
     }
 }
 
-fn solve_held<const NH: usize>(
-    model: &RobotModel,
-    kin: &Kinematics,
+/// What the dynamics of a domain with NH held rows needs at one state, factored once: M, c,
+/// the Cholesky factor of M, the held rows J_h (NH×NQ), J̇_h q̇ and M⁻¹ J_hᵀ (NQ×NH). The
+/// reduced dynamics (Eq. 4) and the constrained dynamics under any u both come from it.
+#[derive(Clone, Debug)]
+pub struct HeldDynamics<const NH: usize> {
     domain: Domain,
-    M: &MatrixQ,
-    tau: &VectorQ,
-) -> Result<ConstrainedDynamics> {
-    let (J, jdq) = held_rows::<f64, NH>(model, kin, domain.contacts());
-    let chol = cholesky(M, domain)?;
-    let MinvJt = chol.solve(&J.transpose());
-    let a_free = chol.solve(tau);
-    let G = J * MinvJt;
-    let gchol = Cholesky::<f64, Const<NH>>::new(G).ok_or_else(|| dependent_rows(domain))?;
-    let lambda = gchol.solve(&(-jdq - J * a_free));
-    Ok(ConstrainedDynamics {
-        ddq: a_free + MinvJt * lambda,
-        lambda: RowValues::from_slice(lambda.as_slice()),
-    })
+    pub M: MatrixQ,
+    pub c: VectorQ,
+    pub chol: Cholesky<f64, Const<NQ>>,
+    pub J: SMatrix<f64, NH, NQ>,
+    pub jdq: SVector<f64, NH>,
+    pub MinvJt: SMatrix<f64, NQ, NH>,
+}
+
+impl<const NH: usize> HeldDynamics<NH> {
+    /// Factors the dynamics of `domain` (which holds NH rows) at the state of `kin`.
+    pub fn new(model: &RobotModel, kin: &Kinematics, domain: Domain) -> Result<Self> {
+        let (M, c) = mass_matrix_and_bias(model, kin);
+        let (J, jdq) = held_rows::<f64, NH>(model, kin, domain.contacts());
+        let chol = cholesky(&M, domain)?;
+        let MinvJt = chol.solve(&J.transpose());
+        Ok(HeldDynamics {
+            domain,
+            M,
+            c,
+            chol,
+            J,
+            jdq,
+            MinvJt,
+        })
+    }
+
+    /// q̈ and λ under torques u (Eqs. 2–3), by the Schur complement.
+    pub fn solve(&self, u: &VectorU) -> Result<ConstrainedDynamics> {
+        let tau = actuate(u) - self.c;
+        let a_free = self.chol.solve(&tau);
+        let G = self.J * self.MinvJt;
+        let gchol =
+            Cholesky::<f64, Const<NH>>::new(G).ok_or_else(|| dependent_rows(self.domain))?;
+        let lambda = gchol.solve(&(-self.jdq - self.J * a_free));
+        Ok(ConstrainedDynamics {
+            ddq: a_free + self.MinvJt * lambda,
+            lambda: RowValues::from_slice(lambda.as_slice()),
+        })
+    }
+
+    /// The dynamics with the contact forces eliminated, Eq. (4).
+    pub fn reduced(&self) -> Result<ReducedDynamics> {
+        let Lambda = (self.J * self.MinvJt)
+            .try_inverse()
+            .ok_or_else(|| dependent_rows(self.domain))?;
+        // P = I − Jᵀ Λ J M⁻¹ = I − Jᵀ Λ (M⁻¹ Jᵀ)ᵀ (M symmetric).
+        let JtL = self.J.transpose() * Lambda;
+        let P = MatrixQ::identity() - JtL * self.MinvJt.transpose();
+        Ok(ReducedDynamics {
+            M: self.M,
+            c_bar: P * self.c + JtL * self.jdq,
+            B_bar: P * actuation_matrix::<f64>(),
+        })
+    }
 }
 
 pub(crate) fn cholesky(M: &MatrixQ, domain: Domain) -> Result<Cholesky<f64, Const<NQ>>> {
@@ -263,35 +303,11 @@ pub fn reduced_dynamics(
     dq: &VectorQ,
 ) -> Result<ReducedDynamics> {
     let kin = Kinematics::new(model, q, dq);
-    let (M, c) = mass_matrix_and_bias(model, &kin);
     match domain {
-        Domain::FA => reduce::<3>(model, &kin, domain, M, c),
-        Domain::UA => reduce::<2>(model, &kin, domain, M, c),
-        Domain::OA => reduce::<4>(model, &kin, domain, M, c),
+        Domain::FA => HeldDynamics::<3>::new(model, &kin, domain)?.reduced(),
+        Domain::UA => HeldDynamics::<2>::new(model, &kin, domain)?.reduced(),
+        Domain::OA => HeldDynamics::<4>::new(model, &kin, domain)?.reduced(),
     }
-}
-
-fn reduce<const NH: usize>(
-    model: &RobotModel,
-    kin: &Kinematics,
-    domain: Domain,
-    M: MatrixQ,
-    c: VectorQ,
-) -> Result<ReducedDynamics> {
-    let (J, jdq) = held_rows::<f64, NH>(model, kin, domain.contacts());
-    let chol = cholesky(&M, domain)?;
-    let MinvJt = chol.solve(&J.transpose());
-    let Lambda = (J * MinvJt)
-        .try_inverse()
-        .ok_or_else(|| dependent_rows(domain))?;
-    // P = I − Jᵀ Λ J M⁻¹ = I − Jᵀ Λ (M⁻¹ Jᵀ)ᵀ (M symmetric).
-    let JtL = J.transpose() * Lambda;
-    let P = MatrixQ::identity() - JtL * MinvJt.transpose();
-    Ok(ReducedDynamics {
-        M,
-        c_bar: P * c + JtL * jdq,
-        B_bar: P * actuation_matrix::<f64>(),
-    })
 }
 
 #[cfg(test)]

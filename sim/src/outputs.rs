@@ -206,13 +206,27 @@ pub fn evaluate_outputs<T: Scalar>(
     dq: &VectorQ<T>,
     xd: &DesiredPosition,
 ) -> OutputState<T> {
+    let kin = Kinematics::new(model, q, dq);
+    evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd)
+}
+
+/// [`evaluate_outputs`] from the kinematics of (q, q̇), already evaluated.
+pub fn evaluate_outputs_with<T: Scalar>(
+    model: &RobotModel,
+    kin: &Kinematics<T>,
+    domain: Domain,
+    desired: &DomainOutputs,
+    q: &VectorQ<T>,
+    dq: &VectorQ<T>,
+    xd: &DesiredPosition,
+) -> OutputState<T> {
     let xd = DesiredPosition {
         x: cst(xd.x),
         dx: cst(xd.dx),
         ddx: cst(xd.ddx),
     };
     let range = (cst(desired.theta_plus), cst(desired.theta_minus));
-    outputs_at(model, domain, &desired.alpha, range, q, dq, &xd)
+    outputs_with_kinematics(model, kin, domain, &desired.alpha, range, q, dq, &xd)
 }
 
 /// [`evaluate_outputs`] with the phase range (θ⁺, θ⁻) and the desired position in the scalar
@@ -227,7 +241,23 @@ pub fn outputs_at<T: Scalar>(
     xd: &DesiredPosition<T>,
 ) -> OutputState<T> {
     let kin = Kinematics::new(model, q, dq);
-    let (theta, grad_theta, curv_theta) = phase(model, &kin, q);
+    outputs_with_kinematics(model, &kin, domain, alpha, (theta_plus, theta_minus), q, dq, xd)
+}
+
+/// [`outputs_at`] from the kinematics of (q, q̇), already evaluated (the controller shares them
+/// with the dynamics).
+#[allow(clippy::too_many_arguments)]
+pub fn outputs_with_kinematics<T: Scalar>(
+    model: &RobotModel,
+    kin: &Kinematics<T>,
+    domain: Domain,
+    alpha: &[Vec<f64>],
+    (theta_plus, theta_minus): (T, T),
+    q: &VectorQ<T>,
+    dq: &VectorQ<T>,
+    xd: &DesiredPosition<T>,
+) -> OutputState<T> {
+    let (theta, grad_theta, curv_theta) = phase(model, kin, q);
     let s_theta = T::one() / (theta_minus - theta_plus);
     let s = (theta - theta_plus) * s_theta;
     let ds = grad_theta.dot(dq) * s_theta;
