@@ -7,46 +7,74 @@ use crate::Scalar;
 /// (order M = alpha.len() − 1 ≥ 0). Derivatives use the difference form
 /// φ' = M Σ (α_{k+1} − α_k) B_{k,M−1}, φ'' = M (M−1) Σ (α_{k+2} − 2α_{k+1} + α_k) B_{k,M−2}.
 pub fn bezier<T: Scalar>(alpha: &[f64], s: T) -> (T, T, T) {
-    let m = alpha.len() - 1;
-    if m >= STACK_ORDER {
-        return bezier_by_sums(alpha, s);
-    }
-    // The three de Casteljau recursions (orders m, m − 1, m − 2) run side by side, level by
-    // level: the same operations as three separate sums, in the same order, so the same bits,
-    // but independent chains the processor overlaps.
-    let mut w0 = [T::zero(); STACK_ORDER];
-    let mut w1 = [T::zero(); STACK_ORDER];
-    let mut w2 = [T::zero(); STACK_ORDER];
-    for k in 0..=m {
-        w0[k] = cst(alpha[k]);
-        if k < m {
-            w1[k] = cst(alpha[k + 1] - alpha[k]);
-        }
-        if k + 1 < m {
-            w2[k] = cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k]);
-        }
-    }
-    let one_minus = T::one() - s;
-    for r in 1..=m {
-        for k in 0..=m - r {
-            w0[k] = w0[k] * one_minus + w0[k + 1] * s;
-        }
-        if r < m {
-            for k in 0..m - r {
-                w1[k] = w1[k] * one_minus + w1[k + 1] * s;
-            }
-        }
-        if r + 1 < m {
-            for k in 0..m - 1 - r {
-                w2[k] = w2[k] * one_minus + w2[k + 1] * s;
-            }
-        }
-    }
-    derivatives_of(m, w0[0], w1[0], w2[0])
+    BezierBasis::new(alpha.len() - 1, s).eval(alpha)
 }
 
-/// Orders below this evaluate on the stack.
+/// Orders below this keep their basis on the stack.
 const STACK_ORDER: usize = 16;
+
+/// The Bernstein bases of orders M, M − 1 and M − 2 at one s, evaluated once and shared by
+/// every output of a domain (they all run on the same phase).
+#[derive(Clone, Copy, Debug)]
+pub struct BezierBasis<T: Scalar> {
+    order: usize,
+    s: T,
+    /// B_{k,M}, B_{k,M−1}, B_{k,M−2} (k = 0..=M, entries past each order zero); unused (zero)
+    /// for orders ≥ [`STACK_ORDER`], which evaluate row by row.
+    basis: [[T; STACK_ORDER]; 3],
+}
+
+impl<T: Scalar> BezierBasis<T> {
+    /// The bases at s, by the triangle B_{k,n} = (1 − s) B_{k,n−1} + s B_{k−1,n−1} (stable for
+    /// s in and near [0, 1]).
+    pub fn new(order: usize, s: T) -> Self {
+        let mut out = BezierBasis {
+            order,
+            s,
+            basis: [[T::zero(); STACK_ORDER]; 3],
+        };
+        if order >= STACK_ORDER {
+            return out;
+        }
+        let one_minus = T::one() - s;
+        let mut b = [T::zero(); STACK_ORDER];
+        b[0] = T::one();
+        for n in 0..=order {
+            if n > 0 {
+                for k in (1..=n).rev() {
+                    b[k] = b[k] * one_minus + b[k - 1] * s;
+                }
+                b[0] *= one_minus;
+            }
+            if n + 2 >= order {
+                out.basis[order - n] = b;
+            }
+        }
+        out
+    }
+
+    /// (φ, φ', φ'') of the polynomial with coefficients `alpha` (order M + 1 of them).
+    pub fn eval(&self, alpha: &[f64]) -> (T, T, T) {
+        let m = self.order;
+        debug_assert_eq!(alpha.len(), m + 1);
+        if m >= STACK_ORDER {
+            return bezier_by_sums(alpha, self.s);
+        }
+        let [b0, b1, b2] = &self.basis;
+        let mut value = T::zero();
+        let (mut d1, mut d2) = (T::zero(), T::zero());
+        for k in 0..=m {
+            value += b0[k] * cst(alpha[k]);
+            if k < m {
+                d1 += b1[k] * cst(alpha[k + 1] - alpha[k]);
+            }
+            if k + 1 < m {
+                d2 += b2[k] * cst(alpha[k + 2] - 2.0 * alpha[k + 1] + alpha[k]);
+            }
+        }
+        derivatives_of(m, value, d1, d2)
+    }
+}
 
 /// Scales the three sums into φ, φ' = M Σ Δα B_{k,M−1}, φ'' = M (M−1) Σ Δ²α B_{k,M−2}.
 fn derivatives_of<T: Scalar>(m: usize, value: T, d1: T, d2: T) -> (T, T, T) {
@@ -61,7 +89,7 @@ fn derivatives_of<T: Scalar>(m: usize, value: T, d1: T, d2: T) -> (T, T, T) {
     }
 }
 
-/// [`bezier`] for any order, one de Casteljau sum at a time.
+/// [`bezier`] for orders ≥ [`STACK_ORDER`], one de Casteljau sum at a time.
 fn bezier_by_sums<T: Scalar>(alpha: &[f64], s: T) -> (T, T, T) {
     let m = alpha.len() - 1;
     let value = bernstein_sum(m, s, |k| cst(alpha[k]));
@@ -140,6 +168,25 @@ mod tests {
             assert!(d.abs() > 1e-3 && dd.abs() > 1e-3);
             assert!((d - (vp - vm) / (2.0 * h)).abs() < 1e-7);
             assert!((dd - (dp - dm) / (2.0 * h)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn the_shared_basis_equals_de_casteljau_on_every_row() {
+        // Two independent evaluations of the same polynomial: the triangle of basis values
+        // against de Casteljau's recursion on the coefficients (both O(M) rounding steps).
+        for m in 0..=8usize {
+            let a: Vec<f64> = (0..=m).map(|k| ((k * 7 + m) as f64 * 0.61).sin()).collect();
+            for s in [0.0f64, 0.13, 0.5, 0.91, 1.0, -0.1, 1.1] {
+                let (v, d1, d2) = BezierBasis::new(m, s).eval(&a);
+                let v_ref = bernstein_sum(m, s, |k| a[k]);
+                assert!((v - v_ref).abs() < 1e-14, "order {m} s {s}: {v} vs {v_ref}");
+                if m >= 2 {
+                    let (_, d1_ref, d2_ref) = bezier_by_sums(&a, s);
+                    assert!((d1 - d1_ref).abs() < 1e-13 && (d2 - d2_ref).abs() < 1e-12);
+                    assert!(d1.abs() + d2.abs() > 1e-6);
+                }
+            }
         }
     }
 

@@ -8,9 +8,9 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::domain::Domain;
-use crate::dynamics::{ConstrainedDynamics, HeldDynamics};
+use crate::dynamics::{held_rows, mass_matrix_and_bias, ConstrainedDynamics, HeldDynamics};
 use crate::error::{Result, SimError};
-use crate::kinematics::{Kinematics, VectorQ, VectorU, NU};
+use crate::kinematics::{Kinematics, VectorQ, VectorU, NQ, NU};
 use crate::outputs::{
     evaluate_outputs_with, DesiredPosition, DomainOutputs, OutputState, MAX_OUTPUTS,
 };
@@ -109,6 +109,98 @@ pub fn control_with(
         Domain::UA => law.apply(&HeldDynamics::<2>::new(model, &kin, domain)?, out),
         Domain::OA => law.apply(&HeldDynamics::<4>::new(model, &kin, domain)?, out),
     }
+}
+
+/// q̈ of the closed loop of `domain` at (q, q̇), without forming the torques: the motion that
+/// Eq. (13)/(14) imposes, ÿ = v with the domain's rows held. It equals [`control_with`]'s
+/// `dynamics.ddq` (for either torque solver: every torque with A u = rhs gives the same q̈)
+/// whenever A is non-singular, at a fraction of the cost:
+/// - FA and OA (n outputs + n_h held rows = 9 = NQ): the kinematic system
+///   [H; J_h] q̈ = [v − drift; −J̇_h q̇], 9×9. No mass matrix: FA and OA are fully actuated.
+/// - UA (6 + 2 = 8 rows, one degree of underactuation): with the three unactuated rows of
+///   Eq. (2), M₀ q̈ − J_h,₀ᵀ λ = −c₀, an 11×11 system in (q̈, λ).
+///
+/// `None` when the system is singular (then so is A, or J_h has dependent rows).
+pub fn closed_loop_acceleration(
+    model: &RobotModel,
+    domain: Domain,
+    desired: &DomainOutputs,
+    gains: Gains,
+    q: &VectorQ,
+    dq: &VectorQ,
+    xd: &DesiredPosition,
+) -> Option<VectorQ> {
+    let kin = Kinematics::new(model, q, dq);
+    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
+    let v = |i: usize| -gains.kp * out.y[i] - gains.kd * out.dy[i] - out.drift[i];
+    match domain {
+        Domain::FA => kinematic_acceleration::<3>(model, &kin, domain, &out, v),
+        Domain::OA => kinematic_acceleration::<4>(model, &kin, domain, &out, v),
+        Domain::UA => underactuated_acceleration(model, &kin, &out, v),
+    }
+}
+
+/// [H; J_h] q̈ = [v − drift; −J̇_h q̇] with n + NH = NQ rows (FA, OA).
+fn kinematic_acceleration<const NH: usize>(
+    model: &RobotModel,
+    kin: &Kinematics,
+    domain: Domain,
+    out: &OutputState,
+    v: impl Fn(usize) -> f64,
+) -> Option<VectorQ> {
+    let n = out.n;
+    debug_assert_eq!(n + NH, NQ);
+    let (J, jdq) = held_rows::<f64, NH>(model, kin, domain.contacts());
+    let mut K = SMatrix::<f64, NQ, NQ>::zeros();
+    let mut r = VectorQ::zeros();
+    for i in 0..n {
+        K.set_row(i, &out.H.row(i));
+        r[i] = v(i);
+    }
+    for i in 0..NH {
+        K.set_row(n + i, &J.row(i));
+        r[n + i] = -jdq[i];
+    }
+    K.lu().solve(&r)
+}
+
+/// UA: unknowns (q̈, λ) (9 + 2); rows: the unactuated rows 0..3 of M q̈ + c = B u + J_hᵀ λ, the
+/// six outputs, the two held rows.
+fn underactuated_acceleration(
+    model: &RobotModel,
+    kin: &Kinematics,
+    out: &OutputState,
+    v: impl Fn(usize) -> f64,
+) -> Option<VectorQ> {
+    const NH: usize = 2;
+    const UNACTUATED: usize = NQ - NU;
+    let (M, c) = mass_matrix_and_bias(model, kin);
+    let (J, jdq) = held_rows::<f64, NH>(model, kin, Domain::UA.contacts());
+    let mut K = SMatrix::<f64, { NQ + NH }, { NQ + NH }>::zeros();
+    let mut r = SVector::<f64, { NQ + NH }>::zeros();
+    for i in 0..UNACTUATED {
+        for j in 0..NQ {
+            K[(i, j)] = M[(i, j)];
+        }
+        for k in 0..NH {
+            K[(i, NQ + k)] = -J[(k, i)];
+        }
+        r[i] = -c[i];
+    }
+    for i in 0..out.n {
+        for j in 0..NQ {
+            K[(UNACTUATED + i, j)] = out.H[(i, j)];
+        }
+        r[UNACTUATED + i] = v(i);
+    }
+    for k in 0..NH {
+        for j in 0..NQ {
+            K[(UNACTUATED + out.n + k, j)] = J[(k, j)];
+        }
+        r[UNACTUATED + out.n + k] = -jdq[k];
+    }
+    let x = K.lu().solve(&r)?;
+    Some(x.fixed_rows::<NQ>(0).into_owned())
 }
 
 /// The control law of one domain at one state.

@@ -140,19 +140,24 @@ pub fn held_rows<T: Scalar, const NH: usize>(
     debug_assert_eq!(set.rows.len(), NH);
     let mut J = SMatrix::<T, NH, NQ>::zeros();
     let mut b = SVector::<T, NH>::zeros();
-    let mut last: Option<(crate::kinematics::ContactPoint, PointKinematics<T>)> = None;
+    // Rows come in (x, z) pairs per point: each point's kinematics is evaluated once.
+    let mut point = None;
+    let mut pk = PointKinematics::<T> {
+        p: Vector2::zeros(),
+        J: SMatrix::zeros(),
+        Jdot_qdot: Vector2::zeros(),
+    };
     for (i, r) in set.rows.iter().enumerate() {
-        let pk = match last {
-            Some((p, pk)) if p == r.point => pk,
-            _ => kin.contact(model, r.point),
-        };
+        if point != Some(r.point) {
+            pk = kin.contact(model, r.point);
+            point = Some(r.point);
+        }
         let k = match r.axis {
             crate::domain::Axis::X => 0,
             crate::domain::Axis::Z => 1,
         };
         J.set_row(i, &pk.J.row(k));
         b[i] = pk.Jdot_qdot[k];
-        last = Some((r.point, pk));
     }
     (J, b)
 }

@@ -37,6 +37,14 @@ pub enum SimError {
     /// The decoupling matrix A = (∂h/∂q) M⁻¹ B̄ is singular (or nearly): the controller is undefined.
     #[error("singular decoupling matrix in domain {domain}: condition number {condition:.3e}")]
     SingularDecoupling { domain: Domain, condition: f64 },
+    /// The integrated closed-loop q̈ and the one the controller's torques give differ (a nearly
+    /// singular closed loop).
+    #[error("closed-loop accelerations disagree in domain {domain} at t = {t} s: by {difference:.3e} rad/s² (nearly singular decoupling)")]
+    ClosedLoopMismatch {
+        domain: Domain,
+        t: f64,
+        difference: f64,
+    },
     /// No torque gives ÿ = v within the torque limits and the friction cones.
     #[error("torque QP infeasible in domain {domain}: no torque tracks the outputs within limits and friction cones")]
     TorqueQpInfeasible { domain: Domain },

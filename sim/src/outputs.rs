@@ -10,7 +10,7 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::bezier::bezier;
+use crate::bezier::BezierBasis;
 use crate::domain::Domain;
 use crate::error::{Result, SimError};
 use crate::kinematics::{cst, pitch_selector, Body, ContactPoint, Kinematics, Leg, VectorQ, NQ};
@@ -270,6 +270,7 @@ pub fn outputs_with_kinematics<T: Scalar>(
         theta,
         s,
     };
+    let basis = BezierBasis::new(alpha[0].len() - 1, s);
     let ankle = kin.point(Body::Foot(Leg::Swing), [0.0, 0.0]);
     let toe = kin.contact(model, ContactPoint::StToe);
     let offset = tracks_global_position(domain) as usize;
@@ -292,7 +293,7 @@ pub fn outputs_with_kinematics<T: Scalar>(
         let (yd, dyd, Hd, driftd) = if i == 0 && offset == 1 {
             (xd.x, xd.dx, SVector::zeros(), xd.ddx)
         } else {
-            let (phi, dphi, ddphi) = bezier(&alpha[i - offset], s);
+            let (phi, dphi, ddphi) = basis.eval(&alpha[i - offset]);
             (
                 phi,
                 dphi * ds,

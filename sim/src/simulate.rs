@@ -4,7 +4,9 @@
 
 use serde::Serialize;
 
-use crate::controller::{control_with, ControlOutput, Gains, TorqueSolver};
+use crate::controller::{
+    closed_loop_acceleration, control_with, ControlOutput, Gains, TorqueSolver,
+};
 use crate::domain::{cone_margin, Domain};
 use crate::error::SimError;
 use crate::gait::{Gait, PerDomain};
@@ -13,6 +15,11 @@ use crate::kinematics::{ContactPoint, Kinematics, Leg, VectorQ};
 use crate::outputs::DesiredPosition;
 use crate::reset::switch_state;
 use crate::robot::RobotModel;
+
+/// Largest difference between the integrated closed-loop q̈ (from [`closed_loop_acceleration`])
+/// and the controller's at a sample, relative to 1 + |q̈|∞. The two solve the same equations two
+/// ways; they agree to about κ ε, so a larger gap means a nearly singular closed loop.
+pub const CLOSED_LOOP_AGREEMENT: f64 = 1e-6;
 
 /// Simulation settings; `Default` is what `gaitlab simulate` uses.
 #[derive(Clone, Debug)]
@@ -541,11 +548,11 @@ impl Run<'_> {
                 .copied()
                 .filter(|p| p.time >= t && p.time <= t + h);
             let h_try = push.map_or(h, |p| p.time - t).min(t_limit - t).max(1e-12);
-            let (xn, err, k_last, ctrl) =
-                match self.trial_step(domain, t, &x, h_try, first, modified) {
-                    Ok(r) => r,
-                    Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
-                };
+            let (xn, err, k_last) = match self.trial_step(domain, t, &x, h_try, first, modified)
+            {
+                Ok(r) => r,
+                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+            };
             if err.is_nan() || err > 1.0 {
                 h = next_step_size(h_try, if err.is_finite() { err } else { 1e10 });
                 if h < 1e-12 {
@@ -554,6 +561,10 @@ impl Run<'_> {
                 }
                 continue;
             }
+            let ctrl = match self.sample(domain, t + h_try, &xn, &k_last, modified) {
+                Ok(c) => c,
+                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t + h_try, e)),
+            };
             let gn = self.guard(domain, &xn, &ctrl);
             if g > 0.0 && gn <= 0.0 {
                 return match self.locate(domain, t, &x, first, g, h_try, gn, modified) {
@@ -587,9 +598,34 @@ impl Run<'_> {
         }
     }
 
+    /// f(t, x) = [q̇; q̈] of the closed loop from [`closed_loop_acceleration`], which skips the
+    /// torques. Where its system is singular, the full controller says why (a singular
+    /// decoupling matrix with its condition number, or a singular M).
+    fn vector_field(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<State, SimError> {
+        let (q, dq) = split(x);
+        let desired = &self.gait.outputs.get(domain).outputs;
+        let gains = *self.opts.gains.get(domain);
+        let xd = self.desired(t, modified);
+        match closed_loop_acceleration(self.model, domain, desired, gains, &q, &dq, &xd) {
+            Some(ddq) => Ok(join(&dq, &ddq)),
+            None => Err(match self.evaluate(domain, t, x, modified) {
+                Err(e) => e,
+                Ok(c) => SimError::SingularDecoupling {
+                    domain,
+                    condition: c.condition_bound,
+                },
+            }),
+        }
+    }
+
     /// One Dormand–Prince trial of the closed loop from (t, x) with step h: the new state, the
-    /// error norm, f at the new point (the next step's first stage) and the controller output
-    /// there, which is the last stage evaluated.
+    /// error norm and f at the new point (the next step's first stage).
     fn trial_step(
         &self,
         domain: Domain,
@@ -598,18 +634,32 @@ impl Run<'_> {
         h: f64,
         first: Option<State>,
         modified: Option<ModifiedPosition>,
-    ) -> Result<(State, f64, State, ControlOutput), SimError> {
-        let mut last = None;
-        let mut rhs = |ts: f64, xs: &State| -> Result<State, SimError> {
-            let c = self.evaluate(domain, ts, xs, modified)?;
-            let d = join(&xs.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
-            last = Some(c);
-            Ok(d)
-        };
-        let (xn, err, k_last) =
-            dopri_step(&mut rhs, t, x, h, self.opts.atol, self.opts.rtol, first)?;
-        let ctrl = last.expect("a Dormand–Prince step evaluates its last stage");
-        Ok((xn, err, k_last, ctrl))
+    ) -> Result<(State, f64, State), SimError> {
+        let mut rhs = |ts: f64, xs: &State| self.vector_field(domain, ts, xs, modified);
+        dopri_step(&mut rhs, t, x, h, self.opts.atol, self.opts.rtol, first)
+    }
+
+    /// The full controller at a sample the integrator reached (torques, forces, outputs for the
+    /// checks, the guards and the trace), checked against the integrated q̈ `f_ddq`.
+    fn sample(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        f: &State,
+        modified: Option<ModifiedPosition>,
+    ) -> Result<ControlOutput, SimError> {
+        let ctrl = self.evaluate(domain, t, x, modified)?;
+        let ddq = ctrl.dynamics.ddq;
+        let difference = (f.fixed_rows::<9>(9) - ddq).amax();
+        if !(difference <= CLOSED_LOOP_AGREEMENT * (1.0 + ddq.amax())) {
+            return Err(SimError::ClosedLoopMismatch {
+                domain,
+                t,
+                difference,
+            });
+        }
+        Ok(ctrl)
     }
 
     /// Finds the guard root inside an accepted step from (t, x) of size h (Illinois method on
@@ -627,7 +677,8 @@ impl Run<'_> {
         modified: Option<ModifiedPosition>,
     ) -> Result<(f64, State), SimError> {
         let at = |tau: f64| -> Result<(f64, State), SimError> {
-            let (xs, _, _, c) = self.trial_step(domain, t, x, tau, first, modified)?;
+            let (xs, _, f) = self.trial_step(domain, t, x, tau, first, modified)?;
+            let c = self.sample(domain, t + tau, &xs, &f, modified)?;
             Ok((self.guard(domain, &xs, &c), xs))
         };
         let (mut a, mut fa, mut b, mut fb) = (0.0, g0, h, gh);

@@ -610,3 +610,54 @@ fn a_trace_round_trips_through_its_csv() {
     }
     assert!(parse_trace_csv("t,step\n1,2\n").is_err());
 }
+
+#[test]
+fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
+    use gaitlab_sim::controller::{closed_loop_acceleration, control_with, Gains, TorqueSolver};
+    let m = RobotModel::planar7();
+    let gains = Gains::default();
+    // Both are solutions of well-conditioned systems in double precision (κ ≲ 1e4, so they
+    // agree to ~1e-12 |q̈|); the QP's equality rows hold to clarabel's 1e-8 relative accuracy.
+    let check = |d: Domain,
+                 q: &VectorQ,
+                 dq: &VectorQ,
+                 o: &DomainOutputs,
+                 xd: &DesiredPosition,
+                 solver: TorqueSolver,
+                 tol: f64| {
+        let fast = closed_loop_acceleration(&m, d, o, gains, q, dq, xd).unwrap();
+        let full = control_with(&m, d, o, gains, solver, q, dq, xd).unwrap();
+        let ddq = full.dynamics.ddq;
+        assert!(ddq.norm() > 1e-3, "a non-trivial q̈: {ddq}");
+        let err = (fast - ddq).norm();
+        assert!(err < tol * (1.0 + ddq.norm()), "{d} {solver:?}: {fast} vs {ddq}");
+    };
+    for (k, d) in Domain::ALL.into_iter().enumerate() {
+        for trial in 0..20 {
+            let a = (k * 20 + trial) as f64;
+            let q = configuration(
+                &m,
+                0.05 + 0.1 * (0.7 * a).sin(),
+                [-0.25 + 0.1 * (1.3 * a).cos(), 0.3 + 0.1 * (0.4 * a).sin()],
+                if d == Domain::UA { 0.2 } else { 0.0 },
+                [0.35, 0.5 + 0.1 * (2.1 * a).cos(), -0.3],
+            );
+            let dq = VectorQ::from_fn(|i, _| 0.5 * ((i as f64 + 1.0) * (a + 0.3)).sin());
+            let outputs = outputs_near(&m, d, &q, 0.01, 0.1);
+            let xd = DesiredPosition {
+                x: q[0] - 0.02,
+                dx: 0.3,
+                ddx: -0.1,
+            };
+            check(d, &q, &dq, &outputs, &xd, TorqueSolver::MinimumNorm, 1e-9);
+        }
+    }
+    // The torque QP changes the internal force only, not the motion (static double support,
+    // where it is feasible).
+    let (q, dq, o, xd) = oa_case(&m);
+    let o = DomainOutputs {
+        alpha: o.alpha.iter().map(|r| r.iter().map(|a| a + 0.01).collect()).collect(),
+        ..o
+    };
+    check(Domain::OA, &q, &dq, &o, &xd, TorqueSolver::Qp, 1e-5);
+}
