@@ -85,7 +85,7 @@ fn bench_derivatives(c: &mut Criterion) {
 criterion_group!(benches, bench_model, bench_derivatives);
 
 fn bench_controller(c: &mut Criterion) {
-    use gaitlab::sim::controller::{control, Gains};
+    use gaitlab::sim::controller::{closed_loop_acceleration, control, Gains};
     use gaitlab::sim::outputs::{
         evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
         DomainOutputs,
@@ -115,6 +115,20 @@ fn bench_controller(c: &mut Criterion) {
         c.bench_function(&format!("controller {domain} (u, q̈, λ)"), |b| {
             b.iter(|| {
                 control(
+                    &m,
+                    domain,
+                    &o,
+                    Gains::default(),
+                    black_box(&q),
+                    black_box(&dq),
+                    &xd,
+                )
+                .unwrap()
+            })
+        });
+        c.bench_function(&format!("closed-loop q̈ {domain}"), |b| {
+            b.iter(|| {
+                closed_loop_acceleration(
                     &m,
                     domain,
                     &o,

@@ -81,11 +81,7 @@ fn derivatives_of<T: Scalar>(m: usize, value: T, d1: T, d2: T) -> (T, T, T) {
     match m {
         0 => (value, T::zero(), T::zero()),
         1 => (value, d1 * cst(m as f64), T::zero()),
-        _ => (
-            value,
-            d1 * cst(m as f64),
-            d2 * cst((m * (m - 1)) as f64),
-        ),
+        _ => (value, d1 * cst(m as f64), d2 * cst((m * (m - 1)) as f64)),
     }
 }
 

@@ -7,6 +7,7 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
+use crate::dense::solve_in_place;
 use crate::domain::Domain;
 use crate::dynamics::{held_rows, mass_matrix_and_bias, ConstrainedDynamics, HeldDynamics};
 use crate::error::{Result, SimError};
@@ -151,17 +152,18 @@ fn kinematic_acceleration<const NH: usize>(
     let n = out.n;
     debug_assert_eq!(n + NH, NQ);
     let (J, jdq) = held_rows::<f64, NH>(model, kin, domain.contacts());
-    let mut K = SMatrix::<f64, NQ, NQ>::zeros();
-    let mut r = VectorQ::zeros();
-    for i in 0..n {
-        K.set_row(i, &out.H.row(i));
-        r[i] = v(i);
+    let mut K = [[0.0; NQ]; NQ];
+    let mut r = [0.0; NQ];
+    for (i, row) in K.iter_mut().enumerate() {
+        if i < n {
+            row.copy_from_slice(out.H.row(i).transpose().as_slice());
+            r[i] = v(i);
+        } else {
+            row.copy_from_slice(J.row(i - n).transpose().as_slice());
+            r[i] = -jdq[i - n];
+        }
     }
-    for i in 0..NH {
-        K.set_row(n + i, &J.row(i));
-        r[n + i] = -jdq[i];
-    }
-    K.lu().solve(&r)
+    solve_in_place(&mut K, &mut r).then(|| VectorQ::from(r))
 }
 
 /// UA: unknowns (q̈, λ) (9 + 2); rows: the unactuated rows 0..3 of M q̈ + c = B u + J_hᵀ λ, the
@@ -176,31 +178,26 @@ fn underactuated_acceleration(
     const UNACTUATED: usize = NQ - NU;
     let (M, c) = mass_matrix_and_bias(model, kin);
     let (J, jdq) = held_rows::<f64, NH>(model, kin, Domain::UA.contacts());
-    let mut K = SMatrix::<f64, { NQ + NH }, { NQ + NH }>::zeros();
-    let mut r = SVector::<f64, { NQ + NH }>::zeros();
+    let mut K = [[0.0; NQ + NH]; NQ + NH];
+    let mut r = [0.0; NQ + NH];
     for i in 0..UNACTUATED {
         for j in 0..NQ {
-            K[(i, j)] = M[(i, j)];
+            K[i][j] = M[(i, j)];
         }
         for k in 0..NH {
-            K[(i, NQ + k)] = -J[(k, i)];
+            K[i][NQ + k] = -J[(k, i)];
         }
         r[i] = -c[i];
     }
     for i in 0..out.n {
-        for j in 0..NQ {
-            K[(UNACTUATED + i, j)] = out.H[(i, j)];
-        }
+        K[UNACTUATED + i][..NQ].copy_from_slice(out.H.row(i).transpose().as_slice());
         r[UNACTUATED + i] = v(i);
     }
     for k in 0..NH {
-        for j in 0..NQ {
-            K[(UNACTUATED + out.n + k, j)] = J[(k, j)];
-        }
+        K[UNACTUATED + out.n + k][..NQ].copy_from_slice(J.row(k).transpose().as_slice());
         r[UNACTUATED + out.n + k] = -jdq[k];
     }
-    let x = K.lu().solve(&r)?;
-    Some(x.fixed_rows::<NQ>(0).into_owned())
+    solve_in_place(&mut K, &mut r).then(|| VectorQ::from_fn(|i, _| r[i]))
 }
 
 /// The control law of one domain at one state.
@@ -248,7 +245,7 @@ impl Law<'_> {
         if condition_bound > MAX_DECOUPLING_CONDITION {
             // The cheap bound only clears A; its verdict needs the exact condition number.
             let condition = decoupling_condition(&A, n);
-            if !(condition <= MAX_DECOUPLING_CONDITION) {
+            if condition.is_nan() || condition > MAX_DECOUPLING_CONDITION {
                 return Err(SimError::SingularDecoupling { domain, condition });
             }
         }
@@ -387,7 +384,14 @@ macro_rules! decoupled_solve {
                 .l()
                 .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
             let bound = (g.trace() * l_inv.norm_squared()).sqrt();
-            Some((a.transpose() * y, if bound.is_finite() { bound } else { f64::INFINITY }))
+            Some((
+                a.transpose() * y,
+                if bound.is_finite() {
+                    bound
+                } else {
+                    f64::INFINITY
+                },
+            ))
         }
     };
 }

@@ -12,6 +12,7 @@
 
 pub mod bezier;
 pub mod controller;
+pub mod dense;
 pub mod derivatives;
 pub mod domain;
 pub mod dynamics;

@@ -13,7 +13,9 @@ use serde::{Deserialize, Serialize};
 use crate::bezier::BezierBasis;
 use crate::domain::Domain;
 use crate::error::{Result, SimError};
-use crate::kinematics::{cst, pitch_selector, Body, ContactPoint, Kinematics, Leg, VectorQ, NQ};
+use crate::kinematics::{
+    cst, pitch_selector, Body, ContactPoint, Kinematics, Leg, PointKinematics, VectorQ, NQ,
+};
 use crate::robot::RobotModel;
 use crate::Scalar;
 
@@ -178,13 +180,9 @@ pub struct OutputState<T: Scalar = f64> {
     pub s: T,
 }
 
-/// Phase variable θ(q) = x_b − x_st_toe(q) with ∇θ and q̇ᵀ∇²θ q̇, from joint kinematics.
-fn phase<T: Scalar>(
-    model: &RobotModel,
-    kin: &Kinematics<T>,
-    q: &VectorQ<T>,
-) -> (T, SVector<T, NQ>, T) {
-    let toe = kin.contact(model, ContactPoint::StToe);
+/// Phase variable θ(q) = x_b − x_st_toe(q) with ∇θ and q̇ᵀ∇²θ q̇, from the stance toe's
+/// kinematics.
+fn phase<T: Scalar>(toe: &PointKinematics<T>, q: &VectorQ<T>) -> (T, SVector<T, NQ>, T) {
     let mut grad = -toe.J.row(0).transpose();
     grad[0] += T::one();
     (q[0] - toe.p.x, grad, -toe.Jdot_qdot.x)
@@ -193,7 +191,7 @@ fn phase<T: Scalar>(
 /// θ(q) = x_b − x_st_toe(q) (m), SPEC §4.
 pub fn phase_variable(model: &RobotModel, q: &VectorQ) -> f64 {
     let kin = Kinematics::new(model, q, &VectorQ::zeros());
-    phase(model, &kin, q).0
+    phase(&kin.contact(model, ContactPoint::StToe), q).0
 }
 
 /// Evaluates the tracking errors of `domain` at (q, q̇) given the desired global position
@@ -241,7 +239,16 @@ pub fn outputs_at<T: Scalar>(
     xd: &DesiredPosition<T>,
 ) -> OutputState<T> {
     let kin = Kinematics::new(model, q, dq);
-    outputs_with_kinematics(model, &kin, domain, alpha, (theta_plus, theta_minus), q, dq, xd)
+    outputs_with_kinematics(
+        model,
+        &kin,
+        domain,
+        alpha,
+        (theta_plus, theta_minus),
+        q,
+        dq,
+        xd,
+    )
 }
 
 /// [`outputs_at`] from the kinematics of (q, q̇), already evaluated (the controller shares them
@@ -257,7 +264,8 @@ pub fn outputs_with_kinematics<T: Scalar>(
     dq: &VectorQ<T>,
     xd: &DesiredPosition<T>,
 ) -> OutputState<T> {
-    let (theta, grad_theta, curv_theta) = phase(model, kin, q);
+    let toe = kin.contact(model, ContactPoint::StToe);
+    let (theta, grad_theta, curv_theta) = phase(&toe, q);
     let s_theta = T::one() / (theta_minus - theta_plus);
     let s = (theta - theta_plus) * s_theta;
     let ds = grad_theta.dot(dq) * s_theta;
@@ -271,19 +279,27 @@ pub fn outputs_with_kinematics<T: Scalar>(
         s,
     };
     let basis = BezierBasis::new(alpha[0].len() - 1, s);
-    let ankle = kin.point(Body::Foot(Leg::Swing), [0.0, 0.0]);
-    let toe = kin.contact(model, ContactPoint::StToe);
+    // The swing ankle (an output of FA only), evaluated when first needed.
+    let mut ankle_point = None;
+    let mut ankle =
+        || *ankle_point.get_or_insert_with(|| kin.point(Body::Foot(Leg::Swing), [0.0, 0.0]));
     let offset = tracks_global_position(domain) as usize;
     for (i, kind) in output_kinds(domain).iter().enumerate() {
         // h_c,i: value, gradient and q̇ᵀ∇²h q̇.
         let (a, grad, curv) = match *kind {
             Coordinate(j) => (q[j], unit(j), T::zero()),
-            SwingAnkleX => (
-                ankle.p.x - toe.p.x,
-                (ankle.J.row(0) - toe.J.row(0)).transpose(),
-                ankle.Jdot_qdot.x - toe.Jdot_qdot.x,
-            ),
-            SwingAnkleZ => (ankle.p.y, ankle.J.row(1).transpose(), ankle.Jdot_qdot.y),
+            SwingAnkleX => {
+                let ankle = ankle();
+                (
+                    ankle.p.x - toe.p.x,
+                    (ankle.J.row(0) - toe.J.row(0)).transpose(),
+                    ankle.Jdot_qdot.x - toe.Jdot_qdot.x,
+                )
+            }
+            SwingAnkleZ => {
+                let ankle = ankle();
+                (ankle.p.y, ankle.J.row(1).transpose(), ankle.Jdot_qdot.y)
+            }
             FootPitch(leg) => {
                 let sel = pitch_selector(Body::Foot(leg));
                 let g = SVector::<T, NQ>::from_fn(|k, _| if sel[k] { T::one() } else { T::zero() });

@@ -10,7 +10,7 @@ use crate::controller::{
 use crate::domain::{cone_margin, Domain};
 use crate::error::SimError;
 use crate::gait::{Gait, PerDomain};
-use crate::integrator::{dopri_step, next_step_size, State};
+use crate::integrator::{dop853_step, next_step_size, State};
 use crate::kinematics::{ContactPoint, Kinematics, Leg, VectorQ};
 use crate::outputs::DesiredPosition;
 use crate::reset::switch_state;
@@ -20,6 +20,10 @@ use crate::robot::RobotModel;
 /// and the controller's at a sample, relative to 1 + |q̈|∞. The two solve the same equations two
 /// ways; they agree to about κ ε, so a larger gap means a nearly singular closed loop.
 pub const CLOSED_LOOP_AGREEMENT: f64 = 1e-6;
+
+/// A controller failure at a sample ends the run only once the step to it is this short (s):
+/// longer steps that end in one are halved first.
+pub const SAMPLE_FAILURE_SPAN: f64 = 1e-9;
 
 /// Simulation settings; `Default` is what `gaitlab simulate` uses.
 #[derive(Clone, Debug)]
@@ -283,6 +287,15 @@ impl ModifiedPosition {
     }
 }
 
+/// Where an integration step starts: (t, x), f(t, x) and the blend in force.
+#[derive(Clone, Copy)]
+struct Start<'a> {
+    t: f64,
+    x: &'a State,
+    first: &'a State,
+    modified: Option<ModifiedPosition>,
+}
+
 /// Initial condition of a run.
 #[derive(Clone, Copy, Debug)]
 pub struct InitialCondition {
@@ -476,6 +489,12 @@ impl Run<'_> {
     /// ground at rest, tangentially. A height guard there would be crossed at a time that moves
     /// with the square root of a perturbation (measured: a Poincaré "eigenvalue" of 468), while the
     /// phase guard is transversal (θ̇ = ẋ_b > 0) and the step-to-step map smooth.
+    ///
+    /// Written as min(max(1 − s, z/b − 1), z/b + 1) with z the toe height and b the band: the
+    /// same sign as the three cases in every region, but continuous across the band's edges, and
+    /// 1 − s itself near a touch-down in the band, so the root finder neither crawls along a
+    /// branch that ends in a jump (12 trials per touch-down with the piecewise form, measured)
+    /// nor meets a clipped, flat guard.
     fn guard(&self, domain: Domain, x: &State, ctrl: &ControlOutput) -> f64 {
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
@@ -488,13 +507,8 @@ impl Run<'_> {
             Domain::OA => {
                 let toe = kin.contact(self.model, ContactPoint::SwToe).p;
                 let toe = toe.y - self.opts.ground_offset;
-                if toe < -TOUCHDOWN_HEIGHT {
-                    toe + TOUCHDOWN_HEIGHT
-                } else if toe <= TOUCHDOWN_HEIGHT {
-                    1.0 - ctrl.outputs.s
-                } else {
-                    toe - TOUCHDOWN_HEIGHT
-                }
+                let h = toe / TOUCHDOWN_HEIGHT;
+                (1.0 - ctrl.outputs.s).max(h - 1.0).min(h + 1.0)
             }
         }
     }
@@ -515,7 +529,7 @@ impl Run<'_> {
         t0: f64,
         x0: State,
         nominal: f64,
-        modified: Option<ModifiedPosition>,
+        mut modified: Option<ModifiedPosition>,
     ) -> DomainEnd {
         let opts = self.opts;
         let t_limit = t0 + opts.time_bound_factor * nominal;
@@ -526,10 +540,12 @@ impl Run<'_> {
         };
         self.observe(step, domain, t, &x, &ctrl);
         let mut g = self.guard(domain, &x, &ctrl);
-        // f(t, x), reused as the first stage of the next step (first-same-as-last).
-        let mut first = Some(join(&x.fixed_rows::<9>(9).into_owned(), &ctrl.dynamics.ddq));
+        let mut s = ctrl.outputs.s;
+        // f(t, x), the first stage of the next step.
+        let mut first = join(&x.fixed_rows::<9>(9).into_owned(), &ctrl.dynamics.ddq);
         let mut h = (nominal / 50.0).min(opts.max_step);
         let mut trials = 0usize;
+        let mut rejected = false;
         loop {
             trials += 1;
             if trials > opts.max_domain_steps {
@@ -547,13 +563,22 @@ impl Run<'_> {
                 .first()
                 .copied()
                 .filter(|p| p.time >= t && p.time <= t + h);
-            let h_try = push.map_or(h, |p| p.time - t).min(t_limit - t).max(1e-12);
-            let (xn, err, k_last) = match self.trial_step(domain, t, &x, h_try, first, modified)
-            {
+            // A step ends where x̄_d's blend does: its acceleration jumps there, and a step
+            // across it is rejected until it ends close by (measured: 3–4 rejections per OA).
+            let blend_end = modified
+                .map(|m| m.t0 + m.half)
+                .filter(|&te| te > t + 1e-12 && te < t + h);
+            let h_try = push
+                .map_or(h, |p| p.time - t)
+                .min(blend_end.map_or(h, |te| te - t))
+                .min(t_limit - t)
+                .max(1e-12);
+            let (xn, err) = match self.trial_step(domain, t, &x, h_try, &first, modified) {
                 Ok(r) => r,
                 Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
             };
             if err.is_nan() || err > 1.0 {
+                rejected = true;
                 h = next_step_size(h_try, if err.is_finite() { err } else { 1e10 });
                 if h < 1e-12 {
                     let e = SimError::StepSizeUnderflow { t, h };
@@ -561,22 +586,49 @@ impl Run<'_> {
                 }
                 continue;
             }
-            let ctrl = match self.sample(domain, t + h_try, &xn, &k_last, modified) {
-                Ok(c) => c,
+            let (k_last, ctrl) = match self.sample(domain, t + h_try, &xn, modified) {
+                Ok(r) => r,
+                // A step may overshoot its guard into states where the controller has no
+                // answer (e.g. OA's torque QP past the touch-down): halve it, down to where the
+                // failure is pinned to within SAMPLE_FAILURE_SPAN of the last good sample.
+                Err(_) if h_try > SAMPLE_FAILURE_SPAN => {
+                    rejected = true;
+                    h = 0.5 * h_try;
+                    continue;
+                }
                 Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t + h_try, e)),
             };
             let gn = self.guard(domain, &xn, &ctrl);
-            if g > 0.0 && gn <= 0.0 {
-                return match self.locate(domain, t, &x, first, g, h_try, gn, modified) {
-                    Ok((te, xe)) => DomainEnd::Guard { t: te, x: xe },
-                    Err(e) => DomainEnd::Stop(Self::failure(step, domain, t, e)),
-                };
+            let start = Start {
+                t,
+                x: &x,
+                first: &first,
+                modified,
+            };
+            let end = (h_try, xn, &ctrl);
+            match self.switch_in_step(domain, &start, (g, s), gn, end) {
+                Ok(Some((te, xe))) => return DomainEnd::Guard { t: te, x: xe },
+                Ok(None) => {}
+                Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
             }
             t += h_try;
             x = xn;
             g = gn;
-            first = Some(k_last);
-            h = next_step_size(h_try, err).min(opts.max_step);
+            s = ctrl.outputs.s;
+            first = k_last;
+            if blend_end.is_some_and(|te| (te - t).abs() < 1e-12) {
+                // The blend is over: from here on x̄_d is x_d, and f(t, x) is the one after the
+                // jump of its acceleration.
+                modified = None;
+                first = match self.vector_field(domain, t, &x, None) {
+                    Ok(f) => f,
+                    Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
+                };
+            }
+            // No growth right after a rejection (Hairer, Nørsett & Wanner, §II.4).
+            let grown = next_step_size(h_try, err);
+            h = if rejected { grown.min(h_try) } else { grown }.min(opts.max_step);
+            rejected = false;
             if let Some(term) = self.observe(step, domain, t, &x, &ctrl) {
                 return DomainEnd::Stop(term);
             }
@@ -590,7 +642,7 @@ impl Run<'_> {
                     Ok(c) => {
                         self.observe(step, domain, t, &x, &c);
                         g = self.guard(domain, &x, &c);
-                        first = Some(join(&x.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq));
+                        first = join(&x.fixed_rows::<9>(9).into_owned(), &c.dynamics.ddq);
                     }
                     Err(e) => return DomainEnd::Stop(Self::failure(step, domain, t, e)),
                 }
@@ -624,66 +676,103 @@ impl Run<'_> {
         }
     }
 
-    /// One Dormand–Prince trial of the closed loop from (t, x) with step h: the new state, the
-    /// error norm and f at the new point (the next step's first stage).
+    /// One DOP853 trial of the closed loop from (t, x) with step h and f(t, x) = `first`: the
+    /// new state and the error norm.
     fn trial_step(
         &self,
         domain: Domain,
         t: f64,
         x: &State,
         h: f64,
-        first: Option<State>,
+        first: &State,
         modified: Option<ModifiedPosition>,
-    ) -> Result<(State, f64, State), SimError> {
+    ) -> Result<(State, f64), SimError> {
         let mut rhs = |ts: f64, xs: &State| self.vector_field(domain, ts, xs, modified);
-        dopri_step(&mut rhs, t, x, h, self.opts.atol, self.opts.rtol, first)
+        dop853_step(&mut rhs, t, x, h, self.opts.atol, self.opts.rtol, first)
     }
 
-    /// The full controller at a sample the integrator reached (torques, forces, outputs for the
-    /// checks, the guards and the trace), checked against the integrated q̈ `f_ddq`.
+    /// A sample the integrator reached: f there (the next step's first stage) and the full
+    /// controller (torques, forces, outputs for the checks, the guards and the trace), whose q̈
+    /// must agree with f's.
     fn sample(
         &self,
         domain: Domain,
         t: f64,
         x: &State,
-        f: &State,
         modified: Option<ModifiedPosition>,
-    ) -> Result<ControlOutput, SimError> {
+    ) -> Result<(State, ControlOutput), SimError> {
+        let f = self.vector_field(domain, t, x, modified)?;
         let ctrl = self.evaluate(domain, t, x, modified)?;
         let ddq = ctrl.dynamics.ddq;
         let difference = (f.fixed_rows::<9>(9) - ddq).amax();
-        if !(difference <= CLOSED_LOOP_AGREEMENT * (1.0 + ddq.amax())) {
+        if difference.is_nan() || difference > CLOSED_LOOP_AGREEMENT * (1.0 + ddq.amax()) {
             return Err(SimError::ClosedLoopMismatch {
                 domain,
                 t,
                 difference,
             });
         }
-        Ok(ctrl)
+        Ok((f, ctrl))
     }
 
-    /// Finds the guard root inside an accepted step from (t, x) of size h (Illinois method on
-    /// re-integrated trial steps), to 1e-12 s.
-    #[allow(clippy::too_many_arguments)]
+    /// Whether the accepted step from `start` to `end` = (h, x(h), controller there) ends the
+    /// domain, and where: the guard's sign change (g > 0, then gn ≤ 0), located. In OA also a
+    /// touch-down inside the step that the samples miss: s passing 1 while the toe is in the
+    /// band and leaving it again within one step (the guard is then negative only inside the
+    /// step). `(g, s)` are the guard and phase at the start.
+    fn switch_in_step(
+        &self,
+        domain: Domain,
+        start: &Start,
+        (g, s): (f64, f64),
+        gn: f64,
+        (h, xn, ctrl): (f64, State, &ControlOutput),
+    ) -> Result<Option<(f64, State)>, SimError> {
+        if g > 0.0 && gn <= 0.0 {
+            let guard = |x: &State, c: &ControlOutput| self.guard(domain, x, c);
+            return self.locate(domain, start, (g, h, gn, xn), guard).map(Some);
+        }
+        let sn = ctrl.outputs.s;
+        if domain != Domain::OA || !(s < 1.0 && sn >= 1.0) {
+            return Ok(None);
+        }
+        let phase = |_: &State, c: &ControlOutput| 1.0 - c.outputs.s;
+        let (te, xe) = self.locate(domain, start, (1.0 - s, h, 1.0 - sn, xn), phase)?;
+        let (q, dq) = split(&xe);
+        let toe = Kinematics::new(self.model, &q, &dq)
+            .contact(self.model, ContactPoint::SwToe)
+            .p
+            .y;
+        let in_band = (toe - self.opts.ground_offset).abs() <= TOUCHDOWN_HEIGHT;
+        Ok(in_band.then_some((te, xe)))
+    }
+
+    /// Finds the root of `guard` inside an accepted step from `start` with the guard `g0` > 0
+    /// there and `gh` ≤ 0 at its end (h, x(h)), by the Anderson–Björck method on re-integrated
+    /// trial steps, to 1e-12 s.
     fn locate(
         &self,
         domain: Domain,
-        t: f64,
-        x: &State,
-        first: Option<State>,
-        g0: f64,
-        h: f64,
-        gh: f64,
-        modified: Option<ModifiedPosition>,
+        start: &Start,
+        (g0, h, gh, xh): (f64, f64, f64, State),
+        guard: impl Fn(&State, &ControlOutput) -> f64,
     ) -> Result<(f64, State), SimError> {
+        let Start {
+            t,
+            x,
+            first,
+            modified,
+        } = *start;
         let at = |tau: f64| -> Result<(f64, State), SimError> {
-            let (xs, _, f) = self.trial_step(domain, t, x, tau, first, modified)?;
-            let c = self.sample(domain, t + tau, &xs, &f, modified)?;
-            Ok((self.guard(domain, &xs, &c), xs))
+            let (xs, _) = self.trial_step(domain, t, x, tau, first, modified)?;
+            let (_, c) = self.sample(domain, t + tau, &xs, modified)?;
+            Ok((guard(&xs, &c), xs))
         };
         let (mut a, mut fa, mut b, mut fb) = (0.0, g0, h, gh);
-        let mut best = (b, at(b)?.1);
+        let mut best = (b, xh);
         let mut side = 0;
+        // The previous trial (time, guard), for the secant's estimate of the remaining error.
+        let mut last = (b, fb);
         for _ in 0..200 {
             if b - a < 1e-12 {
                 break;
@@ -693,26 +782,40 @@ impl Run<'_> {
                 c = 0.5 * (a + b);
             }
             let (fc, xc) = at(c)?;
+            // Anderson–Björck: when the same end moves twice, the other end's value is scaled
+            // by 1 − f(c)/f(old end) (0.5 where that is not positive).
+            let scale = |f_old: f64| {
+                let m = 1.0 - fc / f_old;
+                if m > 0.0 {
+                    m
+                } else {
+                    0.5
+                }
+            };
             if fc <= 0.0 {
+                if side == -1 {
+                    fa *= scale(fb);
+                }
                 b = c;
                 fb = fc;
                 best = (c, xc);
-                if side == -1 {
-                    fa *= 0.5;
-                }
                 side = -1;
             } else {
+                if side == 1 {
+                    fb *= scale(fa);
+                }
                 a = c;
                 fa = fc;
-                if side == 1 {
-                    fb *= 0.5;
-                }
                 side = 1;
             }
-            if fc.abs() < 1e-13 {
+            // Done when the root is within 1e-12 s of c by the secant through the last two
+            // trials (or g vanishes to rounding).
+            let to_root = (fc * (c - last.0) / (fc - last.1)).abs();
+            if fc.abs() < 1e-13 || to_root < 1e-12 {
                 best = (c, xc);
                 break;
             }
+            last = (c, fc);
         }
         Ok((t + best.0, best.1))
     }

@@ -630,7 +630,10 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
         let ddq = full.dynamics.ddq;
         assert!(ddq.norm() > 1e-3, "a non-trivial q̈: {ddq}");
         let err = (fast - ddq).norm();
-        assert!(err < tol * (1.0 + ddq.norm()), "{d} {solver:?}: {fast} vs {ddq}");
+        assert!(
+            err < tol * (1.0 + ddq.norm()),
+            "{d} {solver:?}: {fast} vs {ddq}"
+        );
     };
     for (k, d) in Domain::ALL.into_iter().enumerate() {
         for trial in 0..20 {
@@ -656,7 +659,11 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
     // where it is feasible).
     let (q, dq, o, xd) = oa_case(&m);
     let o = DomainOutputs {
-        alpha: o.alpha.iter().map(|r| r.iter().map(|a| a + 0.01).collect()).collect(),
+        alpha: o
+            .alpha
+            .iter()
+            .map(|r| r.iter().map(|a| a + 0.01).collect())
+            .collect(),
         ..o
     };
     check(Domain::OA, &q, &dq, &o, &xd, TorqueSolver::Qp, 1e-5);
