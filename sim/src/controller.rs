@@ -97,6 +97,21 @@ pub fn control_with(
 ) -> Result<ControlOutput> {
     let kin = Kinematics::new(model, q, dq);
     let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
+    control_from(model, &kin, domain, out, gains, solver, q, dq)
+}
+
+/// [`control_with`] from the kinematics and outputs of (q, q̇).
+#[allow(clippy::too_many_arguments)]
+fn control_from(
+    model: &RobotModel,
+    kin: &Kinematics,
+    domain: Domain,
+    out: OutputState,
+    gains: Gains,
+    solver: TorqueSolver,
+    q: &VectorQ,
+    dq: &VectorQ,
+) -> Result<ControlOutput> {
     let law = Law {
         model,
         domain,
@@ -106,9 +121,9 @@ pub fn control_with(
         dq,
     };
     match domain {
-        Domain::FA => law.apply(&HeldDynamics::<3>::new(model, &kin, domain)?, out),
-        Domain::UA => law.apply(&HeldDynamics::<2>::new(model, &kin, domain)?, out),
-        Domain::OA => law.apply(&HeldDynamics::<4>::new(model, &kin, domain)?, out),
+        Domain::FA => law.apply(&HeldDynamics::<3>::new(model, kin, domain)?, out),
+        Domain::UA => law.apply(&HeldDynamics::<2>::new(model, kin, domain)?, out),
+        Domain::OA => law.apply(&HeldDynamics::<4>::new(model, kin, domain)?, out),
     }
 }
 
@@ -133,11 +148,44 @@ pub fn closed_loop_acceleration(
 ) -> Option<VectorQ> {
     let kin = Kinematics::new(model, q, dq);
     let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
+    acceleration_from(model, &kin, domain, &out, gains)
+}
+
+/// [`control_with`] and [`closed_loop_acceleration`] at one state, sharing the kinematics and
+/// the outputs (the simulator's samples need both: the first for the checks and the trace, the
+/// second as the integrator's next stage).
+#[allow(clippy::too_many_arguments)]
+pub fn control_and_acceleration(
+    model: &RobotModel,
+    domain: Domain,
+    desired: &DomainOutputs,
+    gains: Gains,
+    solver: TorqueSolver,
+    q: &VectorQ,
+    dq: &VectorQ,
+    xd: &DesiredPosition,
+) -> Result<(ControlOutput, Option<VectorQ>)> {
+    let kin = Kinematics::new(model, q, dq);
+    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
+    let ddq = acceleration_from(model, &kin, domain, &out, gains);
+    Ok((
+        control_from(model, &kin, domain, out, gains, solver, q, dq)?,
+        ddq,
+    ))
+}
+
+fn acceleration_from(
+    model: &RobotModel,
+    kin: &Kinematics,
+    domain: Domain,
+    out: &OutputState,
+    gains: Gains,
+) -> Option<VectorQ> {
     let v = |i: usize| -gains.kp * out.y[i] - gains.kd * out.dy[i] - out.drift[i];
     match domain {
-        Domain::FA => kinematic_acceleration::<3>(model, &kin, domain, &out, v),
-        Domain::OA => kinematic_acceleration::<4>(model, &kin, domain, &out, v),
-        Domain::UA => underactuated_acceleration(model, &kin, &out, v),
+        Domain::FA => kinematic_acceleration::<3>(model, kin, domain, out, v),
+        Domain::OA => kinematic_acceleration::<4>(model, kin, domain, out, v),
+        Domain::UA => underactuated_acceleration(model, kin, out, v),
     }
 }
 

@@ -5,7 +5,8 @@
 use serde::Serialize;
 
 use crate::controller::{
-    closed_loop_acceleration, control_with, ControlOutput, Gains, TorqueSolver,
+    closed_loop_acceleration, control_and_acceleration, control_with, ControlOutput, Gains,
+    TorqueSolver,
 };
 use crate::domain::{cone_margin, Domain};
 use crate::error::SimError;
@@ -701,10 +702,23 @@ impl Run<'_> {
         x: &State,
         modified: Option<ModifiedPosition>,
     ) -> Result<(State, ControlOutput), SimError> {
-        let f = self.vector_field(domain, t, x, modified)?;
-        let ctrl = self.evaluate(domain, t, x, modified)?;
+        let (q, dq) = split(x);
+        let (ctrl, fast) = control_and_acceleration(
+            self.model,
+            domain,
+            &self.gait.outputs.get(domain).outputs,
+            *self.opts.gains.get(domain),
+            self.opts.torque_solver,
+            &q,
+            &dq,
+            &self.desired(t, modified),
+        )?;
         let ddq = ctrl.dynamics.ddq;
-        let difference = (f.fixed_rows::<9>(9) - ddq).amax();
+        let fast = fast.ok_or(SimError::SingularDecoupling {
+            domain,
+            condition: ctrl.condition_bound,
+        })?;
+        let difference = (fast - ddq).amax();
         if difference.is_nan() || difference > CLOSED_LOOP_AGREEMENT * (1.0 + ddq.amax()) {
             return Err(SimError::ClosedLoopMismatch {
                 domain,
@@ -712,14 +726,16 @@ impl Run<'_> {
                 difference,
             });
         }
-        Ok((f, ctrl))
+        Ok((join(&dq, &fast), ctrl))
     }
 
     /// Whether the accepted step from `start` to `end` = (h, x(h), controller there) ends the
-    /// domain, and where: the guard's sign change (g > 0, then gn ≤ 0), located. In OA also a
-    /// touch-down inside the step that the samples miss: s passing 1 while the toe is in the
-    /// band and leaving it again within one step (the guard is then negative only inside the
-    /// step). `(g, s)` are the guard and phase at the start.
+    /// domain, and where. In OA, first the phase: when s passes 1 inside the step and the toe is
+    /// in the band there, that is the touch-down (the guard equals 1 − s there, and 1 − s is
+    /// nearly linear in time, so this root costs 3 trials where the guard's min/max took 6).
+    /// This also catches a touch-down the samples miss, when the toe enters the band and leaves
+    /// it again within one step. Otherwise the guard's sign change (g > 0, then gn ≤ 0),
+    /// located. `(g, s)` are the guard and phase at the start.
     fn switch_in_step(
         &self,
         domain: Domain,
@@ -728,23 +744,24 @@ impl Run<'_> {
         gn: f64,
         (h, xn, ctrl): (f64, State, &ControlOutput),
     ) -> Result<Option<(f64, State)>, SimError> {
+        let sn = ctrl.outputs.s;
+        if domain == Domain::OA && s < 1.0 && sn >= 1.0 {
+            let phase = |_: &State, c: &ControlOutput| 1.0 - c.outputs.s;
+            let (te, xe) = self.locate(domain, start, (1.0 - s, h, 1.0 - sn, xn), phase)?;
+            let (q, dq) = split(&xe);
+            let toe = Kinematics::new(self.model, &q, &dq)
+                .contact(self.model, ContactPoint::SwToe)
+                .p
+                .y;
+            if (toe - self.opts.ground_offset).abs() <= TOUCHDOWN_HEIGHT {
+                return Ok(Some((te, xe)));
+            }
+        }
         if g > 0.0 && gn <= 0.0 {
             let guard = |x: &State, c: &ControlOutput| self.guard(domain, x, c);
             return self.locate(domain, start, (g, h, gn, xn), guard).map(Some);
         }
-        let sn = ctrl.outputs.s;
-        if domain != Domain::OA || !(s < 1.0 && sn >= 1.0) {
-            return Ok(None);
-        }
-        let phase = |_: &State, c: &ControlOutput| 1.0 - c.outputs.s;
-        let (te, xe) = self.locate(domain, start, (1.0 - s, h, 1.0 - sn, xn), phase)?;
-        let (q, dq) = split(&xe);
-        let toe = Kinematics::new(self.model, &q, &dq)
-            .contact(self.model, ContactPoint::SwToe)
-            .p
-            .y;
-        let in_band = (toe - self.opts.ground_offset).abs() <= TOUCHDOWN_HEIGHT;
-        Ok(in_band.then_some((te, xe)))
+        Ok(None)
     }
 
     /// Finds the root of `guard` inside an accepted step from `start` with the guard `g0` > 0
