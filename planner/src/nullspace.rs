@@ -11,8 +11,10 @@
 //! r = −(c + Jᵀμ)). K is factored as LDLᵀ of the quasi-definite K − δ·diag(0, I) (every pivot's
 //! sign is known, so the fill-reducing order needs no pivoting); three steps of iterative
 //! refinement against K itself remove the δ shift (measured: each step gains 2–3 digits, and
-//! three reach the κ(J)²ε accuracy of dense least squares in `tests/nullspace.rs`). The symbolic factorization is built once,
-//! from the pattern, since the pattern is the same at every iterate.
+//! three reach the κ(J)²ε accuracy of dense least squares in `tests/nullspace.rs`). A basis that
+//! is already nearly in null(J) is projected in correction form with one refinement step
+//! (`reproject`). The symbolic factorization is built once, from the pattern, since the pattern
+//! is the same at every iterate.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
@@ -28,6 +30,8 @@ const SHIFT: f64 = 1e-12;
 const PIVOT_DELTA: f64 = 1e-10;
 const PIVOT_EPSILON: f64 = 1e-14;
 const REFINEMENT_STEPS: usize = 3;
+/// Refinement of [`NullSpace::reproject`]'s correction solve.
+const REPROJECTION_REFINEMENT_STEPS: usize = 1;
 
 /// The factored augmented matrix of one iterate.
 pub struct NullSpace {
@@ -114,10 +118,15 @@ impl NullSpace {
     }
 
     /// Solves K X = B in place for every column of `rhs` ((n + m_E) × k).
-    pub fn solve(&self, mut rhs: MatMut<'_, f64>) {
+    pub fn solve(&self, rhs: MatMut<'_, f64>) {
+        self.solve_refined(rhs, REFINEMENT_STEPS);
+    }
+
+    /// [`NullSpace::solve`] with `steps` refinement steps.
+    fn solve_refined(&self, mut rhs: MatMut<'_, f64>, steps: usize) {
         let b = rhs.to_owned();
         self.shifted_solve(rhs.as_mut());
-        for _ in 0..REFINEMENT_STEPS {
+        for _ in 0..steps {
             let mut r = b.clone();
             self.subtract_product(rhs.as_ref(), r.as_mut());
             self.shifted_solve(r.as_mut());
@@ -142,6 +151,28 @@ impl NullSpace {
         let (left, right) = rhs.as_mut().split_at_col_mut(half);
         rayon::join(|| self.solve(left), || self.solve(right));
         rhs.subrows(0, self.n).to_owned()
+    }
+
+    /// Projections of columns `v` (n × k) that are already close to null(J_E), in correction
+    /// form: p = v − c with c the minimum-norm solution of J_E c = J_E v. The solve's error is
+    /// then relative to the small c, so one refinement step gives what three give in
+    /// [`NullSpace::project`] (the SQP's basis moves by O(step) per iteration). Two halves of
+    /// the columns run in parallel, with the same bits as on one thread.
+    pub fn reproject(&self, v: &Mat<f64>) -> Mat<f64> {
+        let (n, k) = (self.n, v.ncols());
+        let mut rhs = Mat::<f64>::zeros(n + self.m, k);
+        for j in 0..k {
+            for &(row, col, value) in &self.jacobian {
+                rhs[(n + row, j)] += value * v[(col, j)];
+            }
+        }
+        let half = k / 2;
+        let (left, right) = rhs.as_mut().split_at_col_mut(half);
+        rayon::join(
+            || self.solve_refined(left, REPROJECTION_REFINEMENT_STEPS),
+            || self.solve_refined(right, REPROJECTION_REFINEMENT_STEPS),
+        );
+        Mat::from_fn(n, k, |i, j| v[(i, j)] - rhs[(i, j)])
     }
 
     /// The minimum-norm p with J_E p = b.

@@ -93,3 +93,42 @@ fn a_new_jacobian_with_the_same_pattern_is_refactored() {
     let jp = dense(m, n, &scaled) * DVector::from_column_slice(&p);
     assert!((jp - DVector::from_element(m, 1.0)).amax() < 1e-12);
 }
+
+#[test]
+fn reprojecting_a_nearly_null_basis_matches_the_dense_projector() {
+    // A basis of null(J₀) for a nearby J₀, as the SQP carries from one iterate to the next,
+    // projected onto null(J) in the correction form.
+    let (m, n) = (20, 35);
+    let t = random_jacobian(m, n);
+    let j = dense(m, n, &t);
+    let projector = DMatrix::<f64>::identity(n, n) - j.clone().pseudo_inverse(1e-14).unwrap() * &j;
+    let nearby: Vec<(usize, usize, f64)> = t
+        .iter()
+        .map(|&(i, k, v)| (i, k, v * (1.0 + 1e-3 * ((i + 2 * k) as f64).sin())))
+        .collect();
+    let old = NullSpace::new(n, m, &nearby).expect("factored");
+    let v = old.project(&Mat::<f64>::from_fn(n, 4, |i, k| {
+        ((i * 5 + k) as f64).sin()
+    }));
+    let ns = NullSpace::new(n, m, &t).expect("factored");
+    let got = ns.reproject(&v);
+    for k in 0..4 {
+        let vk = DVector::from_fn(n, |i, _| v[(i, k)]);
+        let expected = &projector * &vk;
+        let g = DVector::from_fn(n, |i, _| got[(i, k)]);
+        // The columns sit O(1e-3) off null(J). One refinement step leaves an error relative to
+        // the correction c = v − Pv, not to v: the shift's 1e-12 times (JJᵀ)⁻¹, times 1e-4 for
+        // the refinement, is ~1e-8 ‖c‖ here (the full three-step projection reaches 1e-12 ‖v‖).
+        let correction = (&vk - &expected).amax();
+        assert!(
+            correction > 1e-5,
+            "a non-trivial correction: {correction:e}"
+        );
+        let err = (&g - &expected).amax();
+        assert!(
+            err < 1e-7 * correction,
+            "reprojection error {err:e} of {correction:e}"
+        );
+        assert!((&j * &g).amax() < 1e-7 * correction, "J P v ≠ 0");
+    }
+}

@@ -96,11 +96,12 @@ impl ReducedSpaceQp {
         }
         let ns = self.null_space.as_ref().expect("factored above");
         let r = n.saturating_sub(ne);
-        let start = self
-            .basis
-            .clone()
-            .unwrap_or_else(|| random_directions(n, r));
-        let projected = ns.project(&to_faer(&start));
+        // The first basis projects random directions; later ones correct the previous basis,
+        // which the last step moved only slightly off the new null space.
+        let projected = match &self.basis {
+            Some(old) => ns.reproject(&to_faer(old)),
+            None => ns.project(&to_faer(&random_directions(n, r))),
+        };
         let z = orthonormal(&from_faer(&projected));
         if let Some(old) = &self.basis {
             let t = z.transpose() * old;
