@@ -288,6 +288,18 @@ impl ModifiedPosition {
     }
 }
 
+/// The closed-loop system of [`closed_loop_acceleration`] met a zero pivot where the controller
+/// itself did not fail.
+fn singular_closed_loop(domain: Domain, condition_bound: f64) -> SimError {
+    SimError::Singular {
+        what: "closed-loop system [H; J_h]",
+        domain,
+        detail: format!(
+            "a zero pivot, while the decoupling matrix passed (condition ≤ {condition_bound:.3e})"
+        ),
+    }
+}
+
 /// Where an integration step starts: (t, x), f(t, x) and the blend in force.
 #[derive(Clone, Copy)]
 struct Start<'a> {
@@ -669,10 +681,7 @@ impl Run<'_> {
             Some(ddq) => Ok(join(&dq, &ddq)),
             None => Err(match self.evaluate(domain, t, x, modified) {
                 Err(e) => e,
-                Ok(c) => SimError::SingularDecoupling {
-                    domain,
-                    condition: c.condition_bound,
-                },
+                Ok(c) => singular_closed_loop(domain, c.condition_bound),
             }),
         }
     }
@@ -714,10 +723,7 @@ impl Run<'_> {
             &self.desired(t, modified),
         )?;
         let ddq = ctrl.dynamics.ddq;
-        let fast = fast.ok_or(SimError::SingularDecoupling {
-            domain,
-            condition: ctrl.condition_bound,
-        })?;
+        let fast = fast.ok_or_else(|| singular_closed_loop(domain, ctrl.condition_bound))?;
         let difference = (fast - ddq).amax();
         if difference.is_nan() || difference > CLOSED_LOOP_AGREEMENT * (1.0 + ddq.amax()) {
             return Err(SimError::ClosedLoopMismatch {
