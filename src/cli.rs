@@ -271,6 +271,10 @@ pub struct SolverArgs {
     /// Plan with the torque limits reduced by this fraction.
     #[arg(long, default_value_t = 0.0)]
     pub torque_margin: f64,
+    /// Plan with every joint this far (rad) inside its limits: away from the straight knee,
+    /// where the decoupling matrix is singular.
+    #[arg(long, default_value_t = 0.0)]
+    pub joint_margin: f64,
 }
 
 /// `gaitlab plan --step-space`.

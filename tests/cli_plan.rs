@@ -96,6 +96,9 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--x0", "0.1"], "--x0 0.1"),
         (vec!["--friction-margin", "1"], "--friction-margin 1"),
         (vec!["--torque-margin=-0.1"], "--torque-margin -0.1"),
+        (vec!["--joint-margin=-0.1"], "--joint-margin -0.1"),
+        // planar7's narrowest range is the knee's 1.5 rad: a margin must stay below 0.75.
+        (vec!["--joint-margin", "0.75"], "--joint-margin 0.75"),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
     ] {
         let mut all = vec!["plan"];
@@ -124,6 +127,8 @@ fn margins_are_recorded() {
         "0.2",
         "--torque-margin",
         "0.1",
+        "--joint-margin",
+        "0.05",
         "--quiet",
         "--out",
         out.to_str().unwrap(),
@@ -135,5 +140,12 @@ fn margins_are_recorded() {
         String::from_utf8_lossy(&o.stderr)
     );
     let record = Gait::from_file(&out).unwrap().planner.unwrap();
-    assert_eq!((record.friction_margin, record.torque_margin), (0.2, 0.1));
+    assert_eq!(
+        (
+            record.friction_margin,
+            record.torque_margin,
+            record.joint_margin
+        ),
+        (0.2, 0.1, 0.05)
+    );
 }

@@ -189,6 +189,7 @@ fn a_gait_file_round_trips() {
         bezier_order: 5,
         friction_margin: 0.2,
         torque_margin: 0.0,
+        joint_margin: 0.05,
     });
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
     // A zero margin is left out of the file, so gaits planned without margins keep their bytes.
@@ -197,6 +198,13 @@ fn a_gait_file_round_trips() {
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.friction_margin"), "{err}");
     g.planner.as_mut().unwrap().friction_margin = 0.2;
+    g.planner.as_mut().unwrap().joint_margin = 0.8;
+    let err = g.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("planner.joint_margin") && err.contains("0.8"),
+        "{err}"
+    );
+    g.planner.as_mut().unwrap().joint_margin = 0.05;
     g.planner.as_mut().unwrap().violation = f64::INFINITY;
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");

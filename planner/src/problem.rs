@@ -143,14 +143,22 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
     }
 }
 
-/// Fractions of the robot's limits the plan leaves unused, so that the closed loop has room
-/// away from the orbit: the friction cones (contact forces and impact impulses) use
-/// μ (1 − `friction`), the torque bounds |u_i| ≤ u_max,i (1 − `torque`). Both 0 by default (SPEC
-/// §7's P1); each in [0, 1).
+/// What the plan leaves unused of the robot's limits, so that the closed loop has room away
+/// from the orbit: the friction cones (contact forces and impact impulses) use μ (1 − `friction`),
+/// the torque bounds |u_i| ≤ u_max,i (1 − `torque`) (fractions in [0, 1)), and every joint stays
+/// `joint` rad inside its limits (below half the narrowest range). All 0 by default (SPEC §7's
+/// P1).
+///
+/// Why a joint margin: planar7's knee limit is 0 rad, the straight leg, where the stance leg's
+/// Jacobian loses rank and so does the decoupling matrix. At 0.10 m/s P1's problem has optima
+/// on that limit; walked, the closed loop's torques grow without bound as the knee straightens
+/// (measured: FA lost its heel at 0.45 s instead of 1.22 s). With 0.05 rad the same plan from
+/// its seed converges in 21 iterations and verifies.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Margins {
     pub friction: f64,
     pub torque: f64,
+    pub joint: f64,
 }
 
 impl GaitProblem {
@@ -791,8 +799,8 @@ impl Nlp for GaitProblem {
             };
             for p in 0..d.points.len() {
                 for i in 0..6 {
-                    lo[d.q(p, 3 + i)] = joints[i][0];
-                    hi[d.q(p, 3 + i)] = joints[i][1];
+                    lo[d.q(p, 3 + i)] = joints[i][0] + self.margins.joint;
+                    hi[d.q(p, 3 + i)] = joints[i][1] - self.margins.joint;
                     lo[d.u(p, i)] = -torques[i];
                     hi[d.u(p, i)] = torques[i];
                 }

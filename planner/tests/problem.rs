@@ -181,6 +181,7 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     kept.margins = Margins {
         friction: 0.2,
         torque: 0.1,
+        joint: 0.0,
     };
     let mut x = probe(&plain);
     // Positive normal forces, so the cones' normal parts are non-zero.
@@ -225,4 +226,29 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     }
     let q = d.q(0, 3);
     assert_eq!((lo0[q], hi0[q]), (lo1[q], hi1[q]), "joint limits stay");
+    // A joint margin moves every joint bound inward by exactly m, and nothing else.
+    let mut inside = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    inside.margins = Margins {
+        joint: 0.05,
+        ..Margins::default()
+    };
+    let (lo2, hi2) = inside.bounds();
+    let joints: Vec<usize> = plain
+        .layout
+        .domains
+        .iter()
+        .flat_map(|d| (0..d.points.len()).flat_map(move |p| (3..9).map(move |i| d.q(p, i))))
+        .collect();
+    for j in 0..lo0.len() {
+        if joints.contains(&j) {
+            assert!(
+                (lo2[j] - lo0[j] - 0.05).abs() < 1e-15 && (hi0[j] - hi2[j] - 0.05).abs() < 1e-15
+            );
+        } else {
+            assert_eq!((lo0[j], hi0[j]), (lo2[j], hi2[j]), "bound {j}");
+        }
+    }
+    let mut g2 = vec![0.0; m];
+    inside.constraints(&x, &mut g2);
+    assert_eq!(g0, g2, "a joint margin moves bounds only");
 }

@@ -70,6 +70,9 @@ pub struct PlannerRecord {
     pub friction_margin: f64,
     #[serde(default, skip_serializing_if = "is_zero")]
     pub torque_margin: f64,
+    /// How far (rad) every joint stayed inside its limits (`--joint-margin`); absent when 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub joint_margin: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -171,6 +174,15 @@ impl Gait {
                 if !(0.0..1.0).contains(&v) {
                     return Err(bad(name, v.to_string(), "a fraction in [0, 1)"));
                 }
+            }
+            let half_range = 0.5 * self.robot.narrowest_joint_range();
+            let m = r.joint_margin;
+            if m.is_nan() || m < 0.0 || m >= half_range {
+                return Err(bad(
+                    "planner.joint_margin",
+                    m.to_string(),
+                    &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
+                ));
             }
         }
         for (name, v) in [

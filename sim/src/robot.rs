@@ -237,6 +237,14 @@ impl RobotModel {
         Ok(())
     }
 
+    /// The smallest upper − lower joint limit (rad).
+    pub fn narrowest_joint_range(&self) -> f64 {
+        self.joint_limits_q()
+            .iter()
+            .map(|l| l[1] - l[0])
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Joint position limits in `q` order of the six joints (st hip … sw ankle).
     pub fn joint_limits_q(&self) -> [[f64; 2]; 6] {
         let j = self.joint_limits.as_array();

@@ -109,7 +109,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         max_iterations: args.max_iterations,
         solver: args.solver,
     };
-    check(&request(speeds[0]))?;
+    check(&model, &request(speeds[0]))?;
     let init = match &args.init {
         Some(p) => Some(
             Gait::from_file(p)

@@ -12,7 +12,7 @@ use crate::error::CliError;
 use crate::files::write_atomic;
 
 /// Checks the arguments; the error names the option, the value and what was expected.
-pub fn check(args: &PlanRequest) -> Result<(), CliError> {
+pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     let bad = |name: &str, value: String, expected: &str| {
         Err(CliError::BadInput(format!(
             "--{name} {value}: expected {expected}"
@@ -44,6 +44,15 @@ pub fn check(args: &PlanRequest) -> Result<(), CliError> {
         if !(0.0..1.0).contains(&v) {
             return bad(name, v.to_string(), "a fraction in [0, 1)");
         }
+    }
+    let half_range = 0.5 * model.narrowest_joint_range();
+    let joint = args.solver.joint_margin;
+    if joint.is_nan() || joint < 0.0 || joint >= half_range {
+        return bad(
+            "joint-margin",
+            joint.to_string(),
+            &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
+        );
     }
     Ok(())
 }
@@ -109,6 +118,7 @@ pub fn plan_gait(
     problem.margins = Margins {
         friction: req.solver.friction_margin,
         torque: req.solver.torque_margin,
+        joint: req.solver.joint_margin,
     };
     let x = initial_guess(&problem, req, init)?;
     let space = match req.solver.step_space {
@@ -138,6 +148,7 @@ pub fn plan_gait(
         bezier_order: req.bezier_order,
         friction_margin: req.solver.friction_margin,
         torque_margin: req.solver.torque_margin,
+        joint_margin: req.solver.joint_margin,
     });
     gait.validate().map_err(|e| {
         CliError::Failed(format!(
@@ -174,7 +185,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         max_iterations: args.max_iterations,
         solver: args.solver,
     };
-    check(&req)?;
+    check(&model, &req)?;
     let planned = plan_gait(model, &req, init.as_ref().map(|g| (g, label.as_str())))?;
     if !args.quiet {
         println!(
