@@ -174,6 +174,7 @@ pub fn control_and_acceleration(
     ))
 }
 
+/// [`closed_loop_acceleration`] from the kinematics and outputs of (q, q̇).
 fn acceleration_from(
     model: &RobotModel,
     kin: &Kinematics,
