@@ -138,8 +138,7 @@ impl NullSpace {
         }
     }
 
-    /// Projections of the columns of `v` (n × k) onto null(J_E). The columns are independent
-    /// solves, so two halves run in parallel (rayon) with the same result bit for bit.
+    /// Projections of the columns of `v` (n × k) onto null(J_E), two halves in parallel.
     pub fn project(&self, v: &Mat<f64>) -> Mat<f64> {
         let mut rhs = Mat::<f64>::zeros(self.n + self.m, v.ncols());
         for j in 0..v.ncols() {
@@ -147,17 +146,14 @@ impl NullSpace {
                 rhs[(i, j)] = v[(i, j)];
             }
         }
-        let half = v.ncols() / 2;
-        let (left, right) = rhs.as_mut().split_at_col_mut(half);
-        rayon::join(|| self.solve(left), || self.solve(right));
+        self.solve_in_halves(rhs.as_mut(), REFINEMENT_STEPS);
         rhs.subrows(0, self.n).to_owned()
     }
 
     /// Projections of columns `v` (n × k) that are already close to null(J_E), in correction
     /// form: p = v − c with c the minimum-norm solution of J_E c = J_E v. The solve's error is
     /// then relative to the small c, so one refinement step gives what three give in
-    /// [`NullSpace::project`] (the SQP's basis moves by O(step) per iteration). Two halves of
-    /// the columns run in parallel, with the same bits as on one thread.
+    /// [`NullSpace::project`] (the SQP's basis moves by O(step) per iteration).
     pub fn reproject(&self, v: &Mat<f64>) -> Mat<f64> {
         let (n, k) = (self.n, v.ncols());
         let mut rhs = Mat::<f64>::zeros(n + self.m, k);
@@ -166,13 +162,19 @@ impl NullSpace {
                 rhs[(n + row, j)] += value * v[(col, j)];
             }
         }
-        let half = k / 2;
+        self.solve_in_halves(rhs.as_mut(), REPROJECTION_REFINEMENT_STEPS);
+        Mat::from_fn(n, k, |i, j| v[(i, j)] - rhs[(i, j)])
+    }
+
+    /// [`NullSpace::solve_refined`] on the two halves of the columns in parallel (rayon): the
+    /// columns are independent solves, so the bits are those of one thread.
+    fn solve_in_halves(&self, mut rhs: MatMut<'_, f64>, steps: usize) {
+        let half = rhs.ncols() / 2;
         let (left, right) = rhs.as_mut().split_at_col_mut(half);
         rayon::join(
-            || self.solve_refined(left, REPROJECTION_REFINEMENT_STEPS),
-            || self.solve_refined(right, REPROJECTION_REFINEMENT_STEPS),
+            || self.solve_refined(left, steps),
+            || self.solve_refined(right, steps),
         );
-        Mat::from_fn(n, k, |i, j| v[(i, j)] - rhs[(i, j)])
     }
 
     /// The minimum-norm p with J_E p = b.

@@ -97,11 +97,10 @@ pub fn control_with(
 ) -> Result<ControlOutput> {
     let kin = Kinematics::new(model, q, dq);
     let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
-    control_from(model, &kin, domain, out, gains, solver, q, dq)
+    control_from(model, &kin, domain, out, gains, solver)
 }
 
 /// [`control_with`] from the kinematics and outputs of (q, q̇).
-#[allow(clippy::too_many_arguments)]
 fn control_from(
     model: &RobotModel,
     kin: &Kinematics,
@@ -109,16 +108,12 @@ fn control_from(
     out: OutputState,
     gains: Gains,
     solver: TorqueSolver,
-    q: &VectorQ,
-    dq: &VectorQ,
 ) -> Result<ControlOutput> {
     let law = Law {
         model,
         domain,
         gains,
         solver,
-        q,
-        dq,
     };
     match domain {
         Domain::FA => law.apply(&HeldDynamics::<3>::new(model, kin, domain)?, out),
@@ -168,10 +163,7 @@ pub fn control_and_acceleration(
     let kin = Kinematics::new(model, q, dq);
     let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
     let ddq = acceleration_from(model, &kin, domain, &out, gains);
-    Ok((
-        control_from(model, &kin, domain, out, gains, solver, q, dq)?,
-        ddq,
-    ))
+    Ok((control_from(model, &kin, domain, out, gains, solver)?, ddq))
 }
 
 /// [`closed_loop_acceleration`] from the kinematics and outputs of (q, q̇).
@@ -249,14 +241,12 @@ fn underactuated_acceleration(
     solve_in_place(&mut K, &mut r).then(|| VectorQ::from_fn(|i, _| r[i]))
 }
 
-/// The control law of one domain at one state.
+/// The control law of one domain.
 struct Law<'a> {
     model: &'a RobotModel,
     domain: Domain,
     gains: Gains,
     solver: TorqueSolver,
-    q: &'a VectorQ,
-    dq: &'a VectorQ,
 }
 
 impl Law<'_> {
@@ -301,7 +291,7 @@ impl Law<'_> {
         if self.solver == TorqueSolver::Qp && domain == Domain::OA {
             let A = DMatrix::from_fn(n, NU, |i, j| A[(i, j)]);
             let rhs = DVector::from_fn(n, |i, _| rhs[i]);
-            u = torque_qp(self.model, domain, self.q, self.dq, &A, &rhs)?;
+            u = torque_qp(self.model, domain, held, &A, &rhs)?;
         }
         Ok(ControlOutput {
             u,
@@ -314,11 +304,10 @@ impl Law<'_> {
 
 /// min ‖u‖² s.t. A u = rhs, |u| ≤ limits, λ(u) in the domain's cones, with the contact forces
 /// affine in u: λ = λ₀ + G u, G = −Λ J M⁻¹ B, λ₀ = Λ (J M⁻¹ c − J̇ q̇), Λ = (J M⁻¹ Jᵀ)⁻¹.
-fn torque_qp(
+fn torque_qp<const NH: usize>(
     model: &RobotModel,
     domain: Domain,
-    q: &VectorQ,
-    dq: &VectorQ,
+    held: &HeldDynamics<NH>,
     A: &DMatrix<f64>,
     rhs: &DVector<f64>,
 ) -> Result<VectorU> {
@@ -326,28 +315,12 @@ fn torque_qp(
     use clarabel::solver::{
         DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
     };
-    let kin = crate::kinematics::Kinematics::new(model, q, dq);
-    let (M, c) = crate::dynamics::mass_matrix_and_bias(model, &kin);
-    // Only OA has a wide decoupling matrix, so the held rows are OA's four.
     let set = domain.contacts();
-    let (J4, jdq4) = crate::dynamics::held_rows::<f64, 4>(model, &kin, set);
-    let J = DMatrix::from_column_slice(4, 9, J4.as_slice());
-    let jdq = DVector::from_column_slice(jdq4.as_slice());
-    let M = DMatrix::from_column_slice(9, 9, M.as_slice());
-    let chol = M.cholesky().ok_or_else(|| SimError::Singular {
-        what: "mass matrix",
-        domain,
-        detail: "M(q) is not positive definite".into(),
-    })?;
-    let MinvJt = chol.solve(&J.transpose());
-    let Lambda = (&J * &MinvJt)
+    let Lambda = (held.J * held.MinvJt)
         .try_inverse()
         .ok_or_else(|| crate::dynamics::dependent_rows(domain))?;
-    let B =
-        DMatrix::from_column_slice(9, NU, crate::dynamics::actuation_matrix::<f64>().as_slice());
-    let c = DVector::from_column_slice(c.as_slice());
-    let G = -(&Lambda * &J * chol.solve(&B));
-    let lambda0 = &Lambda * (&J * chol.solve(&c) - jdq);
+    let G = -(Lambda * held.J * held.chol.solve(&crate::dynamics::actuation_matrix::<f64>()));
+    let lambda0 = Lambda * (held.J * held.chol.solve(&held.c) - held.jdq);
     // Rows of "row · u ≤ bound": torque limits, then −(cone expressions) ≤ their value at u = 0.
     let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
     for (i, lim) in model.torque_limits_u().iter().enumerate() {
@@ -357,7 +330,7 @@ fn torque_qp(
         rows.push((-e, *lim));
     }
     let mu = model.friction_coefficient;
-    let g = |k: usize| G.row(k).transpose();
+    let g = |k: usize| DVector::from_iterator(NU, G.row(k).iter().copied());
     for cone in set.cones {
         let (x, normals): (usize, Vec<usize>) = match *cone {
             crate::domain::Cone::Point { x, z } => (x, vec![z]),

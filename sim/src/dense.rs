@@ -1,8 +1,8 @@
 //! Small dense linear solves on the stack, for the simulator's hot path.
 //!
-//! Why not nalgebra's `LU`: its generic elimination took 290–370 ns for the controller's 9×9
-//! system (measured), a third of a closed-loop evaluation. Gaussian elimination with partial
-//! pivoting on a row-major array does the same arithmetic in about a third of that.
+//! Why not nalgebra's `LU`: with it, 40 steps of P1 took 38.5 ms against 33.3 ms with this
+//! Gaussian elimination with partial pivoting on a row-major array (one 9×9 system alone: 270
+//! against 222 ns; measured).
 
 /// Solves A x = b (N×N) by Gaussian elimination with partial (row) pivoting, in place: `a` is
 /// destroyed and `b` becomes x. Returns `false` when a pivot is zero or not finite (A singular

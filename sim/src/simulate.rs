@@ -509,21 +509,23 @@ impl Run<'_> {
     /// branch that ends in a jump (12 trials per touch-down with the piecewise form, measured)
     /// nor meets a clipped, flat guard.
     fn guard(&self, domain: Domain, x: &State, ctrl: &ControlOutput) -> f64 {
-        let (q, dq) = split(x);
-        let kin = Kinematics::new(self.model, &q, &dq);
         match domain {
             Domain::FA => ctrl.dynamics.lambda.as_slice()[1],
-            Domain::UA => {
-                let heel = kin.contact(self.model, ContactPoint::SwHeel).p;
-                heel.y - self.opts.ground_offset
-            }
+            Domain::UA => self.height_above_landing(ContactPoint::SwHeel, x),
             Domain::OA => {
-                let toe = kin.contact(self.model, ContactPoint::SwToe).p;
-                let toe = toe.y - self.opts.ground_offset;
-                let h = toe / TOUCHDOWN_HEIGHT;
+                let h = self.height_above_landing(ContactPoint::SwToe, x) / TOUCHDOWN_HEIGHT;
                 (1.0 - ctrl.outputs.s).max(h - 1.0).min(h + 1.0)
             }
         }
+    }
+
+    /// Height (m) of a swing-foot point above the ground where it lands.
+    fn height_above_landing(&self, point: ContactPoint, x: &State) -> f64 {
+        let (q, dq) = split(x);
+        let p = Kinematics::new(self.model, &q, &dq)
+            .contact(self.model, point)
+            .p;
+        p.y - self.opts.ground_offset
     }
 
     fn failure(step: usize, domain: Domain, t: f64, e: SimError) -> Termination {
@@ -754,12 +756,7 @@ impl Run<'_> {
         if domain == Domain::OA && s < 1.0 && sn >= 1.0 {
             let phase = |_: &State, c: &ControlOutput| 1.0 - c.outputs.s;
             let (te, xe) = self.locate(domain, start, (1.0 - s, h, 1.0 - sn, xn), phase)?;
-            let (q, dq) = split(&xe);
-            let toe = Kinematics::new(self.model, &q, &dq)
-                .contact(self.model, ContactPoint::SwToe)
-                .p
-                .y;
-            if (toe - self.opts.ground_offset).abs() <= TOUCHDOWN_HEIGHT {
+            if self.height_above_landing(ContactPoint::SwToe, &xe).abs() <= TOUCHDOWN_HEIGHT {
                 return Ok(Some((te, xe)));
             }
         }
