@@ -19,6 +19,7 @@
 
 pub mod bfgs;
 pub mod check;
+pub mod dense_qp;
 pub mod layout;
 pub mod nlp;
 pub mod nullspace;

@@ -12,36 +12,55 @@
 //! sign is known, so the fill-reducing order needs no pivoting); three steps of iterative
 //! refinement against K itself remove the δ shift (measured: each step gains 2–3 digits, and
 //! three reach the κ(J)²ε accuracy of dense least squares in `tests/nullspace.rs`). A basis that
-//! is already nearly in null(J) is projected in correction form with one refinement step
+//! is already nearly in null(J) is projected in correction form without refinement
 //! (`reproject`). The symbolic factorization is built once, from the pattern, since the pattern
-//! is the same at every iterate.
+//! is the same at every iterate; the solves are our own, on many right-hand sides at once, row by
+//! row ([`Rows`]).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
 use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, LdltRef, SymbolicCholesky, SymmetricOrdering,
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholesky, SymbolicCholeskyRaw,
+    SymmetricOrdering,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Conj, Mat, MatMut, Par, Side};
+use faer::{Par, Side};
+use nalgebra::DMatrix;
 
 /// Shift of the (2,2) block that makes K quasi-definite, and the dynamic regularization of
 /// pivots that come out smaller than `PIVOT_EPSILON` with the wrong sign.
 const SHIFT: f64 = 1e-12;
 const PIVOT_DELTA: f64 = 1e-10;
 const PIVOT_EPSILON: f64 = 1e-14;
+/// Refinement steps of every solve but the re-projection's.
 const REFINEMENT_STEPS: usize = 3;
-/// Refinement of [`NullSpace::reproject`]'s correction solve.
-const REPROJECTION_REFINEMENT_STEPS: usize = 1;
+/// The re-projection's: none. Its error is relative to the small correction; measured on P1,
+/// |J_E Z| ≤ 4e-9 without refinement (falling to 4e-12 at the solution), 6e-11 with one step,
+/// which costs as much again; the step's null-space part then leaks at most 4e-9 ‖p_z‖₁ into
+/// the linearized equalities, far below the 1e-6 feasibility tolerance.
+const REPROJECTION_REFINEMENT_STEPS: usize = 0;
 
 /// The factored augmented matrix of one iterate.
 pub struct NullSpace {
     n: usize,
     m: usize,
     symbolic: SymbolicCholesky<usize>,
+    /// The simplicial factor's pattern: column j's entries are `col_ptr[j]..col_ptr[j + 1]` of
+    /// `row_idx` and `values`, its diagonal first (D), then L's entries below it.
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
     values: Vec<f64>,
+    /// The fill-reducing order: row i of the permuted K is row `order[i]` of K, and row i of K
+    /// is row `position[i]` of the permuted K.
+    order: Vec<usize>,
+    position: Vec<usize>,
     signs: Vec<i8>,
-    /// J_E as (row, column, value), for the residuals of the refinement.
+    /// J_E as (row, column, value), for the right-hand sides of the re-projection.
     jacobian: Vec<(usize, usize, f64)>,
+    /// J_E's entries at their places in the permuted K: (position of row n + i, position of
+    /// column j, value), for the residuals of the refinement.
+    permuted_jacobian: Vec<(usize, usize, f64)>,
 }
 
 /// Why the factorization failed.
@@ -51,6 +70,76 @@ pub enum NullSpaceError {
     Pattern(String),
     #[error("the LDLᵀ factorization of the augmented matrix failed: {0}")]
     Factorization(String),
+}
+
+/// Right-hand sides of K stored row by row (row i's k entries contiguous), so that each entry
+/// of the factor updates every column in one contiguous, vectorized pass; faer's column-major
+/// solve reads the factor once per four columns. Each column's arithmetic is the same whatever k
+/// is, so splitting the columns between threads does not change a bit.
+struct Rows {
+    k: usize,
+    data: Vec<f64>,
+}
+
+impl Rows {
+    fn zeros(rows: usize, k: usize) -> Self {
+        Rows {
+            k,
+            data: vec![0.0; rows * k],
+        }
+    }
+
+    fn row(&self, i: usize) -> &[f64] {
+        &self.data[i * self.k..(i + 1) * self.k]
+    }
+
+    fn row_mut(&mut self, i: usize) -> &mut [f64] {
+        &mut self.data[i * self.k..(i + 1) * self.k]
+    }
+
+    /// Columns `range` of `self` as their own rows, padded with zero columns to a multiple of
+    /// [`LANES`] (zero columns stay zero through every solve).
+    fn columns(&self, range: std::ops::Range<usize>) -> Rows {
+        let k = range.len().div_ceil(LANES) * LANES;
+        let mut out = Rows::zeros(self.data.len() / self.k.max(1), k);
+        if k > 0 {
+            for (dst, src) in out.data.chunks_mut(k).zip(self.data.chunks(self.k)) {
+                dst[..range.len()].copy_from_slice(&src[range.clone()]);
+            }
+        }
+        out
+    }
+
+    /// Writes the first `width` columns of `part` into columns `start..` of `self`.
+    fn set_columns(&mut self, start: usize, width: usize, part: &Rows) {
+        if width == 0 {
+            return;
+        }
+        for (dst, src) in self.data.chunks_mut(self.k).zip(part.data.chunks(part.k)) {
+            dst[start..start + width].copy_from_slice(&src[..width]);
+        }
+    }
+}
+
+/// The block width of the row kernels: 8 doubles, so that the compiler's vector code has no
+/// remainder loop (the column blocks are padded to it).
+const LANES: usize = 8;
+
+/// a −= s·b, entry by entry, in blocks of [`LANES`].
+#[inline]
+fn subtract_scaled(a: &mut [f64], s: f64, b: &[f64]) {
+    let done = a.len() / LANES * LANES;
+    for (x, y) in a[..done]
+        .chunks_exact_mut(LANES)
+        .zip(b[..done].chunks_exact(LANES))
+    {
+        for l in 0..LANES {
+            x[l] -= s * y[l];
+        }
+    }
+    for (x, y) in a[done..].iter_mut().zip(&b[done..]) {
+        *x -= s * y;
+    }
 }
 
 impl NullSpace {
@@ -63,32 +152,63 @@ impl NullSpace {
         let jacobian: Vec<(usize, usize, f64)> =
             triplets.iter().copied().filter(|t| t.0 < m).collect();
         let k = shifted_matrix(n, m, &jacobian)?;
-        let symbolic = factorize_symbolic_cholesky(
-            k.symbolic(),
-            Side::Upper,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))?;
+        // Simplicial: the row-major solves below read its pattern directly.
+        let params = CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+            ..Default::default()
+        };
+        let symbolic =
+            factorize_symbolic_cholesky(k.symbolic(), Side::Upper, SymmetricOrdering::Amd, params)
+                .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))?;
+        let SymbolicCholeskyRaw::Simplicial(simplicial) = symbolic.raw() else {
+            return Err(NullSpaceError::Pattern(
+                "faer chose a supernodal factor".into(),
+            ));
+        };
+        let col_ptr = simplicial.col_ptr().to_vec();
+        let row_idx = simplicial.row_idx().to_vec();
+        let order: Vec<usize> = match symbolic.perm() {
+            Some(perm) => perm.arrays().0.to_vec(),
+            None => (0..n + m).collect(),
+        };
+        let mut position = vec![0; n + m];
+        for (i, &o) in order.iter().enumerate() {
+            position[o] = i;
+        }
         let signs = (0..n + m).map(|i| if i < n { 1 } else { -1 }).collect();
         let mut this = NullSpace {
             n,
             m,
             values: vec![0.0; symbolic.len_val()],
             symbolic,
+            col_ptr,
+            row_idx,
+            order,
+            position,
             signs,
-            jacobian,
+            jacobian: Vec::new(),
+            permuted_jacobian: Vec::new(),
         };
+        this.set_jacobian(jacobian);
         this.factor_matrix(&k)?;
         Ok(this)
     }
 
+    fn set_jacobian(&mut self, jacobian: Vec<(usize, usize, f64)>) {
+        let (n, position) = (self.n, &self.position);
+        self.permuted_jacobian = jacobian
+            .iter()
+            .map(|&(i, j, v)| (position[n + i], position[j], v))
+            .collect();
+        self.jacobian = jacobian;
+    }
+
     /// Refactors K for a new J_E with the same pattern.
     pub fn refactor(&mut self, triplets: &[(usize, usize, f64)]) -> Result<(), NullSpaceError> {
-        self.jacobian.clear();
-        self.jacobian
-            .extend(triplets.iter().copied().filter(|t| t.0 < self.m));
-        let k = shifted_matrix(self.n, self.m, &self.jacobian)?;
+        let jacobian: Vec<(usize, usize, f64)> =
+            triplets.iter().copied().filter(|t| t.0 < self.m).collect();
+        let k = shifted_matrix(self.n, self.m, &jacobian)?;
+        self.set_jacobian(jacobian);
         self.factor_matrix(&k)
     }
 
@@ -117,114 +237,140 @@ impl NullSpace {
         Ok(())
     }
 
-    /// Solves K X = B in place for every column of `rhs` ((n + m_E) × k).
-    pub fn solve(&self, rhs: MatMut<'_, f64>) {
-        self.solve_refined(rhs, REFINEMENT_STEPS);
+    /// Solves K X = B for every column of `b` ((n + m_E) × k), with `steps` refinement steps,
+    /// all in the factor's order.
+    fn solve_refined(&self, b: &Rows, steps: usize) -> Rows {
+        let mut permuted = Rows::zeros(b.data.len() / b.k.max(1), b.k);
+        for (i, &from) in self.order.iter().enumerate() {
+            permuted.row_mut(i).copy_from_slice(b.row(from));
+        }
+        let x = self.refined_in_order(&permuted, steps);
+        // Back to K's order (reusing `permuted`).
+        for (i, &to) in self.order.iter().enumerate() {
+            permuted.row_mut(to).copy_from_slice(x.row(i));
+        }
+        permuted
     }
 
-    /// [`NullSpace::solve`] with `steps` refinement steps.
-    fn solve_refined(&self, mut rhs: MatMut<'_, f64>, steps: usize) {
-        let b = rhs.to_owned();
-        self.shifted_solve(rhs.as_mut());
+    /// The refined solve of b, in the factor's order.
+    fn refined_in_order(&self, b: &Rows, steps: usize) -> Rows {
+        let mut x = Rows {
+            k: b.k,
+            data: b.data.clone(),
+        };
+        self.ldlt_solve(&mut x);
+        let mut r = Rows::zeros(self.order.len(), b.k);
         for _ in 0..steps {
-            let mut r = b.clone();
-            self.subtract_product(rhs.as_ref(), r.as_mut());
-            self.shifted_solve(r.as_mut());
-            for j in 0..rhs.ncols() {
-                for i in 0..rhs.nrows() {
-                    rhs[(i, j)] += r[(i, j)];
-                }
+            r.data.copy_from_slice(&b.data);
+            self.subtract_product(&x, &mut r);
+            self.ldlt_solve(&mut r);
+            for (xi, di) in x.data.iter_mut().zip(&r.data) {
+                *xi += di;
             }
         }
+        x
     }
 
     /// Projections of the columns of `v` (n × k) onto null(J_E), two halves in parallel.
-    pub fn project(&self, v: &Mat<f64>) -> Mat<f64> {
-        let mut rhs = Mat::<f64>::zeros(self.n + self.m, v.ncols());
-        for j in 0..v.ncols() {
-            for i in 0..self.n {
-                rhs[(i, j)] = v[(i, j)];
+    pub fn project(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
+        let mut rhs = Rows::zeros(self.n + self.m, v.ncols());
+        for i in 0..self.n {
+            for (j, value) in rhs.row_mut(i).iter_mut().enumerate() {
+                *value = v[(i, j)];
             }
         }
-        self.solve_in_halves(rhs.as_mut(), REFINEMENT_STEPS);
-        rhs.subrows(0, self.n).to_owned()
+        let x = self.solve_in_halves(&rhs, REFINEMENT_STEPS);
+        DMatrix::from_fn(self.n, v.ncols(), |i, j| x.row(i)[j])
     }
 
     /// Projections of columns `v` (n × k) that are already close to null(J_E), in correction
-    /// form: p = v − c with c the minimum-norm solution of J_E c = J_E v. The solve's error is
-    /// then relative to the small c, so one refinement step gives what three give in
-    /// [`NullSpace::project`] (the SQP's basis moves by O(step) per iteration).
-    pub fn reproject(&self, v: &Mat<f64>) -> Mat<f64> {
+    /// form: p = v − c with c the minimum-norm solution of J_E c = J_E v, unrefined. The solve's
+    /// error is then relative to the small c (the SQP's basis moves by O(step) per iteration):
+    /// J_E p is as small as after three refinement steps of [`NullSpace::project`], and p is
+    /// within about 1e-4 ‖c‖ of the orthogonal projection (`tests/nullspace.rs`).
+    pub fn reproject(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
         let (n, k) = (self.n, v.ncols());
-        let mut rhs = Mat::<f64>::zeros(n + self.m, k);
-        for j in 0..k {
-            for &(row, col, value) in &self.jacobian {
-                rhs[(n + row, j)] += value * v[(col, j)];
-            }
+        let vt = v.transpose();
+        let v_rows = Rows {
+            k,
+            data: vt.as_slice().to_vec(),
+        };
+        let mut rhs = Rows::zeros(n + self.m, k);
+        for &(row, col, value) in &self.jacobian {
+            subtract_scaled(rhs.row_mut(n + row), -value, v_rows.row(col));
         }
-        self.solve_in_halves(rhs.as_mut(), REPROJECTION_REFINEMENT_STEPS);
-        Mat::from_fn(n, k, |i, j| v[(i, j)] - rhs[(i, j)])
+        let c = self.solve_in_halves(&rhs, REPROJECTION_REFINEMENT_STEPS);
+        DMatrix::from_fn(n, k, |i, j| v_rows.row(i)[j] - c.row(i)[j])
     }
 
     /// [`NullSpace::solve_refined`] on the two halves of the columns in parallel (rayon): the
     /// columns are independent solves, so the bits are those of one thread.
-    fn solve_in_halves(&self, mut rhs: MatMut<'_, f64>, steps: usize) {
-        let half = rhs.ncols() / 2;
-        let (left, right) = rhs.as_mut().split_at_col_mut(half);
-        rayon::join(
-            || self.solve_refined(left, steps),
-            || self.solve_refined(right, steps),
+    fn solve_in_halves(&self, rhs: &Rows, steps: usize) -> Rows {
+        let half = rhs.k / 2;
+        let (left, right) = rayon::join(
+            || self.solve_refined(&rhs.columns(0..half), steps),
+            || self.solve_refined(&rhs.columns(half..rhs.k), steps),
         );
+        let mut x = Rows::zeros(self.n + self.m, rhs.k);
+        x.set_columns(0, half, &left);
+        x.set_columns(half, rhs.k - half, &right);
+        x
     }
 
     /// The minimum-norm p with J_E p = b.
     pub fn minimum_norm(&self, b: &[f64]) -> Vec<f64> {
-        let mut rhs = Mat::<f64>::zeros(self.n + self.m, 1);
-        for (i, v) in b.iter().enumerate() {
-            rhs[(self.n + i, 0)] = *v;
-        }
-        self.solve(rhs.as_mut());
-        (0..self.n).map(|i| rhs[(i, 0)]).collect()
+        let mut rhs = Rows::zeros(self.n + self.m, 1);
+        rhs.data[self.n..].copy_from_slice(b);
+        let x = self.solve_refined(&rhs, REFINEMENT_STEPS);
+        x.data[..self.n].to_vec()
     }
 
     /// The multipliers μ = argmin ‖c + J_Eᵀ μ‖ and the residual c + J_Eᵀ μ (the part of c in
     /// null(J_E)).
     pub fn least_squares_multipliers(&self, c: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let mut rhs = Mat::<f64>::zeros(self.n + self.m, 1);
-        for (i, v) in c.iter().enumerate() {
-            rhs[(i, 0)] = -v;
+        let mut rhs = Rows::zeros(self.n + self.m, 1);
+        for (r, v) in rhs.data.iter_mut().zip(c) {
+            *r = -v;
         }
-        self.solve(rhs.as_mut());
-        let residual = (0..self.n).map(|i| -rhs[(i, 0)]).collect();
-        let mu = (0..self.m).map(|i| rhs[(self.n + i, 0)]).collect();
-        (mu, residual)
+        let x = self.solve_refined(&rhs, REFINEMENT_STEPS);
+        let residual = x.data[..self.n].iter().map(|v| -v).collect();
+        (x.data[self.n..].to_vec(), residual)
     }
 
-    fn shifted_solve(&self, rhs: MatMut<'_, f64>) {
-        let par = Par::Seq;
-        let mut mem = MemBuffer::new(
-            self.symbolic
-                .solve_in_place_scratch::<f64>(rhs.ncols(), par),
-        );
-        LdltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
-            Conj::No,
-            rhs,
-            par,
-            MemStack::new(&mut mem),
-        );
+    /// y ← L⁻ᵀ D⁻¹ L⁻¹ y on the factor's own order.
+    fn ldlt_solve(&self, y: &mut Rows) {
+        let k = y.k;
+        let dim = self.order.len();
+        for j in 0..dim {
+            let entries = self.col_ptr[j] + 1..self.col_ptr[j + 1];
+            let (head, tail) = y.data.split_at_mut((j + 1) * k);
+            let yj = &head[j * k..];
+            for p in entries {
+                let i = self.row_idx[p] - j - 1;
+                subtract_scaled(&mut tail[i * k..(i + 1) * k], self.values[p], yj);
+            }
+        }
+        for j in (0..dim).rev() {
+            let diagonal = self.col_ptr[j];
+            let (head, tail) = y.data.split_at_mut((j + 1) * k);
+            let yj = &mut head[j * k..];
+            let d = self.values[diagonal];
+            yj.iter_mut().for_each(|v| *v /= d);
+            for p in diagonal + 1..self.col_ptr[j + 1] {
+                let i = self.row_idx[p] - j - 1;
+                subtract_scaled(yj, self.values[p], &tail[i * k..(i + 1) * k]);
+            }
+        }
     }
 
-    /// r −= K x with the unshifted K.
-    fn subtract_product(&self, x: faer::MatRef<'_, f64>, mut r: MatMut<'_, f64>) {
-        let n = self.n;
-        for j in 0..x.ncols() {
-            for i in 0..n {
-                r[(i, j)] -= x[(i, j)];
-            }
-            for &(row, col, v) in &self.jacobian {
-                r[(col, j)] -= v * x[(n + row, j)];
-                r[(n + row, j)] -= v * x[(col, j)];
-            }
+    /// r −= P K Pᵀ x with the unshifted K, x and r in the factor's order.
+    fn subtract_product(&self, x: &Rows, r: &mut Rows) {
+        for &i in &self.position[..self.n] {
+            subtract_scaled(r.row_mut(i), 1.0, x.row(i));
+        }
+        for &(row, col, v) in &self.permuted_jacobian {
+            subtract_scaled(r.row_mut(col), v, x.row(row));
+            subtract_scaled(r.row_mut(row), v, x.row(col));
         }
     }
 }

@@ -1,7 +1,6 @@
 //! The augmented-matrix factorization against dense linear algebra (nalgebra's SVD), on a
 //! random sparse full-row-rank J (20 × 35, ~20 % dense).
 
-use faer::Mat;
 use gaitlab_planner::nullspace::NullSpace;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
@@ -49,7 +48,7 @@ fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
         "min-norm error {err:e}"
     );
     // Projection: (I − J⁺J) v.
-    let v = Mat::<f64>::from_fn(n, 3, |i, k| ((i * 3 + k) as f64).cos());
+    let v = DMatrix::<f64>::from_fn(n, 3, |i, k| ((i * 3 + k) as f64).cos());
     let projected = ns.project(&v);
     let projector = DMatrix::<f64>::identity(n, n) - &pinv * &j;
     for k in 0..3 {
@@ -107,7 +106,7 @@ fn reprojecting_a_nearly_null_basis_matches_the_dense_projector() {
         .map(|&(i, k, v)| (i, k, v * (1.0 + 1e-3 * ((i + 2 * k) as f64).sin())))
         .collect();
     let old = NullSpace::new(n, m, &nearby).expect("factored");
-    let v = old.project(&Mat::<f64>::from_fn(n, 4, |i, k| {
+    let v = old.project(&DMatrix::<f64>::from_fn(n, 4, |i, k| {
         ((i * 5 + k) as f64).sin()
     }));
     let ns = NullSpace::new(n, m, &t).expect("factored");
@@ -116,9 +115,11 @@ fn reprojecting_a_nearly_null_basis_matches_the_dense_projector() {
         let vk = DVector::from_fn(n, |i, _| v[(i, k)]);
         let expected = &projector * &vk;
         let g = DVector::from_fn(n, |i, _| got[(i, k)]);
-        // The columns sit O(1e-3) off null(J). One refinement step leaves an error relative to
-        // the correction c = v − Pv, not to v: the shift's 1e-12 times (JJᵀ)⁻¹, times 1e-4 for
-        // the refinement, is ~1e-8 ‖c‖ here (the full three-step projection reaches 1e-12 ‖v‖).
+        // The columns sit O(1e-3) off null(J). Unrefined, the correction c = v − Pv carries the
+        // shifted factorization's relative error (a pivot of −1e-12 amplifies rounding by up to
+        // 1e12 ε ≈ 1e-4; measured 3e-5 … 9e-5 here), so p is within 1e-3 ‖c‖ of the orthogonal
+        // projection; any basis of null(J) serves the SQP, and J p must be as small as a refined
+        // solve leaves it (1e-12 here, ~1e-15 measured).
         let correction = (&vk - &expected).amax();
         assert!(
             correction > 1e-5,
@@ -126,9 +127,10 @@ fn reprojecting_a_nearly_null_basis_matches_the_dense_projector() {
         );
         let err = (&g - &expected).amax();
         assert!(
-            err < 1e-7 * correction,
+            err < 1e-3 * correction,
             "reprojection error {err:e} of {correction:e}"
         );
-        assert!((&j * &g).amax() < 1e-7 * correction, "J P v ≠ 0");
+        let leak = (&j * &g).amax();
+        assert!(leak < 1e-12, "J P v = {leak:e}");
     }
 }

@@ -2,7 +2,7 @@
 
 use gaitlab_planner::check::check_derivatives;
 use gaitlab_planner::nlp::{HessianBlock, Nlp};
-use gaitlab_planner::sqp::{solve, SqpSettings, SqpStatus, StepSpace};
+use gaitlab_planner::sqp::{solve, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace};
 use nalgebra::DMatrix;
 
 /// Hock–Schittkowski 71: min x₁x₄(x₁+x₂+x₃) + x₃ s.t. x₁x₂x₃x₄ ≥ 25, Σx² = 40, 1 ≤ x ≤ 5.
@@ -239,10 +239,17 @@ fn assert_derivatives(nlp: &dyn Nlp, x: &[f64], w: &[f64]) {
     );
 }
 
-/// Both step computations, with the default settings otherwise.
-fn both_spaces() -> [SqpSettings; 2] {
-    [StepSpace::Full, StepSpace::Reduced].map(|space| SqpSettings {
+/// Every step computation (the full space; the reduced space with either QP solver), with the
+/// default settings otherwise.
+fn every_step_computation() -> [SqpSettings; 3] {
+    [
+        (StepSpace::Full, ReducedQpMethod::ActiveSet),
+        (StepSpace::Reduced, ReducedQpMethod::ActiveSet),
+        (StepSpace::Reduced, ReducedQpMethod::InteriorPoint),
+    ]
+    .map(|(space, reduced_qp)| SqpSettings {
         space,
+        reduced_qp,
         ..SqpSettings::default()
     })
 }
@@ -250,39 +257,57 @@ fn both_spaces() -> [SqpSettings; 2] {
 #[test]
 fn hs71_converges_to_its_known_optimum() {
     assert_derivatives(&Hs71, &[1.5, 4.0, 3.5, 1.2], &[0.3, -0.7]);
-    for settings in both_spaces() {
+    for settings in every_step_computation() {
         let r = solve(&Hs71, &[1.0, 5.0, 5.0, 1.0], &settings);
         assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());
         assert!(
             (r.objective - 17.0140173).abs() < 1e-5,
             "{:?}: f = {}",
-            settings.space,
+            (settings.space, settings.reduced_qp),
             r.objective
         );
         for (x, e) in r.x.iter().zip([1.0, 4.7429994, 3.8211503, 1.3794082]) {
-            assert!((x - e).abs() < 1e-4, "{:?}: {:?}", settings.space, r.x);
+            assert!(
+                (x - e).abs() < 1e-4,
+                "{:?}: {:?}",
+                (settings.space, settings.reduced_qp),
+                r.x
+            );
         }
         assert!(r.violation <= 1e-6);
-        eprintln!("HS71 ({:?}): {} iterations", settings.space, r.log.len());
+        eprintln!(
+            "HS71 ({:?}): {} iterations",
+            (settings.space, settings.reduced_qp),
+            r.log.len()
+        );
     }
 }
 
 #[test]
 fn hs35_converges_to_its_known_optimum() {
     assert_derivatives(&Hs35, &[0.5, 0.5, 0.5], &[0.2]);
-    for settings in both_spaces() {
+    for settings in every_step_computation() {
         let r = solve(&Hs35, &[0.5, 0.5, 0.5], &settings);
-        assert_eq!(r.status, SqpStatus::Converged, "{:?}", settings.space);
+        assert_eq!(
+            r.status,
+            SqpStatus::Converged,
+            "{:?}",
+            (settings.space, settings.reduced_qp)
+        );
         assert!(
             (r.objective - 1.0 / 9.0).abs() < 1e-6,
             "{:?}: f = {}",
-            settings.space,
+            (settings.space, settings.reduced_qp),
             r.objective
         );
         for (x, e) in r.x.iter().zip([4.0 / 3.0, 7.0 / 9.0, 4.0 / 9.0]) {
             assert!((x - e).abs() < 1e-4);
         }
-        eprintln!("HS35 ({:?}): {} iterations", settings.space, r.log.len());
+        eprintln!(
+            "HS35 ({:?}): {} iterations",
+            (settings.space, settings.reduced_qp),
+            r.log.len()
+        );
     }
 }
 
@@ -292,20 +317,25 @@ fn minimum_effort_double_integrator_matches_the_analytic_answer() {
     let x0 = vec![0.3; p.n()];
     assert_derivatives(&p, &x0, &vec![0.1; p.n_eq()]);
     // Solved tightly: the point is that the transcription is exact, not the default tolerance.
-    for settings in both_spaces() {
+    for settings in every_step_computation() {
         let settings = SqpSettings {
             tol_optimality: 1e-10,
             ..settings
         };
         let r = solve(&p, &vec![0.0; p.n()], &settings);
-        assert_eq!(r.status, SqpStatus::Converged, "{:?}", settings.space);
+        assert_eq!(
+            r.status,
+            SqpStatus::Converged,
+            "{:?}",
+            (settings.space, settings.reduced_qp)
+        );
         assert!((r.objective - 12.0).abs() < 1e-6, "cost {}", r.objective);
         for point in 0..p.points() {
             let t = point as f64 * p.h() / 2.0;
             assert!(
                 (r.x[p.var(point, 2)] - (6.0 - 12.0 * t)).abs() < 1e-5,
                 "{:?}: u({t})",
-                settings.space
+                (settings.space, settings.reduced_qp)
             );
         }
     }
@@ -344,13 +374,13 @@ fn an_infeasible_problem_is_reported_as_such() {
             Hs35.hessian(x, s, w, b)
         }
     }
-    for settings in both_spaces() {
+    for settings in every_step_computation() {
         let r = solve(&Impossible, &[2.0; 3], &settings);
         assert_eq!(
             r.status,
             SqpStatus::LocallyInfeasible,
             "{:?} {:?}",
-            settings.space,
+            (settings.space, settings.reduced_qp),
             &r.log[..r.log.len().min(6)]
         );
         assert!(r.violation > 1.0);

@@ -45,6 +45,8 @@ pub struct SqpSettings {
     /// Where the QP step is computed: in the full space of the variables or in the null space of
     /// the equality Jacobian.
     pub space: StepSpace,
+    /// How the reduced space's dense QP is solved (ignored in the full space).
+    pub reduced_qp: ReducedQpMethod,
     /// Approximate the curvature of the rows that [`Nlp::quasi_newton_elements`] names by
     /// partitioned damped BFGS; without it those rows contribute no curvature (Gauss–Newton-like).
     pub quasi_newton: bool,
@@ -72,6 +74,7 @@ impl Default for SqpSettings {
             nonmonotone: 1,
             quasi_newton: true,
             space: StepSpace::Full,
+            reduced_qp: ReducedQpMethod::ActiveSet,
             globalization: Globalization::Merit,
             armijo: 1e-4,
             min_step: 1e-10,
@@ -93,6 +96,18 @@ pub enum StepSpace {
     /// (module `reduced_space`). For problems with few degrees of freedom beside many
     /// equalities, as collocation on the constraint manifold is (P1: 2372 − 2295 = 77).
     Reduced,
+}
+
+/// The solver of the reduced space's dense QP (r variables, every inequality and bound row).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReducedQpMethod {
+    /// The dual active-set method of Goldfarb and Idnani ([`crate::dense_qp`]): O(r²) per change
+    /// of the active set, all rows at once. When it fails (it needs a positive definite B and
+    /// stops at a bound on the changes), the step falls back to clarabel.
+    ActiveSet,
+    /// clarabel's interior-point method, on the rows that can be active within the last step's
+    /// length (the others added back when the solution violates them): O(m r²) per iteration.
+    InteriorPoint,
 }
 
 /// Step acceptance.
@@ -511,6 +526,7 @@ fn solve_scaled(
             nlp,
             settings.quasi_newton,
             settings.proximal,
+            settings.reduced_qp,
         )),
     };
     for iteration in 0..settings.max_iterations {

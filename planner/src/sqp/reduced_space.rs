@@ -24,12 +24,12 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
 };
-use faer::Mat;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Bounds, Point, Step, StepModel};
+use super::{Bounds, Point, ReducedQpMethod, Step, StepModel};
+use crate::dense_qp::{self, DenseQp};
 use crate::nlp::{HessianBlock, Nlp};
 use crate::nullspace::NullSpace;
 
@@ -66,10 +66,16 @@ pub(super) struct ReducedSpaceQp {
     /// Added to the first B (quasi-Newton) as proximal·I: the curvature the problem's exact part
     /// lacks until BFGS has seen it.
     proximal: f64,
+    method: ReducedQpMethod,
 }
 
 impl ReducedSpaceQp {
-    pub(super) fn new(nlp: &dyn Nlp, quasi_newton: bool, proximal: f64) -> Self {
+    pub(super) fn new(
+        nlp: &dyn Nlp,
+        quasi_newton: bool,
+        proximal: f64,
+        method: ReducedQpMethod,
+    ) -> Self {
         let exact = !quasi_newton || nlp.quasi_newton_elements().iter().all(Option::is_none);
         ReducedSpaceQp {
             null_space: None,
@@ -77,6 +83,7 @@ impl ReducedSpaceQp {
             hessian: DMatrix::zeros(0, 0),
             exact,
             proximal,
+            method,
             radius: f64::INFINITY,
             trust: f64::INFINITY,
             inequality_jacobian: DMatrix::zeros(0, 0),
@@ -99,10 +106,10 @@ impl ReducedSpaceQp {
         // The first basis projects random directions; later ones correct the previous basis,
         // which the last step moved only slightly off the new null space.
         let projected = match &self.basis {
-            Some(old) => ns.reproject(&to_faer(old)),
-            None => ns.project(&to_faer(&random_directions(n, r))),
+            Some(old) => ns.reproject(old),
+            None => ns.project(&random_directions(n, r)),
         };
-        let z = orthonormal(&from_faer(&projected));
+        let z = orthonormal(&projected);
         if let Some(old) = &self.basis {
             let t = z.transpose() * old;
             self.hessian = &t * &self.hessian * t.transpose();
@@ -161,7 +168,11 @@ impl StepModel for ReducedSpaceQp {
         let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
         let p_y = ns.minimum_norm(&minus_g);
         let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
-        let Some(solution) = qp.solve(self.radius, self.trust) else {
+        let solution = match self.method {
+            ReducedQpMethod::ActiveSet => qp.solve_active_set(self.trust),
+            ReducedQpMethod::InteriorPoint => None,
+        };
+        let Some(solution) = solution.or_else(|| qp.solve(self.radius, self.trust)) else {
             return Step::failed(n, ne + ni, SolverStatus::NumericalError);
         };
         let p_z = &solution.p_z;
@@ -285,7 +296,8 @@ struct ReducedQp<'a> {
     /// J_I Z (n_I × r).
     jz: DMatrix<f64>,
     rows: Vec<(RowKind, f64)>,
-    /// The upper triangle of B's symmetric part as triplets (the same in every screening round).
+    /// B's symmetric part, and its upper triangle as triplets (the same in every screening round).
+    hessian: DMatrix<f64>,
     hessian_upper: (Vec<usize>, Vec<usize>, Vec<f64>),
     gradient: DVector<f64>,
     elastic: f64,
@@ -304,6 +316,13 @@ struct ReducedSolution {
 /// violates is added back and the QP solved again.
 const SCREEN_FACTOR: f64 = 3.0;
 const MAX_SCREEN_ROUNDS: usize = 8;
+/// The elastic variables' curvature relative to B's largest diagonal entry (B's own eigenvalue
+/// floor, `RELATIVE_FLOOR`, is of the same size).
+const ELASTIC_CURVATURE: f64 = 1e-6;
+/// Bound on the active-set method's changes, per variable and row, before the step falls back
+/// to clarabel (measured: at most 2 430 changes for 364 variables and 2 381 rows, from the
+/// seed at 0.35 m/s with many elastic rows; P1 needs 10–100).
+const MAX_CHANGES_PER_ROW: usize = 10;
 
 impl<'a> ReducedQp<'a> {
     #[allow(clippy::too_many_arguments)]
@@ -341,10 +360,11 @@ impl<'a> ReducedQp<'a> {
                 rows.push((RowKind::Lower(j), x[j] + p_y[j] - lo[j]));
             }
         }
+        let hessian = (hessian + hessian.transpose()) * 0.5;
         let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
         for j in 0..r {
             for i in 0..=j {
-                let v = 0.5 * (hessian[(i, j)] + hessian[(j, i)]);
+                let v = hessian[(i, j)];
                 if v != 0.0 {
                     pr.push(i);
                     pc.push(j);
@@ -356,6 +376,7 @@ impl<'a> ReducedQp<'a> {
             z,
             jz,
             rows,
+            hessian,
             hessian_upper: (pr, pc, pv),
             gradient: z.tr_mul(&DVector::from_column_slice(&p.grad)),
             elastic,
@@ -396,6 +417,67 @@ impl<'a> ReducedQp<'a> {
         }
         kept.iter_mut().for_each(|k| *k = true);
         self.solve_kept(&kept, &coefficients, trust).map(|s| s.0)
+    }
+
+    /// The QP over every row by the dual active-set method. An elastic variable t_k (for the rows
+    /// that p_z = 0 violates) gets the curvature `ELASTIC_CURVATURE` · max B_ii beside its cost
+    /// ρ, since the method needs a positive definite Hessian; at the solution that changes its
+    /// marginal cost from ρ to ρ + εt_k, with t_k ≤ the row's violation. None when the method
+    /// fails.
+    fn solve_active_set(&self, trust: f64) -> Option<ReducedSolution> {
+        let r = self.z.ncols();
+        let elastic: Vec<usize> = (0..self.rows.len())
+            .filter(|&k| self.rows[k].1 < 0.0)
+            .collect();
+        let nv = r + elastic.len();
+        let boxed = if trust.is_finite() { 2 * r } else { 0 };
+        let m = self.rows.len() + elastic.len() + boxed;
+        let mut hessian = DMatrix::zeros(nv, nv);
+        hessian.view_mut((0, 0), (r, r)).copy_from(&self.hessian);
+        let top = self.hessian.diagonal().amax();
+        for t in r..nv {
+            hessian[(t, t)] = (ELASTIC_CURVATURE * top).max(ABSOLUTE_FLOOR);
+        }
+        let mut gradient = DVector::from_element(nv, self.elastic);
+        gradient.rows_mut(0, r).copy_from(&self.gradient);
+        // a_kᵀ p_z + t_k ≥ −slack_k;  t ≥ 0;  −Δ ≤ p_z ≤ Δ.
+        let mut normals = DMatrix::zeros(nv, m);
+        let mut lower = Vec::with_capacity(m);
+        for (k, &(kind, slack)) in self.rows.iter().enumerate() {
+            normals
+                .view_mut((0, k), (r, 1))
+                .copy_from(&self.coefficients(kind));
+            lower.push(-slack);
+        }
+        for (e, &k) in elastic.iter().enumerate() {
+            normals[(r + e, k)] = 1.0;
+            normals[(r + e, self.rows.len() + e)] = 1.0;
+            lower.push(0.0);
+        }
+        let first_box = self.rows.len() + elastic.len();
+        for c in 0..boxed / 2 {
+            normals[(c, first_box + 2 * c)] = 1.0;
+            normals[(c, first_box + 2 * c + 1)] = -1.0;
+            lower.extend([-trust, -trust]);
+        }
+        let qp = DenseQp {
+            hessian: &hessian,
+            gradient: &gradient,
+            normals: &normals,
+            lower: &lower,
+        };
+        let solution = dense_qp::solve(&qp, MAX_CHANGES_PER_ROW * (nv + m)).ok()?;
+        let multipliers = self
+            .rows
+            .iter()
+            .zip(&solution.multipliers)
+            .map(|(&(kind, _), &u)| (kind, u))
+            .collect();
+        Some(ReducedSolution {
+            p_z: solution.x.rows(0, r).into_owned(),
+            status: SolverStatus::Solved,
+            multipliers,
+        })
     }
 
     /// The QP over the kept rows; also the left-out rows its solution violates.
@@ -559,9 +641,22 @@ fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }
 
-/// Orthonormal columns spanning those of a (QR with a positive diagonal of R, so a basis
-/// that is already orthonormal maps to itself).
+/// Orthonormal columns spanning those of a: Q = a R⁻¹ with RᵀR = aᵀa (Cholesky QR), twice for
+/// the accuracy of Householder QR when a is well conditioned, which the re-projected basis is
+/// (its columns are orthonormal up to the O(step) correction). R has a positive diagonal, so a
+/// basis that is already orthonormal maps to itself, as with QR. Householder QR (diagonal made
+/// positive) where aᵀa is too ill-conditioned for Cholesky.
 fn orthonormal(a: &DMatrix<f64>) -> DMatrix<f64> {
+    let once = |a: &DMatrix<f64>| -> Option<DMatrix<f64>> {
+        let r_t = (a.transpose() * a).cholesky()?.l();
+        let r_inverse = r_t
+            .transpose()
+            .solve_upper_triangular(&DMatrix::identity(a.ncols(), a.ncols()))?;
+        Some(a * r_inverse)
+    };
+    if let Some(q) = once(a).and_then(|q| once(&q)) {
+        return q;
+    }
     let qr = a.clone().qr();
     let mut q = qr.q();
     let r = qr.r();
@@ -576,12 +671,4 @@ fn orthonormal(a: &DMatrix<f64>) -> DMatrix<f64> {
 fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
     DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
-}
-
-fn to_faer(a: &DMatrix<f64>) -> Mat<f64> {
-    Mat::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
-}
-
-fn from_faer(a: &Mat<f64>) -> DMatrix<f64> {
-    DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| a[(i, j)])
 }
