@@ -340,6 +340,9 @@ impl NullSpace {
     /// y ← L⁻ᵀ D⁻¹ L⁻¹ y on the factor's own order.
     fn ldlt_solve(&self, y: &mut Rows) {
         let k = y.k;
+        if k == 1 {
+            return self.ldlt_solve_one(&mut y.data);
+        }
         let dim = self.order.len();
         for j in 0..dim {
             let entries = self.col_ptr[j] + 1..self.col_ptr[j + 1];
@@ -360,6 +363,28 @@ impl NullSpace {
                 let i = self.row_idx[p] - j - 1;
                 subtract_scaled(yj, self.values[p], &tail[i * k..(i + 1) * k]);
             }
+        }
+    }
+
+    /// [`NullSpace::ldlt_solve`] for one right-hand side, skipping its zero entries in the
+    /// forward pass (the minimum-norm solve's first n are zero).
+    fn ldlt_solve_one(&self, y: &mut [f64]) {
+        let dim = self.order.len();
+        for j in 0..dim {
+            let yj = y[j];
+            if yj != 0.0 {
+                for p in self.col_ptr[j] + 1..self.col_ptr[j + 1] {
+                    y[self.row_idx[p]] -= self.values[p] * yj;
+                }
+            }
+        }
+        for j in (0..dim).rev() {
+            let diagonal = self.col_ptr[j];
+            let mut v = y[j] / self.values[diagonal];
+            for p in diagonal + 1..self.col_ptr[j + 1] {
+                v -= self.values[p] * y[self.row_idx[p]];
+            }
+            y[j] = v;
         }
     }
 

@@ -47,7 +47,7 @@
 #![allow(non_snake_case)]
 
 use gaitlab_sim::derivatives::{
-    contact_derivatives, point, point_residual_jacobian, PointVariables,
+    contact_derivatives, point, point_residual_jacobian, point_residuals, PointVariables,
 };
 use gaitlab_sim::domain::ContactSet;
 use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
@@ -107,6 +107,10 @@ impl Rows<'_> {
             j.extend(entries.iter().map(|&(c, v)| (r, c, v)));
         }
         self.elements.push(self.element);
+    }
+    /// Whether the Jacobian is wanted (a line-search trial needs only the values).
+    fn derivatives(&self) -> bool {
+        self.jac.is_some()
     }
     /// Following rows form one new nonlinear element.
     fn nonlinear(&mut self) {
@@ -291,6 +295,14 @@ impl GaitProblem {
         for d in &self.layout.domains {
             for p in 0..d.points.len() {
                 let z = self.z_at(x, d, p);
+                if !rows.derivatives() {
+                    let r = point_residuals(&self.model, d.domain.contacts(), &z);
+                    rows.nonlinear();
+                    for i in 0..9 + d.n_rows {
+                        rows.push(r[i], &[]);
+                    }
+                    continue;
+                }
                 let (r, jac) = point_residual_jacobian(&self.model, d.domain.contacts(), &z);
                 rows.nonlinear();
                 let width = LAMBDA + d.n_rows;
@@ -573,6 +585,10 @@ impl GaitProblem {
             for p in 0..d.points.len() {
                 let tc = self.time_coefficients(dom, p);
                 let t: f64 = tc.iter().map(|&(i, c)| c * x[i]).sum();
+                if !rows.derivatives() {
+                    self.output_values(x, d, p, t, &alpha, rows);
+                    continue;
+                }
                 let var = |i: usize, dir: usize| D::from_re(x[i]).derivative(dir);
                 let q: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.q(p, i), i));
                 let dq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.dq(p, i), 9 + i));
@@ -665,6 +681,45 @@ impl GaitProblem {
                         rows.push(v.re, &e);
                     }
                 }
+            }
+        }
+    }
+
+    /// [`GaitProblem::output_rows`]' values at point p, without derivatives: the same rows in
+    /// the same order.
+    fn output_values(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        t: f64,
+        alpha: &[Vec<f64>],
+        rows: &mut Rows,
+    ) {
+        let dom = d.domain;
+        let n_out = d.alpha_rows + tracks_global_position(dom) as usize;
+        let xd = DesiredPosition {
+            x: self.speed * t + self.x0,
+            dx: self.speed,
+            ddx: 0.0,
+        };
+        let range = (x[d.theta_plus], x[d.theta_minus]);
+        let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+        let o = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
+        let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
+        let ddy = o.H * ddq + o.drift;
+        rows.nonlinear();
+        for kind in 0..3 {
+            for i in 0..n_out {
+                if dom == Domain::FA && p == 0 && kind == 1 && i == 0 {
+                    continue;
+                }
+                let v = match kind {
+                    0 => o.y[i],
+                    1 => o.dy[i],
+                    _ => ddy[i],
+                };
+                rows.push(v, &[]);
             }
         }
     }

@@ -269,17 +269,37 @@ trait StepModel {
 }
 
 fn evaluate(nlp: &dyn Nlp, x: &[f64]) -> Point {
-    let mut grad = vec![0.0; nlp.n()];
+    evaluate_values(nlp, x).with_derivatives(nlp, x)
+}
+
+/// The objective and the constraints at a line-search trial; the derivatives follow only for
+/// the trial that is accepted.
+struct Values {
+    f: f64,
+    g: Vec<f64>,
+}
+
+impl Values {
+    fn with_derivatives(self, nlp: &dyn Nlp, x: &[f64]) -> Point {
+        let mut grad = vec![0.0; nlp.n()];
+        let mut jac = Vec::new();
+        nlp.gradient(x, &mut grad);
+        nlp.jacobian(x, &mut jac);
+        Point {
+            f: self.f,
+            grad,
+            g: self.g,
+            jac,
+        }
+    }
+}
+
+fn evaluate_values(nlp: &dyn Nlp, x: &[f64]) -> Values {
     let mut g = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
-    let mut jac = Vec::new();
-    nlp.gradient(x, &mut grad);
     nlp.constraints(x, &mut g);
-    nlp.jacobian(x, &mut jac);
-    Point {
+    Values {
         f: nlp.objective(x),
-        grad,
         g,
-        jac,
     }
 }
 
@@ -631,7 +651,7 @@ fn solve_scaled(
             nu = nu.max(need);
         }
         nu = nu.max(1.1 * inf_norm(&qp.w));
-        let merit = |pt: &Point| pt.f + nu * infeasibility_l1(nlp, &pt.g);
+        let merit = |pt: &Values| pt.f + nu * infeasibility_l1(nlp, &pt.g);
         history.push((p.f, infeasibility_l1(nlp, &p.g)));
         if history.len() > settings.nonmonotone.max(1) {
             history.remove(0);
@@ -644,7 +664,7 @@ fn solve_scaled(
         let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
         let theta = infeasibility_l1(nlp, &p.g);
         theta_max.get_or_insert(1e4 * theta.max(1.0));
-        let accept = |pt: &Point, alpha: f64| -> bool {
+        let accept = |pt: &Values, alpha: f64| -> bool {
             match settings.globalization {
                 Globalization::Merit => {
                     merit(pt) <= phi0 + settings.armijo * alpha * slope.min(0.0)
@@ -674,12 +694,12 @@ fn solve_scaled(
                 .collect()
         };
         let full: Vec<f64> = clamp(x.iter().zip(&qp.d).map(|(xi, di)| xi + di).collect());
-        let full_point = evaluate(nlp, &full);
+        let full_point = evaluate_values(nlp, &full);
         let mut corrected = None;
         if !accept(&full_point, 1.0) {
             if let Some(dc) = model.correction(nlp, &p, &full_point.g) {
                 let trial = clamp(full.iter().zip(&dc).map(|(a, b)| a + b).collect());
-                let pt = evaluate(nlp, &trial);
+                let pt = evaluate_values(nlp, &trial);
                 if accept(&pt, 1.0) {
                     corrected = Some((trial, pt));
                 }
@@ -698,7 +718,7 @@ fn solve_scaled(
                     .enumerate()
                     .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
                     .collect();
-                let pt = evaluate(nlp, &trial);
+                let pt = evaluate_values(nlp, &trial);
                 if accept(&pt, alpha) {
                     break Some((trial, pt));
                 }
@@ -708,6 +728,10 @@ fn solve_scaled(
                 }
             }
         };
+        let accepted = accepted.map(|(trial, values)| {
+            let point = values.with_derivatives(nlp, &trial);
+            (trial, point)
+        });
         // Evaluation time: everything in this iteration but the QP (line search included).
         let eval_time = t0.elapsed().as_secs_f64() - qp_time;
         log.push(IterationLog {

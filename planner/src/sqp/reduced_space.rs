@@ -105,11 +105,10 @@ impl ReducedSpaceQp {
         let r = n.saturating_sub(ne);
         // The first basis projects random directions; later ones correct the previous basis,
         // which the last step moved only slightly off the new null space.
-        let projected = match &self.basis {
-            Some(old) => ns.reproject(old),
-            None => ns.project(&random_directions(n, r)),
+        let z = match &self.basis {
+            Some(old) => orthonormal(&ns.reproject(old), 1),
+            None => orthonormal(&ns.project(&random_directions(n, r)), 2),
         };
-        let z = orthonormal(&projected);
         if let Some(old) = &self.basis {
             let t = z.transpose() * old;
             self.hessian = &t * &self.hessian * t.transpose();
@@ -641,20 +640,24 @@ fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }
 
-/// Orthonormal columns spanning those of a: Q = a R⁻¹ with RᵀR = aᵀa (Cholesky QR), twice for
-/// the accuracy of Householder QR when a is well conditioned, which the re-projected basis is
-/// (its columns are orthonormal up to the O(step) correction). R has a positive diagonal, so a
-/// basis that is already orthonormal maps to itself, as with QR. Householder QR (diagonal made
-/// positive) where aᵀa is too ill-conditioned for Cholesky.
-fn orthonormal(a: &DMatrix<f64>) -> DMatrix<f64> {
+/// Orthonormal columns spanning those of a: Q = a R⁻¹ with RᵀR = aᵀa (Cholesky QR), `passes`
+/// times. Q's departure from orthonormality is about κ(a)²ε per pass, so one pass serves the
+/// re-projected basis (orthonormal up to the O(step) correction, κ ≈ 1) and two the first,
+/// random one. R has a positive diagonal, so a basis that is already orthonormal maps to
+/// itself, as with QR. Householder QR (diagonal made positive) where aᵀa is too ill-conditioned
+/// for Cholesky.
+fn orthonormal(a: &DMatrix<f64>, passes: usize) -> DMatrix<f64> {
     let once = |a: &DMatrix<f64>| -> Option<DMatrix<f64>> {
         let r_t = (a.transpose() * a).cholesky()?.l();
-        let r_inverse = r_t
-            .transpose()
-            .solve_upper_triangular(&DMatrix::identity(a.ncols(), a.ncols()))?;
+        let identity = DMatrix::identity(a.ncols(), a.ncols());
+        let r_inverse = r_t.transpose().solve_upper_triangular(&identity)?;
         Some(a * r_inverse)
     };
-    if let Some(q) = once(a).and_then(|q| once(&q)) {
+    let mut q = Some(a.clone());
+    for _ in 0..passes {
+        q = q.and_then(|q| once(&q));
+    }
+    if let Some(q) = q {
         return q;
     }
     let qr = a.clone().qr();
