@@ -24,7 +24,7 @@ use faer::sparse::linalg::cholesky::{
     SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Par, Side};
 use nalgebra::DMatrix;
 
@@ -61,6 +61,55 @@ pub struct NullSpace {
     /// J_E's entries at their places in the permuted K: (position of row n + i, position of
     /// column j, value), for the residuals of the refinement.
     permuted_jacobian: Vec<(usize, usize, f64)>,
+    /// K's pattern and the order of its values (built once; `refactor` scatters new values).
+    pattern: AugmentedPattern,
+}
+
+/// The upper triangle of K − δ·diag(0, I): its pattern, the (row, column) of every J_E triplet
+/// it was built from, and where each of its values goes.
+struct AugmentedPattern {
+    symbolic: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    entries: Vec<(usize, usize)>,
+}
+
+impl AugmentedPattern {
+    fn new(n: usize, m: usize, jacobian: &[(usize, usize, f64)]) -> Result<Self, NullSpaceError> {
+        let mut pairs = Vec::with_capacity(jacobian.len() + n + m);
+        pairs.extend(jacobian.iter().map(|&(i, j, _)| Pair::new(j, n + i)));
+        pairs.extend((0..n + m).map(|j| Pair::new(j, j)));
+        let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(n + m, n + m, &pairs)
+            .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))?;
+        let entries = jacobian.iter().map(|&(i, j, _)| (i, j)).collect();
+        Ok(AugmentedPattern {
+            symbolic,
+            argsort,
+            entries,
+        })
+    }
+
+    fn matches(&self, jacobian: &[(usize, usize, f64)]) -> bool {
+        self.entries.len() == jacobian.len()
+            && self
+                .entries
+                .iter()
+                .zip(jacobian)
+                .all(|(&(i, j), &(r, c, _))| i == r && j == c)
+    }
+
+    /// K − δ·diag(0, I) for J_E given by triplets in the pattern's order.
+    fn matrix(
+        &self,
+        n: usize,
+        m: usize,
+        jacobian: &[(usize, usize, f64)],
+    ) -> Result<SparseColMat<usize, f64>, NullSpaceError> {
+        let mut values = Vec::with_capacity(jacobian.len() + n + m);
+        values.extend(jacobian.iter().map(|t| t.2));
+        values.extend((0..n + m).map(|j| if j < n { 1.0 } else { -SHIFT }));
+        SparseColMat::new_from_argsort(self.symbolic.clone(), &self.argsort, &values)
+            .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))
+    }
 }
 
 /// Why the factorization failed.
@@ -151,7 +200,8 @@ impl NullSpace {
     ) -> Result<Self, NullSpaceError> {
         let jacobian: Vec<(usize, usize, f64)> =
             triplets.iter().copied().filter(|t| t.0 < m).collect();
-        let k = shifted_matrix(n, m, &jacobian)?;
+        let pattern = AugmentedPattern::new(n, m, &jacobian)?;
+        let k = pattern.matrix(n, m, &jacobian)?;
         // Simplicial: the row-major solves below read its pattern directly.
         let params = CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
@@ -188,6 +238,7 @@ impl NullSpace {
             signs,
             jacobian: Vec::new(),
             permuted_jacobian: Vec::new(),
+            pattern,
         };
         this.set_jacobian(jacobian);
         this.factor_matrix(&k)?;
@@ -203,11 +254,16 @@ impl NullSpace {
         self.jacobian = jacobian;
     }
 
-    /// Refactors K for a new J_E with the same pattern.
+    /// Refactors K for a new J_E: numerically only when its triplets come in the same pattern
+    /// and order as before (an NLP's Jacobian code emits them so), from scratch otherwise.
     pub fn refactor(&mut self, triplets: &[(usize, usize, f64)]) -> Result<(), NullSpaceError> {
         let jacobian: Vec<(usize, usize, f64)> =
             triplets.iter().copied().filter(|t| t.0 < self.m).collect();
-        let k = shifted_matrix(self.n, self.m, &jacobian)?;
+        if !self.pattern.matches(&jacobian) {
+            *self = NullSpace::new(self.n, self.m, triplets)?;
+            return Ok(());
+        }
+        let k = self.pattern.matrix(self.n, self.m, &jacobian)?;
         self.set_jacobian(jacobian);
         self.factor_matrix(&k)
     }
@@ -259,6 +315,9 @@ impl NullSpace {
             data: b.data.clone(),
         };
         self.ldlt_solve(&mut x);
+        if steps == 0 {
+            return x;
+        }
         let mut r = Rows::zeros(self.order.len(), b.k);
         for _ in 0..steps {
             r.data.copy_from_slice(&b.data);
@@ -290,17 +349,32 @@ impl NullSpace {
     /// within about 1e-4 ‖c‖ of the orthogonal projection (`tests/nullspace.rs`).
     pub fn reproject(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
         let (n, k) = (self.n, v.ncols());
-        let vt = v.transpose();
-        let v_rows = Rows {
-            k,
-            data: vt.as_slice().to_vec(),
+        // Each half builds its right-hand side J_E v directly in the factor's order.
+        let corrections = |columns: std::ops::Range<usize>| -> Rows {
+            let width = columns.len().div_ceil(LANES) * LANES;
+            let mut v_rows = Rows::zeros(n, width);
+            for (c, j) in columns.enumerate() {
+                for (i, value) in v.column(j).iter().enumerate() {
+                    v_rows.data[i * width + c] = *value;
+                }
+            }
+            let mut rhs = Rows::zeros(n + self.m, width);
+            for &(row, col, value) in &self.jacobian {
+                subtract_scaled(rhs.row_mut(self.position[n + row]), -value, v_rows.row(col));
+            }
+            self.refined_in_order(&rhs, REPROJECTION_REFINEMENT_STEPS)
         };
-        let mut rhs = Rows::zeros(n + self.m, k);
-        for &(row, col, value) in &self.jacobian {
-            subtract_scaled(rhs.row_mut(n + row), -value, v_rows.row(col));
-        }
-        let c = self.solve_in_halves(&rhs, REPROJECTION_REFINEMENT_STEPS);
-        DMatrix::from_fn(n, k, |i, j| v_rows.row(i)[j] - c.row(i)[j])
+        let half = k / 2;
+        let (left, right) = rayon::join(|| corrections(0..half), || corrections(half..k));
+        DMatrix::from_fn(n, k, |i, j| {
+            let row = self.position[i];
+            let c = if j < half {
+                left.row(row)[j]
+            } else {
+                right.row(row)[j - half]
+            };
+            v[(i, j)] - c
+        })
     }
 
     /// [`NullSpace::solve_refined`] on the two halves of the columns in parallel (rayon): the
@@ -398,18 +472,4 @@ impl NullSpace {
             subtract_scaled(r.row_mut(row), v, x.row(col));
         }
     }
-}
-
-/// The upper triangle of K − δ·diag(0, I).
-fn shifted_matrix(
-    n: usize,
-    m: usize,
-    jacobian: &[(usize, usize, f64)],
-) -> Result<SparseColMat<usize, f64>, NullSpaceError> {
-    let mut entries = Vec::with_capacity(jacobian.len() + n + m);
-    entries.extend(jacobian.iter().map(|&(i, j, v)| Triplet::new(j, n + i, v)));
-    entries.extend((0..n).map(|j| Triplet::new(j, j, 1.0)));
-    entries.extend((0..m).map(|i| Triplet::new(n + i, n + i, -SHIFT)));
-    SparseColMat::try_new_from_triplets(n + m, n + m, &entries)
-        .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))
 }

@@ -91,6 +91,13 @@ fn a_new_jacobian_with_the_same_pattern_is_refactored() {
     let p = ns.minimum_norm(&b);
     let jp = dense(m, n, &scaled) * DVector::from_column_slice(&p);
     assert!((jp - DVector::from_element(m, 1.0)).amax() < 1e-12);
+    // Another pattern (one more entry) is factored from scratch.
+    let mut other = scaled.clone();
+    other.push((m - 1, n - 1, 2.5));
+    ns.refactor(&other).expect("refactored");
+    let p = ns.minimum_norm(&b);
+    let jp = dense(m, n, &other) * DVector::from_column_slice(&p);
+    assert!((jp - DVector::from_element(m, 1.0)).amax() < 1e-12);
 }
 
 #[test]
