@@ -275,6 +275,22 @@ pub struct SolverArgs {
     /// where the decoupling matrix is singular.
     #[arg(long, default_value_t = 0.0)]
     pub joint_margin: f64,
+    /// The line search compares against the largest merit of the last N iterates (1: the
+    /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum:
+    /// P1 with 3 ends at a lower cost in about three times the iterations (README).
+    #[arg(long, default_value_t = 1)]
+    pub nonmonotone: usize,
+    /// How the reduced space's dense QP is solved: the dual active-set method, or clarabel's
+    /// interior-point method on screened rows.
+    #[arg(long, value_enum, default_value_t = ReducedQpArg::ActiveSet)]
+    pub reduced_qp: ReducedQpArg,
+}
+
+/// `gaitlab plan --reduced-qp`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReducedQpArg {
+    ActiveSet,
+    InteriorPoint,
 }
 
 /// `gaitlab plan --step-space`.

@@ -50,6 +50,45 @@ fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
 }
 
 #[test]
+fn the_reduced_qp_option_reaches_the_sqp() {
+    // The same two coarse iterations with clarabel's interior-point QP instead of the active-set
+    // method: the same QP solved to another accuracy, so other bytes, and the same status.
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "plan",
+            "--intervals",
+            "2",
+            "--max-iterations",
+            "2",
+            "--quiet",
+        ];
+        args.extend(extra);
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = gaitlab(&args);
+        assert_eq!(
+            o.status.code(),
+            Some(1),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        std::fs::read(&out).unwrap()
+    };
+    let active_set = run(&[], "active-set.json");
+    let interior_point = run(&["--reduced-qp", "interior-point"], "interior-point.json");
+    assert_ne!(active_set, interior_point, "--reduced-qp changed nothing");
+    let record = Gait::from_json(&String::from_utf8(interior_point).unwrap())
+        .unwrap()
+        .planner
+        .unwrap();
+    assert_eq!(
+        (record.status.as_str(), record.iterations),
+        ("iteration_limit", 2)
+    );
+}
+
+#[test]
 fn a_warm_start_from_a_walking_gait_is_accepted() {
     use gaitlab::planner::problem::GaitProblem;
     use gaitlab::planner::seed::{seed, SeedShape};
@@ -99,6 +138,7 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--joint-margin=-0.1"], "--joint-margin -0.1"),
         // planar7's narrowest range is the knee's 1.5 rad: a margin must stay below 0.75.
         (vec!["--joint-margin", "0.75"], "--joint-margin 0.75"),
+        (vec!["--nonmonotone", "0"], "--nonmonotone 0"),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
     ] {
         let mut all = vec!["plan"];

@@ -422,6 +422,9 @@ impl NullSpace {
             let entries = self.col_ptr[j] + 1..self.col_ptr[j + 1];
             let (head, tail) = y.data.split_at_mut((j + 1) * k);
             let yj = &head[j * k..];
+            if yj.iter().all(|v| *v == 0.0) {
+                continue;
+            }
             for p in entries {
                 let i = self.row_idx[p] - j - 1;
                 subtract_scaled(&mut tail[i * k..(i + 1) * k], self.values[p], yj);

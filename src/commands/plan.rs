@@ -3,11 +3,13 @@
 use gaitlab_planner::problem::{GaitProblem, Margins};
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, Globalization, IterationLog, SqpSettings, SqpStatus, StepSpace};
+use gaitlab_planner::sqp::{
+    solve, Globalization, IterationLog, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
+};
 use gaitlab_sim::gait::{Gait, PlannerRecord};
 use gaitlab_sim::RobotModel;
 
-use crate::cli::{LineSearch, PlanArgs, SolverArgs, StepSpaceArg};
+use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
@@ -36,6 +38,9 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     }
     if args.max_iterations == 0 {
         return bad("max-iterations", "0".into(), "at least 1");
+    }
+    if args.solver.nonmonotone == 0 {
+        return bad("nonmonotone", "0".into(), "at least 1 (1: monotone)");
     }
     for (name, v) in [
         ("friction-margin", args.solver.friction_margin),
@@ -131,6 +136,11 @@ pub fn plan_gait(
             Some(LineSearch::Filter) => Globalization::Filter,
             Some(LineSearch::Merit) => Globalization::Merit,
             None => defaults.globalization,
+        },
+        nonmonotone: req.solver.nonmonotone,
+        reduced_qp: match req.solver.reduced_qp {
+            ReducedQpArg::ActiveSet => ReducedQpMethod::ActiveSet,
+            ReducedQpArg::InteriorPoint => ReducedQpMethod::InteriorPoint,
         },
         ..defaults
     };
