@@ -92,8 +92,9 @@ impl ReducedSpaceQp {
         }
     }
 
-    /// Factors the augmented matrix at p and moves the basis to the new null space.
-    fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<(), String> {
+    /// Factors the augmented matrix at p and moves the basis to the new null space; p_y, the
+    /// minimum-norm solution of J_E p = −g_E, is solved meanwhile on the other thread.
+    fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<Vec<f64>, String> {
         let (n, ne) = (nlp.n(), nlp.n_eq());
         match &mut self.null_space {
             Some(ns) => ns.refactor(&p.jac).map_err(|e| e.to_string())?,
@@ -105,16 +106,20 @@ impl ReducedSpaceQp {
         let r = n.saturating_sub(ne);
         // The first basis projects random directions; later ones correct the previous basis,
         // which the last step moved only slightly off the new null space.
-        let z = match &self.basis {
-            Some(old) => orthonormal(&ns.reproject(old), 1),
-            None => orthonormal(&ns.project(&random_directions(n, r)), 2),
-        };
+        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
+        let (z, p_y) = rayon::join(
+            || match &self.basis {
+                Some(old) => orthonormal(&ns.reproject(old), 1),
+                None => orthonormal(&ns.project(&random_directions(n, r)), 2),
+            },
+            || ns.minimum_norm(&minus_g),
+        );
         if let Some(old) = &self.basis {
             let t = z.transpose() * old;
             self.hessian = &t * &self.hessian * t.transpose();
         }
         self.basis = Some(z);
-        Ok(())
+        Ok(p_y)
     }
 
     /// Zᵀ H Z (convexified) with H the problem's exact Hessian blocks at (x, w).
@@ -151,9 +156,9 @@ impl StepModel for ReducedSpaceQp {
     ) -> Step {
         let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
         let first = self.basis.is_none();
-        if self.update_basis(nlp, p).is_err() {
+        let Ok(p_y) = self.update_basis(nlp, p) else {
             return Step::failed(n, ne + ni, SolverStatus::NumericalError);
-        }
+        };
         if self.exact || first {
             self.hessian = self.exact_reduced_hessian(nlp, x, w);
         }
@@ -164,8 +169,6 @@ impl StepModel for ReducedSpaceQp {
         }
         let ns = self.null_space.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
-        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-        let p_y = ns.minimum_norm(&minus_g);
         let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
         let solution = match self.method {
             ReducedQpMethod::ActiveSet => qp.solve_active_set(self.trust),
