@@ -1,10 +1,11 @@
 //! # gaitlab-planner
 //!
 //! The gait planner of gaitlab: direct collocation (Hermite–Simpson) of the three domains of one
-//! walking step, FA → UA → OA, as a sparse nonlinear program solved by SQP whose QP subproblems
-//! go to clarabel (SPEC §7). Its decision variables are the states, accelerations, torques and
-//! contact forces at the collocation points, the three durations, the step length and the
-//! Bézier coefficients of every output of every domain; its constraints are the full-order
+//! walking step, FA → UA → OA, as a sparse nonlinear program solved by SQP (SPEC §7). Its QP
+//! subproblems go to clarabel in the full space, and in the reduced space (the default) to a dual
+//! active-set method for small dense QPs ([`dense_qp`]), clarabel as its fallback. Its decision
+//! variables are the states, accelerations, torques and contact forces at the collocation points,
+//! the three durations, the step length and the Bézier coefficients of every output of every domain; its constraints are the full-order
 //! dynamics, the virtual constraints (so that impact invariance, Eq. 12, holds by construction),
 //! reset maps, periodicity with relabel, speed, limits, clearance and admissible impacts.
 //!
@@ -12,10 +13,10 @@
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
 //! Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
-//! equality Jacobian's null space ([`nullspace`]) and its full-space step, the finite-difference
-//! checker ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and
+//! equality Jacobian's null space ([`nullspace`], [`dense_qp`]) and its full-space step, the
+//! finite-difference checker ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and
 //! warm start ([`seed`]) and the gait-file writer ([`solution`]) are written and tested.
-//! Benchmark P1 converges from its seed in 23 iterations (see the README).
+//! Benchmark P1 converges from its seed in 23 iterations, about 0.9 s (see the README).
 
 pub mod bfgs;
 pub mod check;

@@ -15,7 +15,7 @@
 //! is already nearly in null(J) is projected in correction form without refinement
 //! (`reproject`). The symbolic factorization is built once, from the pattern, since the pattern
 //! is the same at every iterate; the solves are our own, on many right-hand sides at once, row by
-//! row ([`Rows`]).
+//! row (`Rows`).
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;

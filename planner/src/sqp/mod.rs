@@ -1,5 +1,5 @@
-//! Sparse SQP with clarabel QP subproblems, an ℓ1 merit (or filter) line search and a
-//! second-order correction.
+//! Sparse SQP with an ℓ1 merit (or filter) line search and a second-order correction; its QP
+//! subproblems go to clarabel, or in the reduced space to [`crate::dense_qp`].
 //!
 //! At x_k the QP is
 //! min_d ½ dᵀ H d + ∇fᵀ d  s.t.  g_E + J_E d = 0,  g_I + J_I d ≥ 0,  lo ≤ x + d ≤ hi.
