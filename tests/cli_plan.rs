@@ -50,7 +50,15 @@ fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     // And on one thread: the null-space solves split their columns between two threads.
     let one = dir.path().join("one-thread.json");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args(["plan", "--intervals", "2", "--max-iterations", "2", "--quiet", "--out"])
+        .args([
+            "plan",
+            "--intervals",
+            "2",
+            "--max-iterations",
+            "2",
+            "--quiet",
+            "--out",
+        ])
         .arg(&one)
         .env("RAYON_NUM_THREADS", "1")
         .output()
