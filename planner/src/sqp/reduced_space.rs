@@ -7,8 +7,10 @@
 //! min ½ p_zᵀ B p_z + (Zᵀ∇f)ᵀ p_z + ρ Σ t
 //! s.t. g_I + J_I p_y + J_I Z p_z + t ≥ 0,  lo − t ≤ x + p_y + Z p_z ≤ hi + t,  t ≥ 0,
 //!
-//! with B ≈ ZᵀWZ the reduced Hessian of the Lagrangian. Every inequality and bound row is
-//! elastic, since p_y ignores the bounds and the rows may then contradict each other. The
+//! with B ≈ ZᵀWZ the reduced Hessian of the Lagrangian, by the dual active-set method of
+//! [`crate::dense_qp`] over every row (or clarabel's interior point on screened rows, also the
+//! fallback). Every inequality and bound row is elastic where p_z = 0 violates it, since p_y
+//! ignores the bounds and the rows may then contradict each other. The
 //! multipliers of the inequalities and bounds come from the QP; those of the equalities are the
 //! least-squares multipliers of ∇f + J_Iᵀw_I + z_bounds, so ∇L is exactly the part of the
 //! gradient in null(J_E).
@@ -17,7 +19,7 @@
 //! Hessian with negative eigenvalues raised to a small positive floor; otherwise damped BFGS
 //! (Powell) on the reduced Lagrangian gradient, started from the problem's exact part. Z moves
 //! continuously: each iteration projects the previous basis onto the new null space and
-//! re-orthonormalizes it (QR, positive diagonal), and B is carried over as T B Tᵀ with
+//! re-orthonormalizes it (Cholesky QR, positive diagonal), and B is carried over as T B Tᵀ with
 //! T = Z_newᵀ Z_old. Curvature pairs: s = Zᵀ(x⁺ − x), y = Zᵀ(∇L(x⁺, w⁺) − ∇L(x, w⁺)).
 
 use clarabel::algebra::CscMatrix;
