@@ -6,6 +6,34 @@ use gaitlab::sim::gait::Gait;
 mod common;
 use common::gaitlab;
 
+/// `gaitlab plan --quiet` of the coarse problem (2 intervals per domain, 2 iterations) with
+/// `extra` options and environment variables, writing `out`; it must stop at the iteration limit
+/// (exit 1). Returns the file's bytes.
+fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Vec<u8> {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args([
+            "plan",
+            "--intervals",
+            "2",
+            "--max-iterations",
+            "2",
+            "--quiet",
+        ])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .envs(env.iter().copied())
+        .output()
+        .expect("the gaitlab binary runs");
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::read(out).unwrap()
+}
+
 #[test]
 fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     let dir = tempfile::tempdir().unwrap();
@@ -34,37 +62,17 @@ fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     assert_eq!((record.intervals, record.bezier_order), (2, 5));
     assert!(record.violation.is_finite() && record.violation > 1e-6);
     assert_eq!((gait.speed, gait.x0), (0.2, -0.14));
-    // Deterministic: the same problem gives the same bytes.
-    let again = dir.path().join("again.json");
-    gaitlab(&[
-        "plan",
-        "--intervals",
-        "2",
-        "--max-iterations",
-        "2",
-        "--quiet",
-        "--out",
-        again.to_str().unwrap(),
-    ]);
-    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&again).unwrap());
-    // And on one thread: the null-space solves split their columns between two threads.
-    let one = dir.path().join("one-thread.json");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args([
-            "plan",
-            "--intervals",
-            "2",
-            "--max-iterations",
-            "2",
-            "--quiet",
-            "--out",
-        ])
-        .arg(&one)
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .expect("the gaitlab binary runs");
-    assert_eq!(o.status.code(), Some(1));
-    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&one).unwrap());
+    // Deterministic: the same problem gives the same bytes, also on one thread (the null-space
+    // solves split their columns between two threads).
+    let first = std::fs::read(&out).unwrap();
+    let again = coarse_plan(&dir.path().join("again.json"), &[], &[]);
+    assert_eq!(first, again);
+    let one = coarse_plan(
+        &dir.path().join("one-thread.json"),
+        &[],
+        &[("RAYON_NUM_THREADS", "1")],
+    );
+    assert_eq!(first, one);
 }
 
 #[test]
@@ -72,29 +80,12 @@ fn the_reduced_qp_option_reaches_the_sqp() {
     // The same two coarse iterations with clarabel's interior-point QP instead of the active-set
     // method: the same QP solved to another accuracy, so other bytes, and the same status.
     let dir = tempfile::tempdir().unwrap();
-    let run = |extra: &[&str], name: &str| {
-        let out = dir.path().join(name);
-        let mut args = vec![
-            "plan",
-            "--intervals",
-            "2",
-            "--max-iterations",
-            "2",
-            "--quiet",
-        ];
-        args.extend(extra);
-        args.extend(["--out", out.to_str().unwrap()]);
-        let o = gaitlab(&args);
-        assert_eq!(
-            o.status.code(),
-            Some(1),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        std::fs::read(&out).unwrap()
-    };
-    let active_set = run(&[], "active-set.json");
-    let interior_point = run(&["--reduced-qp", "interior-point"], "interior-point.json");
+    let active_set = coarse_plan(&dir.path().join("active-set.json"), &[], &[]);
+    let interior_point = coarse_plan(
+        &dir.path().join("interior-point.json"),
+        &["--reduced-qp", "interior-point"],
+        &[],
+    );
     assert_ne!(active_set, interior_point, "--reduced-qp changed nothing");
     let record = Gait::from_json(&String::from_utf8(interior_point).unwrap())
         .unwrap()

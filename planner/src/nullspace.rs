@@ -37,7 +37,7 @@ const PIVOT_EPSILON: f64 = 1e-14;
 const REFINEMENT_STEPS: usize = 3;
 /// The re-projection's: none. Its error is relative to the small correction; measured on P1,
 /// |J_E Z| ≤ 4e-9 without refinement (falling to 4e-12 at the solution), 6e-11 with one step,
-/// which costs as much again; the step's null-space part then leaks at most 4e-9 ‖p_z‖₁ into
+/// which made it 2.8 times as costly (28 against 10 ms); the step's null-space part then leaks at most 4e-9 ‖p_z‖₁ into
 /// the linearized equalities, far below the 1e-6 feasibility tolerance.
 const REPROJECTION_REFINEMENT_STEPS: usize = 0;
 
@@ -296,31 +296,28 @@ impl NullSpace {
     /// Solves K X = B for every column of `b` ((n + m_E) × k), with `steps` refinement steps,
     /// all in the factor's order.
     fn solve_refined(&self, b: &Rows, steps: usize) -> Rows {
-        let mut permuted = Rows::zeros(b.data.len() / b.k.max(1), b.k);
+        let mut permuted = Rows::zeros(self.order.len(), b.k);
         for (i, &from) in self.order.iter().enumerate() {
             permuted.row_mut(i).copy_from_slice(b.row(from));
         }
-        let x = self.refined_in_order(&permuted, steps);
-        // Back to K's order (reusing `permuted`).
+        let x = self.refined_in_order(permuted, steps);
+        let mut out = Rows::zeros(self.order.len(), b.k);
         for (i, &to) in self.order.iter().enumerate() {
-            permuted.row_mut(to).copy_from_slice(x.row(i));
+            out.row_mut(to).copy_from_slice(x.row(i));
         }
-        permuted
+        out
     }
 
     /// The refined solve of b, in the factor's order.
-    fn refined_in_order(&self, b: &Rows, steps: usize) -> Rows {
-        let mut x = Rows {
-            k: b.k,
-            data: b.data.clone(),
-        };
+    fn refined_in_order(&self, mut x: Rows, steps: usize) -> Rows {
+        let b = (steps > 0).then(|| x.data.clone());
         self.ldlt_solve(&mut x);
-        if steps == 0 {
+        let Some(b) = b else {
             return x;
-        }
-        let mut r = Rows::zeros(self.order.len(), b.k);
+        };
+        let mut r = Rows::zeros(self.order.len(), x.k);
         for _ in 0..steps {
-            r.data.copy_from_slice(&b.data);
+            r.data.copy_from_slice(&b);
             self.subtract_product(&x, &mut r);
             self.ldlt_solve(&mut r);
             for (xi, di) in x.data.iter_mut().zip(&r.data) {
@@ -362,7 +359,7 @@ impl NullSpace {
             for &(row, col, value) in &self.jacobian {
                 subtract_scaled(rhs.row_mut(self.position[n + row]), -value, v_rows.row(col));
             }
-            self.refined_in_order(&rhs, REPROJECTION_REFINEMENT_STEPS)
+            self.refined_in_order(rhs, REPROJECTION_REFINEMENT_STEPS)
         };
         let half = k / 2;
         let (left, right) = rayon::join(|| corrections(0..half), || corrections(half..k));

@@ -127,6 +127,16 @@ impl Rows<'_> {
     }
 }
 
+/// The outputs of a domain in f64 (at most 6).
+type OutputVector = nalgebra::SVector<f64, 6>;
+
+/// Whether the output row (kind 0: y, 1: ẏ, 2: ÿ; output i) at point p of `domain` is left out:
+/// FA's ẋ_b = v at its start repeats OA's at its end (q̇ is continuous through the
+/// impulse-free toe strike).
+fn repeats_oa_end(domain: Domain, p: usize, kind: usize, i: usize) -> bool {
+    domain == Domain::FA && p == 0 && kind == 1 && i == 0
+}
+
 /// Relabel permutation of q (SPEC §1).
 fn relabel_index(i: usize) -> usize {
     match i {
@@ -603,24 +613,7 @@ impl GaitProblem {
                 let out = outputs_at(&self.model, dom, &alpha, range, &q, &dq, &xd);
                 let ddy = out.H * ddq + out.drift;
                 // ∂/∂α_{i,k}: the outputs are affine in α, so differences with unit α are exact.
-                let f64_out = |a: &[Vec<f64>]| {
-                    let xd = DesiredPosition {
-                        x: self.speed * t + self.x0,
-                        dx: self.speed,
-                        ddx: 0.0,
-                    };
-                    let o = outputs_at(
-                        &self.model,
-                        dom,
-                        a,
-                        (x[d.theta_plus], x[d.theta_minus]),
-                        &self.q_at(x, d, p),
-                        &self.dq_at(x, d, p),
-                        &xd,
-                    );
-                    let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
-                    (o.y, o.dy, o.H * ddq + o.drift)
-                };
+                let f64_out = |a: &[Vec<f64>]| self.output_values_at(x, d, p, t, a);
                 let zero = vec![vec![0.0; d.alpha_len]; d.alpha_rows];
                 let base = f64_out(&zero);
                 let unit: Vec<_> = (0..d.alpha_len)
@@ -639,9 +632,7 @@ impl GaitProblem {
                 // (kind 0: y, 1: ẏ, 2: ÿ)
                 for kind in 0..3 {
                     for i in 0..n_out {
-                        // FA's ẋ_b = v at its start repeats OA's at its end (q̇ is continuous
-                        // through the impulse-free toe strike).
-                        if dom == Domain::FA && p == 0 && kind == 1 && i == 0 {
+                        if repeats_oa_end(dom, p, kind, i) {
                             continue;
                         }
                         let v = match kind {
@@ -663,12 +654,8 @@ impl GaitProblem {
                         }
                         if i >= skip {
                             for k in 0..d.alpha_len {
-                                let pick = |o: &(_, _, _)| -> f64 {
-                                    let (y, dy, ddy): &(
-                                        nalgebra::SVector<f64, 6>,
-                                        nalgebra::SVector<f64, 6>,
-                                        nalgebra::SVector<f64, 6>,
-                                    ) = o;
+                                let pick = |o: &(OutputVector, OutputVector, OutputVector)| {
+                                    let (y, dy, ddy) = o;
                                     match kind {
                                         0 => y[i],
                                         1 => dy[i],
@@ -685,6 +672,27 @@ impl GaitProblem {
         }
     }
 
+    /// (y, ẏ, ÿ) of the outputs at point p (time t) with coefficients α, in f64.
+    fn output_values_at(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        t: f64,
+        alpha: &[Vec<f64>],
+    ) -> (OutputVector, OutputVector, OutputVector) {
+        let xd = DesiredPosition {
+            x: self.speed * t + self.x0,
+            dx: self.speed,
+            ddx: 0.0,
+        };
+        let range = (x[d.theta_plus], x[d.theta_minus]);
+        let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+        let o = outputs_at(&self.model, d.domain, alpha, range, &q, &dq, &xd);
+        let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
+        (o.y, o.dy, o.H * ddq + o.drift)
+    }
+
     /// [`GaitProblem::output_rows`]' values at point p, without derivatives: the same rows in
     /// the same order.
     fn output_values(
@@ -696,30 +704,14 @@ impl GaitProblem {
         alpha: &[Vec<f64>],
         rows: &mut Rows,
     ) {
-        let dom = d.domain;
-        let n_out = d.alpha_rows + tracks_global_position(dom) as usize;
-        let xd = DesiredPosition {
-            x: self.speed * t + self.x0,
-            dx: self.speed,
-            ddx: 0.0,
-        };
-        let range = (x[d.theta_plus], x[d.theta_minus]);
-        let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
-        let o = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
-        let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
-        let ddy = o.H * ddq + o.drift;
+        let n_out = d.alpha_rows + tracks_global_position(d.domain) as usize;
+        let (y, dy, ddy) = self.output_values_at(x, d, p, t, alpha);
         rows.nonlinear();
-        for kind in 0..3 {
-            for i in 0..n_out {
-                if dom == Domain::FA && p == 0 && kind == 1 && i == 0 {
-                    continue;
+        for (kind, values) in [y, dy, ddy].iter().enumerate() {
+            for (i, &v) in values.iter().enumerate().take(n_out) {
+                if !repeats_oa_end(d.domain, p, kind, i) {
+                    rows.push(v, &[]);
                 }
-                let v = match kind {
-                    0 => o.y[i],
-                    1 => o.dy[i],
-                    _ => ddy[i],
-                };
-                rows.push(v, &[]);
             }
         }
     }

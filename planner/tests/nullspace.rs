@@ -124,7 +124,7 @@ fn reprojecting_a_nearly_null_basis_matches_the_dense_projector() {
         let g = DVector::from_fn(n, |i, _| got[(i, k)]);
         // The columns sit O(1e-3) off null(J). Unrefined, the correction c = v − Pv carries the
         // shifted factorization's relative error (a pivot of −1e-12 amplifies rounding by up to
-        // 1e12 ε ≈ 1e-4; measured 3e-5 … 9e-5 here), so p is within 1e-3 ‖c‖ of the orthogonal
+        // 1e12 ε ≈ 1e-4; measured 3e-5 … 7e-5 here), so p is within 1e-3 ‖c‖ of the orthogonal
         // projection; any basis of null(J) serves the SQP, and J p must be as small as a refined
         // solve leaves it (1e-12 here, ~1e-15 measured).
         let correction = (&vk - &expected).amax();

@@ -26,7 +26,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
 };
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, DVectorViewMut};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -389,10 +389,20 @@ impl<'a> ReducedQp<'a> {
     }
 
     fn coefficients(&self, kind: RowKind) -> DVector<f64> {
+        let mut a = DVector::zeros(self.z.ncols());
+        self.copy_coefficients(kind, a.rows_mut(0, self.z.ncols()));
+        a
+    }
+
+    /// a_k written into `to` (r entries).
+    fn copy_coefficients(&self, kind: RowKind, mut to: DVectorViewMut<f64>) {
         match kind {
-            RowKind::Inequality(k) => self.jz.row(k).transpose(),
-            RowKind::Upper(j) => -self.z.row(j).transpose(),
-            RowKind::Lower(j) => self.z.row(j).transpose(),
+            RowKind::Inequality(k) => to.tr_copy_from(&self.jz.row(k)),
+            RowKind::Upper(j) => {
+                to.tr_copy_from(&self.z.row(j));
+                to.neg_mut();
+            }
+            RowKind::Lower(j) => to.tr_copy_from(&self.z.row(j)),
         }
     }
 
@@ -448,9 +458,7 @@ impl<'a> ReducedQp<'a> {
         let mut normals = DMatrix::zeros(nv, m);
         let mut lower = Vec::with_capacity(m);
         for (k, &(kind, slack)) in self.rows.iter().enumerate() {
-            normals
-                .view_mut((0, k), (r, 1))
-                .copy_from(&self.coefficients(kind));
+            self.copy_coefficients(kind, normals.column_mut(k).rows_mut(0, r));
             lower.push(-slack);
         }
         for (e, &k) in elastic.iter().enumerate() {
