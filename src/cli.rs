@@ -107,7 +107,7 @@ pub struct LibraryBuildArgs {
     #[command(flatten)]
     pub solver: SolverArgs,
     /// Warm start the member nearest this gait's speed from it (else from the seed); the
-    /// others continue outward from their neighbours. A member at the gait's own speed, x_0 and
+    /// others continue outward from their neighbours. A member at the gait's own speed, x_0, margins and
     /// transcription is the gait itself.
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,
@@ -275,6 +275,11 @@ pub struct SolverArgs {
     /// where the decoupling matrix is singular.
     #[arg(long, default_value_t = 0.0)]
     pub joint_margin: f64,
+    /// Plan with both knees this far (rad) above their lower limit, planar7's straight and
+    /// singular leg (0: SPEC's P1 to the letter, whose optimum from the seed comes within 0.044
+    /// rad and cannot be tracked from the paper's 5 cm initial error; README, "The planner").
+    #[arg(long, default_value_t = gaitlab_planner::problem::KNEE_MARGIN)]
+    pub knee_margin: f64,
     /// The line search compares against the largest merit of the last N iterates (1: the
     /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum:
     /// P1 with 3 ends at a lower cost in about three times the iterations (README).

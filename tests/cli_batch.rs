@@ -59,10 +59,16 @@ fn rows_are_the_same_bytes_on_one_and_two_threads_and_a_corrupt_member_is_a_row(
         assert_eq!(r["task"], i);
         let walked = r["steps_walked"].as_u64().unwrap();
         if i < 4 {
-            // P1 walks both steps in every scenario (measured; the perturbed ones report an
-            // impact outside its friction cone or UA's phase beyond 1 as violations). A 3 mm
-            // higher ground stops it in its first step: the planned gait has no margins.
-            assert_eq!(walked, 2, "{r}");
+            // Scenarios (initial error, ground offset): (0, 0), (0, −1 mm), (1 cm, 0),
+            // (1 cm, −1 mm). On level ground P1 walks both steps, with violations: under the
+            // minimum-norm torques every OA ends outside its friction cone by 17 N (the torque
+            // QP keeps it inside), and from 1 cm impacts land just outside their cones. On a ground
+            // 1 mm lower its heel lands late and its first OA ends in a model failure, the
+            // decoupling matrix nearly singular (measured; the plan has no margins for it).
+            let level = r["ground_offset"].as_f64().unwrap() == 0.0;
+            let status = if level { "violations" } else { "stopped" };
+            assert_eq!(walked, if level { 2 } else { 0 }, "{r}");
+            assert_eq!(r["status"], status, "{r}");
             assert!(r["final_position_error"].as_f64().unwrap().is_finite());
         } else {
             assert_eq!(r["status"], "error", "{r}");
@@ -70,8 +76,9 @@ fn rows_are_the_same_bytes_on_one_and_two_threads_and_a_corrupt_member_is_a_row(
             assert_eq!(walked, 0);
         }
     }
-    // A 1 cm initial error shows in the largest position error.
-    assert!(rows[2]["max_position_error"].as_f64().unwrap() >= 0.01);
+    // A 1 cm initial error shows in the largest position error (at the start itself when the
+    // walk does not overshoot it; x_b − x_d rounds to 1 cm − 5e-17).
+    assert!(rows[2]["max_position_error"].as_f64().unwrap() >= 0.01 - 1e-15);
     assert!(rows[0]["max_position_error"].as_f64().unwrap() < 1e-3);
 }
 

@@ -97,13 +97,13 @@ fn bad_speeds_are_exit_2() {
     }
 }
 
-/// Continuation works: from P1, the 0.25 m/s member is feasible and verifies within 12 SQP
-/// iterations (measured: 11, violation 1.5e-8, with the P1 planned on the DOP853 simulator; 10
-/// with the one before). (Before the second-order correction covered the inequality rows a full
-/// step violates, this warm start stalled at violation 3.3e-6 on a heel-impulse cone row, with
-/// steps of 1/128, and failed verification.)
+/// Continuation works: from P1, the 0.25 m/s member is feasible and verifies within 20 SQP
+/// iterations (measured: 16, violation 6.1e-8, from the P1 planned with the knee margin; 11
+/// from the P1 before it). (Before the second-order correction covered the inequality rows a
+/// full step violates, this warm start stalled at violation 3.3e-6 on a heel-impulse cone row,
+/// with steps of 1/128, and failed verification.)
 #[test]
-fn a_warm_started_neighbour_verifies_within_twelve_iterations() {
+fn a_warm_started_neighbour_verifies_within_twenty_iterations() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
     let p1 = p1();
@@ -115,7 +115,7 @@ fn a_warm_started_neighbour_verifies_within_twelve_iterations() {
         "--init",
         &p1,
         "--max-iterations",
-        "12",
+        "20",
         "--no-stability",
         "--out",
         out.to_str().unwrap(),

@@ -193,8 +193,9 @@ fn margins_are_recorded() {
         (
             record.friction_margin,
             record.torque_margin,
-            record.joint_margin
+            record.joint_margin,
+            record.knee_margin
         ),
-        (0.2, 0.1, 0.05)
+        (0.2, 0.1, 0.05, gaitlab::planner::problem::KNEE_MARGIN)
     );
 }

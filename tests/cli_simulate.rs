@@ -190,6 +190,7 @@ fn a_gait_file_round_trips() {
         friction_margin: 0.2,
         torque_margin: 0.0,
         joint_margin: 0.05,
+        knee_margin: 0.05,
     });
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
     // A zero margin is left out of the file, so gaits planned without margins keep their bytes.
@@ -205,6 +206,13 @@ fn a_gait_file_round_trips() {
         "{err}"
     );
     g.planner.as_mut().unwrap().joint_margin = 0.05;
+    g.planner.as_mut().unwrap().knee_margin = -0.01;
+    let err = g.validate().unwrap_err().to_string();
+    assert!(
+        err.contains("planner.knee_margin") && err.contains("-0.01"),
+        "{err}"
+    );
+    g.planner.as_mut().unwrap().knee_margin = 0.05;
     g.planner.as_mut().unwrap().violation = f64::INFINITY;
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");

@@ -78,6 +78,13 @@ pub struct GaitProblem {
     /// velocity): a degenerate vertex of the NLP and a guard the simulator can miss, since the
     /// hybrid model assumes guards are crossed transversally. A small margin keeps both well posed.
     pub landing_speed: f64,
+    /// Least height of the swing heel at FA's collocation points (m). SPEC §7 asks for a clearance
+    /// of 0, and the cost optimum lets the swing heel skim the ground late in FA so that it lands
+    /// softly; but between FA's nodes (0.14 s apart at 0.10 m/s) the closed loop follows the
+    /// virtual constraints, not the collocation polynomials, and there it dipped 0.19 mm below
+    /// the ground (measured on F1's v0.10, which `verify` then rejects). 1 mm covers that
+    /// sampling error; the heel's own strike is in UA, which this leaves alone.
+    pub swing_heel_clearance: f64,
     /// Margins the plan keeps from the robot's limits (see [`Margins`]).
     pub margins: Margins,
     n_eq: usize,
@@ -159,20 +166,42 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
 
 /// What the plan leaves unused of the robot's limits, so that the closed loop has room away
 /// from the orbit: the friction cones (contact forces and impact impulses) use μ (1 − `friction`),
-/// the torque bounds |u_i| ≤ u_max,i (1 − `torque`) (fractions in [0, 1)), and every joint stays
-/// `joint` rad inside its limits (below half the narrowest range). All 0 by default (SPEC §7's
-/// P1).
+/// the torque bounds |u_i| ≤ u_max,i (1 − `torque`) (fractions in [0, 1)), every joint stays
+/// `joint` rad inside its limits and both knees `knee` rad above their lower limit (either below
+/// half the narrowest range). By default only the knee margin is set, to [`KNEE_MARGIN`]; with
+/// it 0 the problem is SPEC §7's P1 to the letter.
 ///
-/// Why a joint margin: planar7's knee limit is 0 rad, the straight leg, where the stance leg's
-/// Jacobian loses rank and so does the decoupling matrix. At 0.10 m/s P1's problem has optima
-/// on that limit; walked, the closed loop's torques grow without bound as the knee straightens
-/// (measured: FA lost its heel at 0.45 s instead of 1.22 s). With 0.05 rad the same plan from
-/// its seed converges in 21 iterations and verifies.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// Why a knee margin: planar7's knee limit is 0 rad, the straight leg, where the stance leg's
+/// Jacobian loses rank and so does the decoupling matrix of the paper's controller. A gait the
+/// controller cannot track is no gait, but SPEC's problem has optima on or near that limit:
+/// - at 0.10 m/s, on it: walked, the closed loop's torques grow without bound as the knee
+///   straightens (measured: FA lost its heel at 0.45 s instead of 1.22 s);
+/// - P1 itself, from its seed, came within 0.044 rad (cost 6 899). It walks its own orbit, but
+///   from the paper's 5 cm initial error, and on a ground 1 mm lower, the decoupling matrix
+///   turns singular in the first OA (a model failure).
+///
+/// With 0.05 rad P1 converges (cost 8 737) and walks from 5 cm, and F1 built from it has all
+/// nine members verified and stable (README).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Margins {
     pub friction: f64,
     pub torque: f64,
     pub joint: f64,
+    pub knee: f64,
+}
+
+/// The default knee margin (rad): see [`Margins`].
+pub const KNEE_MARGIN: f64 = 0.05;
+
+impl Default for Margins {
+    fn default() -> Self {
+        Margins {
+            friction: 0.0,
+            torque: 0.0,
+            joint: 0.0,
+            knee: KNEE_MARGIN,
+        }
+    }
 }
 
 impl GaitProblem {
@@ -193,6 +222,7 @@ impl GaitProblem {
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
             landing_speed: 0.01,
+            swing_heel_clearance: 1e-3,
             margins: Margins::default(),
             n_eq: 0,
             n_ineq: 0,
@@ -767,6 +797,8 @@ impl GaitProblem {
                 for c in points {
                     let offset = if d.domain == Domain::FA && p == last && c == SwToe {
                         self.toe_clearance
+                    } else if d.domain == Domain::FA && c == SwHeel {
+                        self.swing_heel_clearance
                     } else {
                         0.0
                     };
@@ -846,7 +878,12 @@ impl Nlp for GaitProblem {
             };
             for p in 0..d.points.len() {
                 for i in 0..6 {
-                    lo[d.q(p, 3 + i)] = joints[i][0] + self.margins.joint;
+                    let knee = if i == 1 || i == 4 {
+                        self.margins.knee
+                    } else {
+                        0.0
+                    };
+                    lo[d.q(p, 3 + i)] = joints[i][0] + self.margins.joint.max(knee);
                     hi[d.q(p, 3 + i)] = joints[i][1] - self.margins.joint;
                     lo[d.u(p, i)] = -torques[i];
                     hi[d.u(p, i)] = torques[i];

@@ -176,12 +176,17 @@ fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_bre
 #[test]
 fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     use gaitlab_planner::problem::Margins;
-    let plain = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    let literal = Margins {
+        knee: 0.0,
+        ..Margins::default()
+    };
+    let mut plain = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    plain.margins = literal;
     let mut kept = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     kept.margins = Margins {
         friction: 0.2,
         torque: 0.1,
-        joint: 0.0,
+        ..literal
     };
     let mut x = probe(&plain);
     // Positive normal forces, so the cones' normal parts are non-zero.
@@ -230,7 +235,7 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     let mut inside = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     inside.margins = Margins {
         joint: 0.05,
-        ..Margins::default()
+        ..literal
     };
     let (lo2, hi2) = inside.bounds();
     let joints: Vec<usize> = plain
@@ -251,4 +256,70 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     let mut g2 = vec![0.0; m];
     inside.constraints(&x, &mut g2);
     assert_eq!(g0, g2, "a joint margin moves bounds only");
+}
+
+/// The default knee margin raises both knees' lower bounds at every point by exactly
+/// `KNEE_MARGIN` and changes no other bound and no row; a joint margin above it takes over.
+#[test]
+fn the_knee_margin_raises_only_the_knees_lower_bounds() {
+    use gaitlab_planner::problem::{Margins, KNEE_MARGIN};
+    let default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    assert_eq!(default.margins.knee, KNEE_MARGIN);
+    assert!(KNEE_MARGIN > 0.0);
+    let mut literal = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    literal.margins.knee = 0.0;
+    let ((lo0, hi0), (lo1, hi1)) = (literal.bounds(), default.bounds());
+    let knees: Vec<usize> = literal
+        .layout
+        .domains
+        .iter()
+        .flat_map(|d| (0..d.points.len()).flat_map(move |p| [d.q(p, 4), d.q(p, 7)]))
+        .collect();
+    assert_eq!(knees.len(), 2 * 3 * 5);
+    for j in 0..lo0.len() {
+        if knees.contains(&j) {
+            assert!(
+                (lo1[j] - lo0[j] - KNEE_MARGIN).abs() < 1e-15,
+                "knee bound {j}"
+            );
+            assert_eq!(hi0[j], hi1[j]);
+        } else {
+            assert_eq!((lo0[j], hi0[j]), (lo1[j], hi1[j]), "bound {j}");
+        }
+    }
+    let x = probe(&literal);
+    let m = literal.n_eq() + literal.n_ineq();
+    let (mut g0, mut g1) = (vec![0.0; m], vec![0.0; m]);
+    literal.constraints(&x, &mut g0);
+    default.constraints(&x, &mut g1);
+    assert_eq!(g0, g1);
+    let mut wide = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    wide.margins = Margins {
+        joint: 0.1,
+        ..Margins::default()
+    };
+    let (lo2, _) = wide.bounds();
+    assert!(knees.iter().all(|&j| (lo2[j] - lo0[j] - 0.1).abs() < 1e-15));
+}
+
+/// The swing heel's clearance margin moves exactly FA's swing-heel rows (one per FA point) by
+/// −`swing_heel_clearance` and no other row.
+#[test]
+fn the_swing_heel_clearance_shifts_only_fas_swing_heel_rows() {
+    let default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    assert!(default.swing_heel_clearance > 0.0);
+    let mut literal = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    literal.swing_heel_clearance = 0.0;
+    let x = probe(&literal);
+    let m = literal.n_eq() + literal.n_ineq();
+    let (mut g0, mut g1) = (vec![0.0; m], vec![0.0; m]);
+    literal.constraints(&x, &mut g0);
+    default.constraints(&x, &mut g1);
+    let moved: Vec<usize> = (0..m).filter(|&i| g0[i] != g1[i]).collect();
+    assert_eq!(moved.len(), 5, "one row per FA point: {moved:?}");
+    for &i in &moved {
+        assert_eq!(literal.row_label(i).0, "clearance");
+        assert!((g0[i] - g1[i] - default.swing_heel_clearance).abs() < 1e-15);
+    }
+    assert_eq!(literal.bounds(), default.bounds());
 }

@@ -73,6 +73,10 @@ pub struct PlannerRecord {
     /// How far (rad) every joint stayed inside its limits (`--joint-margin`); absent when 0.
     #[serde(default, skip_serializing_if = "is_zero")]
     pub joint_margin: f64,
+    /// How far (rad) both knees stayed above their lower limit (`--knee-margin`); absent when 0
+    /// (as in files written before the option).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub knee_margin: f64,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -176,13 +180,17 @@ impl Gait {
                 }
             }
             let half_range = 0.5 * self.robot.narrowest_joint_range();
-            let m = r.joint_margin;
-            if m.is_nan() || m < 0.0 || m >= half_range {
-                return Err(bad(
-                    "planner.joint_margin",
-                    m.to_string(),
-                    &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
-                ));
+            for (name, m) in [
+                ("planner.joint_margin", r.joint_margin),
+                ("planner.knee_margin", r.knee_margin),
+            ] {
+                if m.is_nan() || m < 0.0 || m >= half_range {
+                    return Err(bad(
+                        name,
+                        m.to_string(),
+                        &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
+                    ));
+                }
             }
         }
         for (name, v) in [

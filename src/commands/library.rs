@@ -218,8 +218,8 @@ struct Described {
 
 impl Context<'_> {
     /// Plans member `i` from `warm` (a gait and its name; the seed when absent). With `anchor`,
-    /// a warm gait at the member's own speed, x_0 and transcription is taken as the member
-    /// itself.
+    /// a warm gait at the member's own speed, x_0, transcription and margins is taken as the
+    /// member itself.
     fn plan(
         &self,
         i: usize,
@@ -232,7 +232,19 @@ impl Context<'_> {
                 && (g.speed - req.speed).abs() < 1e-9
                 && (g.x0 - req.x0).abs() < 1e-12
                 && g.planner.as_ref().is_some_and(|r| {
-                    r.intervals == req.intervals && r.bezier_order == req.bezier_order
+                    r.intervals == req.intervals
+                        && r.bezier_order == req.bezier_order
+                        && [
+                            r.friction_margin,
+                            r.torque_margin,
+                            r.joint_margin,
+                            r.knee_margin,
+                        ] == [
+                            req.solver.friction_margin,
+                            req.solver.torque_margin,
+                            req.solver.joint_margin,
+                            req.solver.knee_margin,
+                        ]
                 })
         };
         let (gait, from_name) = match warm {

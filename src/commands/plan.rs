@@ -51,13 +51,17 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
         }
     }
     let half_range = 0.5 * model.narrowest_joint_range();
-    let joint = args.solver.joint_margin;
-    if joint.is_nan() || joint < 0.0 || joint >= half_range {
-        return bad(
-            "joint-margin",
-            joint.to_string(),
-            &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
-        );
+    for (name, v) in [
+        ("joint-margin", args.solver.joint_margin),
+        ("knee-margin", args.solver.knee_margin),
+    ] {
+        if v.is_nan() || v < 0.0 || v >= half_range {
+            return bad(
+                name,
+                v.to_string(),
+                &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
+            );
+        }
     }
     Ok(())
 }
@@ -124,6 +128,7 @@ pub fn plan_gait(
         friction: req.solver.friction_margin,
         torque: req.solver.torque_margin,
         joint: req.solver.joint_margin,
+        knee: req.solver.knee_margin,
     };
     let x = initial_guess(&problem, req, init)?;
     let space = match req.solver.step_space {
@@ -159,6 +164,7 @@ pub fn plan_gait(
         friction_margin: req.solver.friction_margin,
         torque_margin: req.solver.torque_margin,
         joint_margin: req.solver.joint_margin,
+        knee_margin: req.solver.knee_margin,
     });
     gait.validate().map_err(|e| {
         CliError::Failed(format!(

@@ -2,7 +2,8 @@
 //!
 //! At x the step is d = p_y + Z p_z. p_y is the minimum-norm solution of J_E p = −g_E and Z
 //! (n × r, r = n − m_E) an orthonormal basis of null(J_E), both from one factorization of the
-//! augmented matrix ([`crate::nullspace`]). p_z solves the dense QP
+//! augmented matrix ([`crate::nullspace`]); where p_y would leave a variable's bounds it is moved
+//! back onto them within null(J_E) ([`within_bounds`]). p_z solves the dense QP
 //!
 //! min ½ p_zᵀ B p_z + (Zᵀ∇f)ᵀ p_z + ρ Σ t
 //! s.t. g_I + J_I p_y + J_I Z p_z + t ≥ 0,  lo − t ≤ x + p_y + Z p_z ≤ hi + t,  t ≥ 0,
@@ -171,6 +172,7 @@ impl StepModel for ReducedSpaceQp {
         }
         let ns = self.null_space.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
+        let p_y = within_bounds(p_y, z, x, bounds);
         let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
         let solution = match self.method {
             ReducedQpMethod::ActiveSet => qp.solve_active_set(self.trust),
@@ -620,6 +622,54 @@ fn equality_multipliers(ns: &NullSpace, p: &Point, ne: usize, w: &mut [f64], bou
     w[..ne].copy_from_slice(&mu);
 }
 
+/// Rounds of [`within_bounds`] (each fixes the variables the last one pushed out).
+const BOUND_ROUNDS: usize = 4;
+
+/// The range step moved within the variables' bounds: the shortest p with J_E p = −g_E and
+/// p_j = (bound − x)_j for every variable j that p_y pushes out, p = p_y + Z q with q the
+/// minimum-norm solution of Z_S q = (bound − x − p_y)_S (rows S of Z; Z orthonormal, so ‖p‖² =
+/// ‖p_y‖² + ‖q‖²). A round that pushes other variables out adds them to S. Of p_y and the rounds'
+/// steps, the one that leaves the bounds least is returned (p_y itself when Z_S loses rank at
+/// once). Why: the line search clamps its trials into the bounds, so a range step outside them is
+/// not the step taken. The equalities' linear decrease is lost, and the QP, whose p_z the trust
+/// region holds short, cannot bring it back (measured: 0.125 → 0.10 m/s stalled at violation
+/// 4e-3 with T_F 0.05 s above its upper bound in every step).
+fn within_bounds(p_y: Vec<f64>, z: &DMatrix<f64>, x: &[f64], bounds: &Bounds) -> Vec<f64> {
+    let (lo, hi) = bounds;
+    let excess = |p: &[f64]| -> f64 {
+        (0..p.len())
+            .map(|j| (x[j] + p[j] - hi[j]).max(lo[j] - x[j] - p[j]).max(0.0))
+            .sum()
+    };
+    let mut fixed: Vec<(usize, f64)> = Vec::new();
+    let mut best = (excess(&p_y), p_y.clone());
+    let mut p = p_y.clone();
+    for _ in 0..BOUND_ROUNDS {
+        let before = fixed.len();
+        for j in 0..p.len() {
+            let v = x[j] + p[j];
+            if (v > hi[j] || v < lo[j]) && !fixed.iter().any(|&(k, _)| k == j) {
+                fixed.push((j, v.clamp(lo[j], hi[j]) - x[j]));
+            }
+        }
+        if fixed.len() == before {
+            break;
+        }
+        let rows = DMatrix::from_fn(fixed.len(), z.ncols(), |i, c| z[(fixed[i].0, c)]);
+        let rhs = DVector::from_iterator(fixed.len(), fixed.iter().map(|&(j, t)| t - p_y[j]));
+        let Some(chol) = (&rows * rows.transpose()).cholesky() else {
+            break;
+        };
+        let dz = z * (rows.transpose() * chol.solve(&rhs));
+        p = p_y.iter().zip(dz.iter()).map(|(a, b)| a + b).collect();
+        let e = excess(&p);
+        if e < best.0 {
+            best = (e, p.clone());
+        }
+    }
+    best.1
+}
+
 /// Powell-damped BFGS update of B with the pair (s, y).
 fn damped_bfgs(b: &mut DMatrix<f64>, s: &DVector<f64>, y: &DVector<f64>) {
     let bs = &*b * s;
@@ -687,4 +737,73 @@ fn orthonormal(a: &DMatrix<f64>, passes: usize) -> DMatrix<f64> {
 fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
     DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An orthonormal Z (n × r) of random directions, and a p_y orthogonal to it scaled so that
+    /// its largest entry is `top`.
+    fn setup(n: usize, r: usize, top: f64) -> (DMatrix<f64>, Vec<f64>) {
+        let z = orthonormal(&random_directions(n, r), 2);
+        let raw = DVector::from_fn(n, |i, _| (i as f64 * 1.3).sin());
+        let p_y = &raw - &z * z.tr_mul(&raw);
+        let p_y = &p_y * (top / p_y.amax());
+        (z, p_y.iter().copied().collect())
+    }
+
+    /// x = 0 in the box [−1, 1]¹⁰ and a p_y orthogonal to Z (r = 6) that leaves it in three variables: the
+    /// moved step is in the box, differs from p_y only within span(Z) (so J_E p = −g_E still
+    /// holds), puts the three variables on their bounds, and its correction is the minimum-norm
+    /// one (checked against a least-squares solve by SVD).
+    #[test]
+    fn within_bounds_moves_the_range_step_onto_the_bounds_within_the_null_space() {
+        let (z, p_y) = setup(10, 6, 1.3);
+        let out: Vec<usize> = (0..10).filter(|&j| p_y[j].abs() > 1.0).collect();
+        assert_eq!(
+            out.len(),
+            3,
+            "the test's p_y leaves the box thrice: {p_y:?}"
+        );
+        let bounds = (vec![-1.0; 10], vec![1.0; 10]);
+        let p = within_bounds(p_y.clone(), &z, &[0.0; 10], &bounds);
+        for j in 0..10 {
+            assert!(p[j].abs() <= 1.0 + 1e-12, "p[{j}] = {}", p[j]);
+        }
+        let diff = DVector::from_iterator(10, p.iter().zip(&p_y).map(|(a, b)| a - b));
+        assert!(diff.norm() > 0.1, "the step was moved");
+        let q = z.tr_mul(&diff);
+        assert!(
+            (&z * &q - &diff).norm() < 1e-12,
+            "the move is within span(Z)"
+        );
+        let fixed: Vec<usize> = (0..10)
+            .filter(|&j| (p[j].abs() - 1.0).abs() < 1e-12)
+            .collect();
+        assert!(
+            out.iter().all(|j| fixed.contains(j)),
+            "{fixed:?} holds {out:?}"
+        );
+        let zs = DMatrix::from_fn(fixed.len(), 6, |i, c| z[(fixed[i], c)]);
+        let rhs = DVector::from_iterator(fixed.len(), fixed.iter().map(|&j| p[j] - p_y[j]));
+        let least = zs.svd(true, true).solve(&rhs, 1e-12).expect("svd");
+        assert!(
+            (&least - &q).norm() < 1e-10,
+            "minimum-norm correction: {q} against {least}"
+        );
+    }
+
+    /// A p_y three times the box's half-width with r = 3: the corrections push other variables
+    /// out, and more than three cannot be held by three directions. The result leaves the box
+    /// no more than p_y did.
+    #[test]
+    fn within_bounds_never_leaves_the_box_further_than_p_y() {
+        let (z, p_y) = setup(6, 3, 3.0);
+        let bounds = (vec![-1.0; 6], vec![1.0; 6]);
+        let excess = |p: &[f64]| p.iter().map(|v| (v.abs() - 1.0).max(0.0)).sum::<f64>();
+        assert!(excess(&p_y) > 0.5);
+        let p = within_bounds(p_y.clone(), &z, &[0.0; 6], &bounds);
+        assert!(excess(&p) <= excess(&p_y), "{p:?} against {p_y:?}");
+    }
 }
