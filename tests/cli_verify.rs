@@ -53,7 +53,7 @@ fn a_nudged_coefficient_fails_invariance_at_its_switch() {
 
 #[test]
 fn the_step_to_step_map_is_stable_at_the_papers_gains_and_not_at_tiny_ones() {
-    let radius = |extra: &[&str]| -> f64 {
+    let report = |extra: &[&str]| -> (f64, String, Option<i32>) {
         let mut args = vec!["verify", "--stability"];
         let path = p1();
         args.push(&path);
@@ -64,21 +64,28 @@ fn the_step_to_step_map_is_stable_at_the_papers_gains_and_not_at_tiny_ones() {
             .lines()
             .find(|l| l.contains("spectral radius"))
             .unwrap_or_else(|| panic!("{out}"));
-        line.split("spectral radius ")
+        let radius = line
+            .split("spectral radius ")
             .nth(1)
             .and_then(|r| r.split_whitespace().next())
             .and_then(|r| r.parse().ok())
-            .unwrap_or_else(|| panic!("{line}"))
+            .unwrap_or_else(|| panic!("{line}"));
+        (radius, out, o.status.code())
     };
-    let nominal = radius(&[]);
+    let (nominal, out, code) = report(&[]);
     assert!(nominal < 1.0, "{nominal}");
-    let o = gaitlab(&["verify", "--stability", &p1()]);
-    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(code, Some(0));
     // c₂ of ÿ = −225y − 15ẏ (closed form 7.5667) and the measured contraction are reported.
     assert!(out.contains("c2 = 7.566667e0"), "{out}");
     assert!(out.contains("measured contraction"), "{out}");
-    let weak = radius(&["--kp", "9", "--kd", "3"]);
+    assert!(!out.contains("perturbed walk stopped"), "{out}");
+    // At 9/3 the orbit is unstable and the perturbed walk turns singular in its fourth step
+    // (measured on the shipped P1): the contraction is reported up to there, with the reason,
+    // and the gait still verifies.
+    let (weak, out, code) = report(&["--kp", "9", "--kd", "3"]);
     assert!(weak > 1.0, "{weak}");
+    assert_eq!(code, Some(0), "{out}");
+    assert!(out.contains("then the perturbed walk stopped"), "{out}");
 }
 
 #[test]

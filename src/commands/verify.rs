@@ -129,20 +129,25 @@ pub fn stability_report(
         );
     }
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
-    let deviations = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
+    let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
         .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
-    let ratios: Vec<f64> = deviations
+    let ratios: Vec<f64> = contraction
+        .deviations
         .windows(2)
         .take_while(|w| w[0] >= CONTRACTION_FLOOR)
         .map(|w| w[1] / w[0])
         .collect();
     println!(
-        "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step (until the deviation is below {CONTRACTION_FLOOR:.0e}): {}",
+        "measured contraction from a {CONTRACTION_ERROR:.0e} deviation, per step (until the deviation is below {CONTRACTION_FLOOR:.0e}): {}{}",
         ratios
             .iter()
             .map(|r| format!("{r:.3}"))
             .collect::<Vec<_>>()
-            .join(" ")
+            .join(" "),
+        contraction
+            .stopped
+            .as_ref()
+            .map_or(String::new(), |why| format!(" (then the perturbed walk stopped: {why})"))
     );
     Ok(json!({
         "lyapunov": lyapunov,
@@ -150,8 +155,9 @@ pub fn stability_report(
         "poincare": p,
         "contraction": {
             "initial_error": CONTRACTION_ERROR,
-            "deviations": deviations,
+            "deviations": contraction.deviations,
             "ratios": ratios,
+            "stopped": contraction.stopped,
         },
     }))
 }

@@ -10,7 +10,7 @@ mod switching;
 
 pub use lyapunov::{lyapunov, lyapunov_constants, LyapunovConstants};
 pub use poincare::{
-    measured_contraction, poincare, poincare_jacobian, PoincareReport, SECTION_DIM,
+    measured_contraction, poincare, poincare_jacobian, Contraction, PoincareReport, SECTION_DIM,
 };
 pub use ratio::{lyapunov_ratio, RatioOptions, RatioReport, SwitchEstimate};
 pub use switching::{error_coordinates, ErrorFrame, SwitchLinearization};

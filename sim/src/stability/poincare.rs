@@ -176,6 +176,16 @@ pub fn poincare(gait: &Gait, opts: &SimOptions, h: f64) -> Result<PoincareReport
     })
 }
 
+/// The measured step-to-step contraction (see [`measured_contraction`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct Contraction {
+    /// The distance at the start of each step both walks reached (step 0 first).
+    pub deviations: Vec<f64>,
+    /// Why a walk ended before `steps` steps, when one did (a diverging walk can fall or turn
+    /// singular); the deviations up to then are kept.
+    pub stopped: Option<String>,
+}
+
 /// The measured step-to-step contraction: the distance, in the section's coordinates (as in
 /// [`poincare`]), between a walk started off the orbit and the unperturbed walk, at the start of
 /// each of `steps` steps. The initial deviation has norm `size` along the diagonal direction of
@@ -186,10 +196,11 @@ pub fn measured_contraction(
     opts: &SimOptions,
     size: f64,
     steps: usize,
-) -> Result<Vec<f64>, StabilityError> {
+) -> Result<Contraction, StabilityError> {
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
-    let starts = |z: &DVector<f64>| -> Result<Vec<DVector<f64>>, StabilityError> {
+    // The section at the start of each step reached, and why the walk stopped short.
+    let starts = |z: &DVector<f64>| -> Result<(Vec<DVector<f64>>, Option<String>), StabilityError> {
         let dq_pos = &basis * z.rows(0, 6);
         let dq_vel = &basis * z.rows(6, 6);
         let init = start(gait, &dq_pos, &dq_vel, z[12])?;
@@ -201,27 +212,36 @@ pub fn measured_contraction(
                 ..opts.clone()
             },
         );
-        (0..=steps)
-            .map(|k| {
-                let row = run
-                    .trace
-                    .iter()
-                    .find(|r| r.step == k && r.domain == Domain::FA)
-                    .ok_or_else(|| {
-                        StabilityError(format!("step {k} not reached ({:?})", run.termination))
-                    })?;
-                Ok(section(gait, &basis, &row.q, &row.dq, row.t))
-            })
-            .collect()
+        let mut sections = Vec::new();
+        for k in 0..=steps {
+            match run
+                .trace
+                .iter()
+                .find(|r| r.step == k && r.domain == Domain::FA)
+            {
+                Some(row) => sections.push(section(gait, &basis, &row.q, &row.dq, row.t)),
+                None => return Ok((sections, Some(run.termination.to_string()))),
+            }
+        }
+        Ok((sections, None))
     };
-    let nominal = starts(&DVector::zeros(SECTION_DIM))?;
-    let perturbed = starts(&DVector::from_element(
+    let (nominal, nominal_stop) = starts(&DVector::zeros(SECTION_DIM))?;
+    if let Some(why) = nominal_stop {
+        return Err(StabilityError(format!(
+            "the unperturbed walk stopped: {why}"
+        )));
+    }
+    let (perturbed, stopped) = starts(&DVector::from_element(
         SECTION_DIM,
         size / (SECTION_DIM as f64).sqrt(),
     ))?;
-    Ok(nominal
+    let deviations = nominal
         .iter()
         .zip(&perturbed)
         .map(|(a, b)| (b - a).norm())
-        .collect())
+        .collect();
+    Ok(Contraction {
+        deviations,
+        stopped,
+    })
 }
