@@ -36,7 +36,7 @@ fn every_shipped_gait_is_feasible_and_walks_its_orbit() {
         let record = gait.planner.clone().expect("a planner record");
         assert!(record.violation <= 1e-6, "{name}: {record:?}");
         // The paper's gains (225/15); OA's torques by the QP, because the minimum-norm ones of
-        // this not-yet-optimal gait leave OA's friction cone late in OA (README).
+        // P1 leave OA's friction cone at the end of every OA, by 17 N (README).
         let opts = SimOptions {
             steps: 40,
             torque_solver: TorqueSolver::Qp,

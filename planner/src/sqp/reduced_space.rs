@@ -753,10 +753,10 @@ mod tests {
         (z, p_y.iter().copied().collect())
     }
 
-    /// x = 0 in the box [−1, 1]¹⁰ and a p_y orthogonal to Z (r = 6) that leaves it in three variables: the
-    /// moved step is in the box, differs from p_y only within span(Z) (so J_E p = −g_E still
-    /// holds), puts the three variables on their bounds, and its correction is the minimum-norm
-    /// one (checked against a least-squares solve by SVD).
+    /// x = 0 in the box [−1, 1]¹⁰ and a p_y orthogonal to Z (r = 6) that leaves it in three
+    /// variables: the moved step is in the box, differs from p_y only within span(Z) (so
+    /// J_E p = −g_E still holds), puts the three variables on their bounds, and its correction is
+    /// the minimum-norm one (checked against a least-squares solve by SVD).
     #[test]
     fn within_bounds_moves_the_range_step_onto_the_bounds_within_the_null_space() {
         let (z, p_y) = setup(10, 6, 1.3);
