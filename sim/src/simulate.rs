@@ -245,6 +245,13 @@ impl std::fmt::Display for Termination {
     }
 }
 
+/// How far past σ = 1 a time still counts as the blend's end. The step that ends at the blend's
+/// end lands on it only up to rounding, and its last stage, evaluated past it on x_d's side of
+/// the acceleration jump, made its error estimate 10–90 times the tolerance: 5–6 rejections and
+/// as many shrinking steps per OA (measured on P1). Then σ ≤ 1 + 1e-9 is still the blend (its
+/// left limit there), and the simulator drops the blend once the step has ended.
+const BLEND_END_ROUNDING: f64 = 1e-9;
+
 /// A modified desired position (SPEC §4): x̄_d(t) = x_d(t) + (e₀ + ė₀ (t − t₀)) b(σ),
 /// σ = (t − t₀)/half, with the cubic blend b(σ) = 1 − 3σ² + 2σ³ on [0, 1] and 0 afterwards
 /// (`half` = T_O/2 in OA).
@@ -271,7 +278,7 @@ impl ModifiedPosition {
     pub fn apply(&self, base: DesiredPosition, t: f64) -> DesiredPosition {
         let tau = t - self.t0;
         let sigma = tau / self.half;
-        if sigma >= 1.0 {
+        if sigma > 1.0 + BLEND_END_ROUNDING {
             return base;
         }
         let (b, db, ddb) = (

@@ -668,3 +668,67 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
     };
     check(Domain::OA, &q, &dq, &o, &xd, TorqueSolver::Qp, 1e-5);
 }
+
+/// x̄_d's blend at and just past its end, σ = 1: up to σ = 1 + 1e-9 it is the blend's left limit
+/// (x and ẋ those of x_d, ẍ with the blend's 6e/half² jump still in it), beyond that x_d itself.
+#[test]
+fn the_blend_ends_at_sigma_one_up_to_rounding() {
+    use gaitlab_sim::outputs::DesiredPosition;
+    use gaitlab_sim::simulate::ModifiedPosition;
+    let m = ModifiedPosition {
+        t0: 0.3,
+        e0: 0.01,
+        de0: 0.02,
+        half: 0.04,
+    };
+    let base = DesiredPosition {
+        x: 1.0,
+        dx: 0.2,
+        ddx: 0.0,
+    };
+    let e = m.e0 + m.de0 * m.half;
+    let jump = 6.0 * e / (m.half * m.half);
+    for sigma in [1.0, 1.0 + 1e-12, 1.0 + 5e-10] {
+        let d = m.apply(base, m.t0 + sigma * m.half);
+        assert!(
+            (d.x - base.x).abs() < 1e-12 && (d.dx - base.dx).abs() < 1e-9,
+            "{d:?}"
+        );
+        assert!(
+            (d.ddx - jump).abs() < 1e-6 * jump,
+            "σ = {sigma}: {} against {jump}",
+            d.ddx
+        );
+    }
+    let after = m.apply(base, m.t0 + (1.0 + 1e-6) * m.half);
+    assert_eq!((after.x, after.dx, after.ddx), (base.x, base.dx, base.ddx));
+}
+
+/// The step that ends at x̄_d's blend end is accepted at once: on the shipped P1's orbit every OA
+/// of 40 steps takes the same samples (measured 12). When that step's last stage fell on x_d's
+/// side of the blend's end by rounding, its error estimate was 10–90 times the tolerance, and
+/// 6 of the 40 OAs took 20 samples, shrinking toward the blend's end.
+#[test]
+fn every_oa_on_the_orbit_takes_the_same_samples() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../gaits/p1-planar7-v0.20.json"
+    );
+    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let opts = SimOptions {
+        steps: 40,
+        ..SimOptions::default()
+    };
+    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+    assert_eq!(run.steps_completed(), 40);
+    let counts: Vec<usize> = (0..40)
+        .map(|k| {
+            run.trace
+                .iter()
+                .filter(|r| r.step == k && r.domain == Domain::OA)
+                .count()
+        })
+        .collect();
+    let (lo, hi) = (counts.iter().min().unwrap(), counts.iter().max().unwrap());
+    assert!(hi - lo <= 1, "OA samples per step: {counts:?}");
+}
