@@ -282,7 +282,7 @@ pub struct SolverArgs {
     pub knee_margin: f64,
     /// The line search compares against the largest merit of the last N iterates (1: the
     /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum:
-    /// P1 with 3 ends at a lower cost in about three times the iterations (README).
+    /// P1 with 3 ends at 44 % of the default's cost in 4.5 times the iterations (README).
     #[arg(long, default_value_t = 1)]
     pub nonmonotone: usize,
     /// How the reduced space's dense QP is solved: the dual active-set method, or clarabel's

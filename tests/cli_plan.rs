@@ -147,6 +147,8 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--joint-margin=-0.1"], "--joint-margin -0.1"),
         // planar7's narrowest range is the knee's 1.5 rad: a margin must stay below 0.75.
         (vec!["--joint-margin", "0.75"], "--joint-margin 0.75"),
+        (vec!["--knee-margin=-0.01"], "--knee-margin -0.01"),
+        (vec!["--knee-margin", "0.75"], "--knee-margin 0.75"),
         (vec!["--nonmonotone", "0"], "--nonmonotone 0"),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
     ] {
