@@ -32,6 +32,11 @@ pub struct LibraryMember {
     /// ρ = 2c₂F L̄²/c₁F (Eq. 44) at the paper's gains, and the Poincaré spectral radius.
     pub rho: Option<f64>,
     pub spectral_radius: Option<f64>,
+    /// The gaits it was warm-started through, its neighbour first: `v0.15`, or through midpoint
+    /// speeds when the direct step did not verify, `v0.15 → v0.125 → v0.1125`; `seed`, or `copy`
+    /// for an anchor taken as it is. Absent in indices written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned_from: Option<String>,
 }
 
 /// `index.json`.

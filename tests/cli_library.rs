@@ -36,6 +36,11 @@ fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
     assert_eq!(members[1]["verified"], false, "{text}");
     assert!(members[1]["failed_condition"].is_string());
     assert_eq!(o.status.code(), Some(1), "{text}");
+    // Its warm-start chain starts at the anchor (then through the midpoint retries' speeds when
+    // they did better than the direct step).
+    assert_eq!(members[0]["planned_from"], "copy");
+    let chain = members[1]["planned_from"].as_str().unwrap();
+    assert!(chain.starts_with("v0.20"), "{chain}");
     for m in members {
         let gait = gaitlab::sim::gait::Gait::from_file(&out.join(m["file"].as_str().unwrap()))
             .expect("each member file reads");
@@ -128,4 +133,7 @@ fn a_warm_started_neighbour_verifies_within_twenty_iterations() {
     assert_eq!(v025["member"], "v0.25");
     assert_eq!(v025["verified"], true, "{text}");
     assert!(v025["violation"].as_f64().unwrap() <= 1e-6);
+    // The index records the warm-start chain: the anchor taken as it is, the neighbour from it.
+    assert_eq!(index["members"][0]["planned_from"], "copy");
+    assert_eq!(v025["planned_from"], "v0.20");
 }

@@ -202,11 +202,12 @@ struct Context<'a> {
     args: &'a LibraryBuildArgs,
 }
 
-/// A planned member: its index, its gait and where it was warm-started from.
+/// A planned member: its index, its gait and its warm-start chain (see
+/// [`LibraryMember::planned_from`]).
 struct Planned {
     index: usize,
     gait: Gait,
-    from: String,
+    chain: Vec<String>,
 }
 
 /// A described member: written, with its index entry and table line.
@@ -247,23 +248,20 @@ impl Context<'_> {
                         ]
                 })
         };
-        let (gait, from_name) = match warm {
-            Some((g, _)) if same(g) => (g.clone(), "copy".to_string()),
+        let (gait, chain) = match warm {
+            Some((g, _)) if same(g) => (g.clone(), vec!["copy".to_string()]),
             Some((g, name)) => {
-                let label = format!("warm start from {name}");
-                let gait =
-                    continue_to(self.model, self.request, req.speed, g, &label, REFINEMENTS)?;
-                (gait, name)
+                continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?
             }
             None => (
                 plan_gait(self.model.clone(), &req, None)?.gait,
-                "seed".into(),
+                vec!["seed".to_string()],
             ),
         };
         Ok(Planned {
             index: i,
             gait,
-            from: from_name,
+            chain,
         })
     }
 
@@ -271,7 +269,8 @@ impl Context<'_> {
     /// index entry and table line.
     fn describe(&self, planned: &Planned) -> Result<Described, CliError> {
         let (speeds, args) = (self.speeds, self.args);
-        let (i, gait, from_name) = (planned.index, &planned.gait, &planned.from);
+        let (i, gait) = (planned.index, &planned.gait);
+        let from_name = planned.chain.last().expect("a chain has a start");
         let (verified, failed, rho, radius) = describe(gait, args.no_stability);
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
@@ -309,6 +308,7 @@ impl Context<'_> {
             failed_condition: failed,
             rho,
             spectral_radius: radius,
+            planned_from: Some(planned.chain.join(" → ")),
         };
         Ok(Described {
             index: i,
@@ -329,7 +329,8 @@ fn verifies(gait: &Gait) -> bool {
         .all(|c| c.holds)
 }
 
-/// The gait at `speed` planned by continuation from `from`: warm-started from it; when that does
+/// The gait at `speed` planned by continuation from `from` (named `from_name`), and the chain of
+/// gaits it was warm-started through, `from_name` first: warm-started from `from`; when that does
 /// not verify, through the midpoint speed first (up to `depth` halvings). A neighbour that does
 /// not walk a step is no warm start: then the seed.
 fn continue_to(
@@ -337,24 +338,29 @@ fn continue_to(
     request: &(dyn Fn(f64) -> PlanRequest + Sync),
     speed: f64,
     from: &Gait,
-    label: &str,
+    from_name: &str,
     depth: usize,
-) -> Result<Gait, CliError> {
+) -> Result<(Gait, Vec<String>), CliError> {
     let req = request(speed);
-    let direct = match plan_gait(model.clone(), &req, Some((from, label))) {
-        Err(CliError::BadInput(_)) => plan_gait(model.clone(), &req, None)?.gait,
-        other => other?.gait,
+    let label = format!("warm start from {from_name}");
+    let direct = match plan_gait(model.clone(), &req, Some((from, &label))) {
+        Err(CliError::BadInput(_)) => (
+            plan_gait(model.clone(), &req, None)?.gait,
+            vec!["seed".to_string()],
+        ),
+        other => (other?.gait, vec![from_name.to_string()]),
     };
-    if depth == 0 || verifies(&direct) {
+    if depth == 0 || verifies(&direct.0) {
         return Ok(direct);
     }
     let mid = ((speed + from.speed) / 2.0 * 1e6).round() / 1e6;
-    let via = continue_to(model, request, mid, from, label, depth - 1)?;
-    let refined = continue_to(model, request, speed, &via, &format!("v{mid}"), depth - 1)?;
+    let (via, mut chain) = continue_to(model, request, mid, from, from_name, depth - 1)?;
+    let (refined, rest) = continue_to(model, request, speed, &via, &format!("v{mid}"), depth - 1)?;
+    chain.extend(rest);
     let violation = |g: &Gait| g.planner.as_ref().map_or(f64::INFINITY, |r| r.violation);
     Ok(
-        if verifies(&refined) || violation(&refined) < violation(&direct) {
-            refined
+        if verifies(&refined) || violation(&refined) < violation(&direct.0) {
+            (refined, chain)
         } else {
             direct
         },
