@@ -540,14 +540,9 @@ fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
 /// step, the heel landing late on a stance leg near its knee margin.)
 #[test]
 fn a_ground_offset_is_where_the_feet_land() {
-    use gaitlab_sim::gait::Gait;
     const LEVEL: f64 = -0.0002;
     use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions};
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../gaits/p1-planar7-v0.20.json"
-    );
-    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let gait = shipped_p1();
     let m = &gait.robot;
     let opts = SimOptions {
         steps: 3,
@@ -588,13 +583,8 @@ fn a_ground_offset_is_where_the_feet_land() {
 /// A written trace reads back to the same samples, bit for bit.
 #[test]
 fn a_trace_round_trips_through_its_csv() {
-    use gaitlab_sim::gait::Gait;
     use gaitlab_sim::trace::{parse_trace_csv, trace_csv};
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../gaits/p1-planar7-v0.20.json"
-    );
-    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let gait = shipped_p1();
     let opts = SimOptions {
         steps: 1,
         ..SimOptions::default()
@@ -710,11 +700,7 @@ fn the_blend_ends_at_sigma_one_up_to_rounding() {
 /// 6 of the 40 OAs took 20 samples, shrinking toward the blend's end.
 #[test]
 fn every_oa_on_the_orbit_takes_the_same_samples() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../gaits/p1-planar7-v0.20.json"
-    );
-    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    let gait = shipped_p1();
     let opts = SimOptions {
         steps: 40,
         ..SimOptions::default()
@@ -731,4 +717,13 @@ fn every_oa_on_the_orbit_takes_the_same_samples() {
         .collect();
     let (lo, hi) = (counts.iter().min().unwrap(), counts.iter().max().unwrap());
     assert!(hi - lo <= 1, "OA samples per step: {counts:?}");
+}
+
+/// The shipped P1 gait (`gaits/p1-planar7-v0.20.json`).
+fn shipped_p1() -> Gait {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../gaits/p1-planar7-v0.20.json"
+    );
+    Gait::from_file(std::path::Path::new(path)).unwrap()
 }
