@@ -47,7 +47,8 @@
 #![allow(non_snake_case)]
 
 use gaitlab_sim::derivatives::{
-    contact_derivatives, point, point_residual_jacobian, point_residuals, PointVariables,
+    contact_derivatives, point, point_residual_jacobian, point_residuals, ContactVelocity,
+    PointVariables, VelocityKinematics,
 };
 use gaitlab_sim::domain::ContactSet;
 use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
@@ -402,16 +403,27 @@ impl GaitProblem {
     /// Held contacts at points 1..=2N: position equal to point 0's and velocity zero.
     fn held_contact_rows(&self, x: &[f64], rows: &mut Rows) {
         for d in &self.layout.domains {
-            let q0 = self.q_at(x, d, 0);
             let held = d.domain.contacts().rows;
+            let start = Kinematics::new(&self.model, &self.q_at(x, d, 0), &VectorQ::zeros());
+            let at_start: Vec<_> = held
+                .iter()
+                .map(|r| start.contact(&self.model, r.point))
+                .collect();
             for p in 1..d.points.len() {
-                let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+                let kin =
+                    VelocityKinematics::new(&self.model, &self.q_at(x, d, p), &self.dq_at(x, d, p));
                 rows.nonlinear();
-                for r in held {
+                let mut point: Option<(ContactPoint, ContactVelocity)> = None;
+                for (r, c0) in held.iter().zip(&at_start) {
+                    let c = match point {
+                        Some((id, c)) if id == r.point => c,
+                        _ => {
+                            let c = kin.contact(&self.model, r.point);
+                            point = Some((r.point, c));
+                            c
+                        }
+                    };
                     let axis = r.axis as usize;
-                    let c = contact_derivatives(&self.model, r.point, &q, &dq, &VectorQ::zeros());
-                    let c0 = Kinematics::new(&self.model, &q0, &VectorQ::zeros())
-                        .contact(&self.model, r.point);
                     let mut e: Vec<(usize, f64)> = Vec::with_capacity(18);
                     for j in 0..9 {
                         e.push((d.q(p, j), c.J[(axis, j)]));
@@ -613,8 +625,10 @@ impl GaitProblem {
             .collect()
     }
 
+    /// The virtual constraints' rows. Dual numbers over q, q̇, θ⁺, θ⁻ and t (21 directions): ÿ is
+    /// affine in q̈ with ∂ÿ/∂q̈ = H, which needs no dual part, and α enters affinely (below).
     fn output_rows(&self, x: &[f64], rows: &mut Rows) {
-        type D = DualSVec64<30>;
+        type D = DualSVec64<21>;
         for d in &self.layout.domains {
             let dom = d.domain;
             let alpha: Vec<Vec<f64>> = (0..d.alpha_rows)
@@ -632,9 +646,9 @@ impl GaitProblem {
                 let var = |i: usize, dir: usize| D::from_re(x[i]).derivative(dir);
                 let q: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.q(p, i), i));
                 let dq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.dq(p, i), 9 + i));
-                let ddq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.ddq(p, i), 18 + i));
-                let range = (var(d.theta_plus, 27), var(d.theta_minus, 28));
-                let td = D::from_re(t).derivative(29);
+                let ddq: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(x[d.ddq(p, i)]));
+                let range = (var(d.theta_plus, 18), var(d.theta_minus, 19));
+                let td = D::from_re(t).derivative(20);
                 let xd = DesiredPosition {
                     x: td * self.speed + D::from_re(self.x0),
                     dx: D::from_re(self.speed),
@@ -670,17 +684,18 @@ impl GaitProblem {
                             1 => out.dy[i],
                             _ => ddy[i],
                         };
-                        let eps = v.eps.unwrap_generic(nalgebra::Const::<30>, nalgebra::U1);
+                        let eps = v.eps.unwrap_generic(nalgebra::Const::<21>, nalgebra::U1);
                         let mut e = Vec::with_capacity(40);
                         for j in 0..9 {
+                            let by_ddq = if kind == 2 { out.H[(i, j)].re } else { 0.0 };
                             e.push((d.q(p, j), eps[j]));
                             e.push((d.dq(p, j), eps[9 + j]));
-                            e.push((d.ddq(p, j), eps[18 + j]));
+                            e.push((d.ddq(p, j), by_ddq));
                         }
-                        e.push((d.theta_plus, eps[27]));
-                        e.push((d.theta_minus, eps[28]));
+                        e.push((d.theta_plus, eps[18]));
+                        e.push((d.theta_minus, eps[19]));
                         for &(ti, c) in &tc {
-                            e.push((ti, eps[29] * c));
+                            e.push((ti, eps[20] * c));
                         }
                         if i >= skip {
                             for k in 0..d.alpha_len {

@@ -287,6 +287,56 @@ pub fn contact_derivatives(
     out
 }
 
+/// A contact point's position and velocity with ∂v/∂q, what a held contact's rows need.
+#[derive(Clone, Copy, Debug)]
+pub struct ContactVelocity {
+    /// p (m) and v = J q̇ (m/s), each `[x, z]`.
+    pub p: [f64; 2],
+    pub v: [f64; 2],
+    /// ∂p/∂q = ∂v/∂q̇ = J, and ∂v/∂q (2×NQ each).
+    pub J: SMatrix<f64, 2, NQ>,
+    pub dv_dq: SMatrix<f64, 2, NQ>,
+}
+
+/// The kinematics at (q, q̇) with dual numbers over q only: half the width of
+/// [`contact_derivatives`]' (v is linear in q̇, so ∂v/∂q̇ = J needs no dual part), computed once
+/// for all the contact points of one collocation point.
+pub struct VelocityKinematics {
+    kinematics: Kinematics<DualSVec64<NQ>>,
+    dq: VectorQ<DualSVec64<NQ>>,
+}
+
+impl VelocityKinematics {
+    pub fn new(model: &RobotModel, q: &VectorQ, dq: &VectorQ) -> Self {
+        type D = DualSVec64<NQ>;
+        let qd: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(q[i]).derivative(i));
+        let dqd: VectorQ<D> = dq.map(D::from_re);
+        VelocityKinematics {
+            kinematics: Kinematics::new(model, &qd, &dqd),
+            dq: dqd,
+        }
+    }
+
+    /// Position, velocity and their Jacobians of `point`.
+    pub fn contact(&self, model: &RobotModel, point: ContactPoint) -> ContactVelocity {
+        let pk = self.kinematics.contact(model, point);
+        let v = pk.J * self.dq;
+        let mut out = ContactVelocity {
+            p: [pk.p.x.re, pk.p.y.re],
+            v: [v.x.re, v.y.re],
+            J: pk.J.map(|x| x.re),
+            dv_dq: SMatrix::zeros(),
+        };
+        for k in 0..2 {
+            let ev = v[k].eps.unwrap_generic(Const::<NQ>, U1);
+            for j in 0..NQ {
+                out.dv_dq[(k, j)] = ev[j];
+            }
+        }
+        out
+    }
+}
+
 /// Exact Jacobians of a reset map: q̇⁺(q, q̇⁻) and the impulses δF(q, q̇⁻) (padded to 4 rows).
 #[derive(Clone, Copy, Debug)]
 pub struct ResetDerivatives {

@@ -12,7 +12,7 @@ mod common;
 use common::{random_q, random_u, random_vector, rng};
 use gaitlab_sim::derivatives::{
     contact_derivatives, point, point_residual_hvp, point_residual_jacobian, point_residuals,
-    reset_derivatives, PointVariables,
+    reset_derivatives, PointVariables, VelocityKinematics,
 };
 use gaitlab_sim::domain::Domain;
 use gaitlab_sim::kinematics::{Body, ContactPoint, Kinematics};
@@ -216,6 +216,45 @@ fn contact_derivatives_match_differences() {
         put(&mut exact, 4, 18, &d.J);
         assert_close(&format!("{c:?}"), &exact, &fd, 1e-6);
         assert!(d.dv_dq.abs().max() > 1e-3 && d.da_ddq.abs().max() > 1e-3);
+    }
+}
+
+/// The held-contact kinematics (dual numbers over q only): p, v and their Jacobians against
+/// central differences of the plain kinematics, for every contact point (H = 1e-6 on O(1)
+/// angles gives truncation O(H²) and rounding O(ε/H) ≈ 1e-10, so 1e-6 is a wide margin).
+#[test]
+fn velocity_kinematics_match_differences() {
+    let m = RobotModel::planar7();
+    let mut r = rng(16);
+    let q = random_q(&m, &mut r);
+    let dq = random_vector::<9>(&mut r, 2.0);
+    let kin = VelocityKinematics::new(&m, &q, &dq);
+    for c in ContactPoint::ALL {
+        let d = kin.contact(&m, c);
+        let f = |x: &DVector<f64>| {
+            let s = x.as_slice();
+            let (q, dq) = (
+                VectorQ::from_column_slice(&s[..9]),
+                VectorQ::from_column_slice(&s[9..]),
+            );
+            let pk = Kinematics::new(&m, &q, &dq).contact(&m, c);
+            let v = pk.J * dq;
+            DVector::from_vec(vec![pk.p.x, pk.p.y, v.x, v.y])
+        };
+        let mut x = DVector::zeros(18);
+        x.rows_mut(0, 9).copy_from(&q);
+        x.rows_mut(9, 9).copy_from(&dq);
+        let values = f(&x);
+        assert_eq!(
+            [values[0], values[1], values[2], values[3]],
+            [d.p[0], d.p[1], d.v[0], d.v[1]]
+        );
+        let mut exact = DMatrix::zeros(4, 18);
+        exact.view_mut((0, 0), (2, 9)).copy_from(&d.J);
+        exact.view_mut((2, 0), (2, 9)).copy_from(&d.dv_dq);
+        exact.view_mut((2, 9), (2, 9)).copy_from(&d.J);
+        assert_close(&format!("{c:?}"), &exact, &fd_jacobian(f, &x, H), 1e-6);
+        assert!(d.dv_dq.abs().max() > 1e-3, "{c:?}: ∂v/∂q is zero");
     }
 }
 
