@@ -26,6 +26,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Par, Side};
+use multiversion::multiversion;
 use nalgebra::DMatrix;
 
 /// Shift of the (2,2) block that makes K quasi-definite, and the dynamic regularization of
@@ -174,19 +175,21 @@ impl Rows {
 /// remainder loop (the column blocks are padded to it).
 const LANES: usize = 8;
 
-/// a −= s·b, entry by entry, in blocks of [`LANES`].
-#[inline]
+/// a −= s·b, entry by entry, in blocks of [`LANES`]. Each block of b is copied before a's is
+/// updated, which tells the compiler that they do not overlap, so the block is one vector
+/// operation.
+#[inline(always)]
 fn subtract_scaled(a: &mut [f64], s: f64, b: &[f64]) {
-    let done = a.len() / LANES * LANES;
-    for (x, y) in a[..done]
-        .chunks_exact_mut(LANES)
-        .zip(b[..done].chunks_exact(LANES))
-    {
+    let (a_blocks, a_rest) = a.as_chunks_mut::<LANES>();
+    let (b_blocks, b_rest) = b.as_chunks::<LANES>();
+    for (x, y) in a_blocks.iter_mut().zip(b_blocks) {
+        let (y, mut v) = (*y, *x);
         for l in 0..LANES {
-            x[l] -= s * y[l];
+            v[l] -= s * y[l];
         }
+        *x = v;
     }
-    for (x, y) in a[done..].iter_mut().zip(&b[done..]) {
+    for (x, y) in a_rest.iter_mut().zip(b_rest) {
         *x -= s * y;
     }
 }
@@ -356,9 +359,7 @@ impl NullSpace {
                 }
             }
             let mut rhs = Rows::zeros(n + self.m, width);
-            for &(row, col, value) in &self.jacobian {
-                subtract_scaled(rhs.row_mut(self.position[n + row]), -value, v_rows.row(col));
-            }
+            subtract_jacobian_product(&self.jacobian, &self.position[n..], &v_rows, &mut rhs);
             self.refined_in_order(rhs, REPROJECTION_REFINEMENT_STEPS)
         };
         let half = k / 2;
@@ -410,34 +411,10 @@ impl NullSpace {
 
     /// y ← L⁻ᵀ D⁻¹ L⁻¹ y on the factor's own order.
     fn ldlt_solve(&self, y: &mut Rows) {
-        let k = y.k;
-        if k == 1 {
+        if y.k == 1 {
             return self.ldlt_solve_one(&mut y.data);
         }
-        let dim = self.order.len();
-        for j in 0..dim {
-            let entries = self.col_ptr[j] + 1..self.col_ptr[j + 1];
-            let (head, tail) = y.data.split_at_mut((j + 1) * k);
-            let yj = &head[j * k..];
-            if yj.iter().all(|v| *v == 0.0) {
-                continue;
-            }
-            for p in entries {
-                let i = self.row_idx[p] - j - 1;
-                subtract_scaled(&mut tail[i * k..(i + 1) * k], self.values[p], yj);
-            }
-        }
-        for j in (0..dim).rev() {
-            let diagonal = self.col_ptr[j];
-            let (head, tail) = y.data.split_at_mut((j + 1) * k);
-            let yj = &mut head[j * k..];
-            let d = self.values[diagonal];
-            yj.iter_mut().for_each(|v| *v /= d);
-            for p in diagonal + 1..self.col_ptr[j + 1] {
-                let i = self.row_idx[p] - j - 1;
-                subtract_scaled(yj, self.values[p], &tail[i * k..(i + 1) * k]);
-            }
-        }
+        ldlt_solve_rows(&self.col_ptr, &self.row_idx, &self.values, y);
     }
 
     /// [`NullSpace::ldlt_solve`] for one right-hand side, skipping its zero entries in the
@@ -461,15 +438,76 @@ impl NullSpace {
             y[j] = v;
         }
     }
-
     /// r −= P K Pᵀ x with the unshifted K, x and r in the factor's order.
     fn subtract_product(&self, x: &Rows, r: &mut Rows) {
-        for &i in &self.position[..self.n] {
-            subtract_scaled(r.row_mut(i), 1.0, x.row(i));
+        subtract_product_rows(&self.position[..self.n], &self.permuted_jacobian, x, r);
+    }
+}
+
+/// The row kernels below are compiled twice, for the baseline x86-64 (SSE2) and for AVX2, and
+/// run as the CPU allows (detected once): their blocks of [`LANES`] are then two 4-wide vector
+/// operations instead of four 2-wide ones. The operations and their order are the same, and
+/// Rust contracts no a·b + c into an FMA, so the bits are too. Measured on P1's matrix: the
+/// re-projection of its 77 columns 5.8 → 3.6–4.6 ms (AVX-512: 4.5–4.9 ms).
+///
+/// y ← L⁻ᵀ D⁻¹ L⁻¹ y for the simplicial factor (`col_ptr`, `row_idx`, `values`: column j's
+/// diagonal D_jj first, then L's entries below it), y's rows in the factor's order.
+#[multiversion(targets("x86_64+avx2"))]
+fn ldlt_solve_rows(col_ptr: &[usize], row_idx: &[usize], values: &[f64], y: &mut Rows) {
+    let k = y.k;
+    let dim = col_ptr.len() - 1;
+    for j in 0..dim {
+        let entries = col_ptr[j] + 1..col_ptr[j + 1];
+        let (head, tail) = y.data.split_at_mut((j + 1) * k);
+        let yj = &head[j * k..];
+        if yj.iter().all(|v| *v == 0.0) {
+            continue;
         }
-        for &(row, col, v) in &self.permuted_jacobian {
-            subtract_scaled(r.row_mut(col), v, x.row(row));
-            subtract_scaled(r.row_mut(row), v, x.row(col));
+        for p in entries {
+            let i = row_idx[p] - j - 1;
+            subtract_scaled(&mut tail[i * k..(i + 1) * k], values[p], yj);
         }
+    }
+    for j in (0..dim).rev() {
+        let diagonal = col_ptr[j];
+        let (head, tail) = y.data.split_at_mut((j + 1) * k);
+        let yj = &mut head[j * k..];
+        let d = values[diagonal];
+        yj.iter_mut().for_each(|v| *v /= d);
+        for p in diagonal + 1..col_ptr[j + 1] {
+            let i = row_idx[p] - j - 1;
+            subtract_scaled(yj, values[p], &tail[i * k..(i + 1) * k]);
+        }
+    }
+}
+
+/// r −= P K Pᵀ x for the unshifted K: its identity block on the rows `identity`, and J_E's
+/// entries (row, column, value) at their permuted places in both of K's off-diagonal blocks.
+#[multiversion(targets("x86_64+avx2"))]
+fn subtract_product_rows(
+    identity: &[usize],
+    permuted_jacobian: &[(usize, usize, f64)],
+    x: &Rows,
+    r: &mut Rows,
+) {
+    for &i in identity {
+        subtract_scaled(r.row_mut(i), 1.0, x.row(i));
+    }
+    for &(row, col, v) in permuted_jacobian {
+        subtract_scaled(r.row_mut(col), v, x.row(row));
+        subtract_scaled(r.row_mut(row), v, x.row(col));
+    }
+}
+
+/// rhs += J_E v, row i of J_E v going to rhs's row `rows[i]` (J_E as (i, j, value), v by rows).
+#[multiversion(targets("x86_64+avx2"))]
+fn subtract_jacobian_product(
+    jacobian: &[(usize, usize, f64)],
+    rows: &[usize],
+    v: &Rows,
+    rhs: &mut Rows,
+) {
+    for &(row, col, value) in jacobian {
+        subtract_scaled(rhs.row_mut(rows[row]), -value, v.row(col));
     }
 }

@@ -32,6 +32,16 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     // virtual constraints, no check fails. (OA's torques by the QP: the minimum-norm solution
     // of an unconverged plan leaves OA's friction cone by ~14 N late in OA.)
     let gait = to_gait(&p, &r.x);
+    // The shipped P1 came from the release binary; this build (other optimization levels, and
+    // whichever vector kernels this CPU selects) must find the same bits: the same IEEE
+    // operations in the same order, whatever the compiler made of them.
+    let shipped =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gaits/p1-planar7-v0.20.json");
+    let shipped = gaitlab_sim::gait::Gait::from_file(&shipped).expect("the shipped P1");
+    assert_eq!(gait.step_length, shipped.step_length);
+    assert_eq!(gait.durations, shipped.durations);
+    assert_eq!(gait.outputs, shipped.outputs);
+    assert_eq!(gait.initial_state, shipped.initial_state);
     let opts = SimOptions {
         steps: 3,
         torque_solver: TorqueSolver::Qp,
