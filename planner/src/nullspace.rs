@@ -490,6 +490,17 @@ fn subtract_product_rows(
     x: &Rows,
     r: &mut Rows,
 ) {
+    if x.k == 1 {
+        let (x, r) = (&x.data, &mut r.data);
+        for &i in identity {
+            r[i] -= x[i];
+        }
+        for &(row, col, v) in permuted_jacobian {
+            r[col] -= v * x[row];
+            r[row] -= v * x[col];
+        }
+        return;
+    }
     for &i in identity {
         subtract_scaled(r.row_mut(i), 1.0, x.row(i));
     }
