@@ -6,7 +6,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitlab::sim::derivatives::{
     contact_derivatives, point, point_residual_hvp, point_residual_jacobian, PointResiduals,
-    PointVariables,
+    PointVariables, VelocityKinematics,
 };
 use gaitlab::sim::dynamics::{constrained_dynamics, mass_matrix_and_bias};
 use gaitlab::sim::reset::{reset_map, Impact};
@@ -63,6 +63,18 @@ fn bench_derivatives(c: &mut Criterion) {
     c.bench_function("point residual HVP OA", |b| {
         b.iter(|| point_residual_hvp(&m, Domain::OA.contacts(), black_box(&z), &w, &v))
     });
+    c.bench_function(
+        "held-contact kinematics (both stance points, dual over q)",
+        |b| {
+            b.iter(|| {
+                let kin = VelocityKinematics::new(&m, black_box(&q), black_box(&dq));
+                (
+                    kin.contact(&m, ContactPoint::StToe),
+                    kin.contact(&m, ContactPoint::StHeel),
+                )
+            })
+        },
+    );
     c.bench_function("contact derivatives (one point)", |b| {
         b.iter(|| {
             contact_derivatives(
