@@ -438,6 +438,7 @@ impl NullSpace {
             y[j] = v;
         }
     }
+
     /// r −= P K Pᵀ x with the unshifted K, x and r in the factor's order.
     fn subtract_product(&self, x: &Rows, r: &mut Rows) {
         subtract_product_rows(&self.position[..self.n], &self.permuted_jacobian, x, r);
@@ -448,7 +449,7 @@ impl NullSpace {
 /// run as the CPU allows (detected once): their blocks of [`LANES`] are then two 4-wide vector
 /// operations instead of four 2-wide ones. The operations and their order are the same, and
 /// Rust contracts no a·b + c into an FMA, so the bits are too. Measured on P1's matrix: the
-/// re-projection of its 77 columns 5.8 → 3.6–4.6 ms (AVX-512: 4.5–4.9 ms).
+/// re-projection of its 77 columns 5.8 → 3.0 ms (AVX-512 for the solve alone: 4.5–4.9 ms).
 ///
 /// y ← L⁻ᵀ D⁻¹ L⁻¹ y for the simplicial factor (`col_ptr`, `row_idx`, `values`: column j's
 /// diagonal D_jj first, then L's entries below it), y's rows in the factor's order.
