@@ -359,7 +359,7 @@ impl NullSpace {
                 }
             }
             let mut rhs = Rows::zeros(n + self.m, width);
-            subtract_jacobian_product(&self.jacobian, &self.position[n..], &v_rows, &mut rhs);
+            add_jacobian_product(&self.jacobian, &self.position[n..], &v_rows, &mut rhs);
             self.refined_in_order(rhs, REPROJECTION_REFINEMENT_STEPS)
         };
         let half = k / 2;
@@ -513,7 +513,7 @@ fn subtract_product_rows(
 
 /// rhs += J_E v, row i of J_E v going to rhs's row `rows[i]` (J_E as (i, j, value), v by rows).
 #[multiversion(targets("x86_64+avx2"))]
-fn subtract_jacobian_product(
+fn add_jacobian_product(
     jacobian: &[(usize, usize, f64)],
     rows: &[usize],
     v: &Rows,
