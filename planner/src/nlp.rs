@@ -15,8 +15,8 @@ pub struct HessianBlock {
     pub values: DMatrix<f64>,
 }
 
-/// A problem for [`crate::sqp::solve`].
-pub trait Nlp {
+/// A problem for [`crate::sqp::solve`] (`Sync`: the solver runs on rayon's threads).
+pub trait Nlp: Sync {
     /// Number of variables.
     fn n(&self) -> usize;
     /// Number of equality rows g_E (the first rows of g).

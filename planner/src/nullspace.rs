@@ -66,12 +66,10 @@ pub struct NullSpace {
     pattern: AugmentedPattern,
 }
 
-/// The upper triangle of K − δ·diag(0, I): its pattern, the (row, column) of every J_E triplet
-/// it was built from, and where each of its values goes.
+/// The upper triangle of K − δ·diag(0, I): its pattern, and where each of its values goes.
 struct AugmentedPattern {
     symbolic: SymbolicSparseColMat<usize>,
     argsort: Argsort<usize>,
-    entries: Vec<(usize, usize)>,
 }
 
 impl AugmentedPattern {
@@ -81,21 +79,7 @@ impl AugmentedPattern {
         pairs.extend((0..n + m).map(|j| Pair::new(j, j)));
         let (symbolic, argsort) = SymbolicSparseColMat::try_new_from_indices(n + m, n + m, &pairs)
             .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))?;
-        let entries = jacobian.iter().map(|&(i, j, _)| (i, j)).collect();
-        Ok(AugmentedPattern {
-            symbolic,
-            argsort,
-            entries,
-        })
-    }
-
-    fn matches(&self, jacobian: &[(usize, usize, f64)]) -> bool {
-        self.entries.len() == jacobian.len()
-            && self
-                .entries
-                .iter()
-                .zip(jacobian)
-                .all(|(&(i, j), &(r, c, _))| i == r && j == c)
+        Ok(AugmentedPattern { symbolic, argsort })
     }
 
     /// K − δ·diag(0, I) for J_E given by triplets in the pattern's order.
@@ -170,6 +154,10 @@ impl Rows {
         }
     }
 }
+
+/// The refined minimum-norm solve's cost in columns of the unrefined multi-column solve
+/// (measured on P1: 2.3 against 0.12 ms per column).
+const MINIMUM_NORM_COLUMNS: usize = 16;
 
 /// The block width of the row kernels: 8 doubles, so that the compiler's vector code has no
 /// remainder loop (the column blocks are padded to it).
@@ -260,15 +248,30 @@ impl NullSpace {
     /// Refactors K for a new J_E: numerically only when its triplets come in the same pattern
     /// and order as before (an NLP's Jacobian code emits them so), from scratch otherwise.
     pub fn refactor(&mut self, triplets: &[(usize, usize, f64)]) -> Result<(), NullSpaceError> {
-        let jacobian: Vec<(usize, usize, f64)> =
-            triplets.iter().copied().filter(|t| t.0 < self.m).collect();
-        if !self.pattern.matches(&jacobian) {
+        if !self.update_values(triplets) {
             *self = NullSpace::new(self.n, self.m, triplets)?;
             return Ok(());
         }
-        let k = self.pattern.matrix(self.n, self.m, &jacobian)?;
-        self.set_jacobian(jacobian);
+        let k = self.pattern.matrix(self.n, self.m, &self.jacobian)?;
         self.factor_matrix(&k)
+    }
+
+    /// Copies the values of J_E's triplets (rows < m_E) into the stored ones, in place; false
+    /// when their pattern or order differs from the stored one's (the values are then partly
+    /// overwritten, and the caller factors from scratch). In place, because copying the
+    /// triplets and rebuilding their permuted copy cost 1–1.4 ms of a 5 ms refactorization on P1.
+    fn update_values(&mut self, triplets: &[(usize, usize, f64)]) -> bool {
+        let mut rows = triplets.iter().filter(|t| t.0 < self.m);
+        for (own, permuted) in self.jacobian.iter_mut().zip(&mut self.permuted_jacobian) {
+            match rows.next() {
+                Some(&(i, j, v)) if (i, j) == (own.0, own.1) => {
+                    own.2 = v;
+                    permuted.2 = v;
+                }
+                _ => return false,
+            }
+        }
+        rows.next().is_none()
     }
 
     fn factor_matrix(&mut self, k: &SparseColMat<usize, f64>) -> Result<(), NullSpaceError> {
@@ -348,8 +351,32 @@ impl NullSpace {
     /// J_E p is as small as after three refinement steps of [`NullSpace::project`], and p is
     /// within about 1e-4 ‖c‖ of the orthogonal projection (`tests/nullspace.rs`).
     pub fn reproject(&self, v: &DMatrix<f64>) -> DMatrix<f64> {
+        self.reproject_beside(v, v.ncols() / 2, || ()).0
+    }
+
+    /// [`NullSpace::reproject`], and the minimum-norm solution of J_E p = b
+    /// ([`NullSpace::minimum_norm`]) on the same two threads. The thread that solves for p takes
+    /// fewer of the columns: measured on P1, the refined single solve costs about as much as
+    /// [`MINIMUM_NORM_COLUMNS`] columns of the unrefined multi-column one.
+    pub fn reproject_and_minimum_norm(
+        &self,
+        v: &DMatrix<f64>,
+        b: &[f64],
+    ) -> (DMatrix<f64>, Vec<f64>) {
+        let split = (v.ncols() + MINIMUM_NORM_COLUMNS).div_ceil(2 * LANES) * LANES;
+        self.reproject_beside(v, split.min(v.ncols()), || self.minimum_norm(b))
+    }
+
+    /// The re-projection of columns `0..split` on one thread, and of the others after `beside`
+    /// on the other.
+    fn reproject_beside<T: Send>(
+        &self,
+        v: &DMatrix<f64>,
+        split: usize,
+        beside: impl FnOnce() -> T + Send,
+    ) -> (DMatrix<f64>, T) {
         let (n, k) = (self.n, v.ncols());
-        // Each half builds its right-hand side J_E v directly in the factor's order.
+        // Each part builds its right-hand side J_E v directly in the factor's order.
         let corrections = |columns: std::ops::Range<usize>| -> Rows {
             let width = columns.len().div_ceil(LANES) * LANES;
             let mut v_rows = Rows::zeros(n, width);
@@ -362,17 +389,23 @@ impl NullSpace {
             add_jacobian_product(&self.jacobian, &self.position[n..], &v_rows, &mut rhs);
             self.refined_in_order(rhs, REPROJECTION_REFINEMENT_STEPS)
         };
-        let half = k / 2;
-        let (left, right) = rayon::join(|| corrections(0..half), || corrections(half..k));
-        DMatrix::from_fn(n, k, |i, j| {
+        let (left, (right, other)) = rayon::join(
+            || corrections(0..split),
+            || {
+                let other = beside();
+                (corrections(split..k), other)
+            },
+        );
+        let projected = DMatrix::from_fn(n, k, |i, j| {
             let row = self.position[i];
-            let c = if j < half {
+            let c = if j < split {
                 left.row(row)[j]
             } else {
-                right.row(row)[j - half]
+                right.row(row)[j - split]
             };
             v[(i, j)] - c
-        })
+        });
+        (projected, other)
     }
 
     /// [`NullSpace::solve_refined`] on the two halves of the columns in parallel (rayon): the

@@ -238,5 +238,6 @@ fn solve_qp(
         curvature: 0.0,
         restricted: false,
         status: qp.solution.status,
+        full_trial: None,
     }
 }

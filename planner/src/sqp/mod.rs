@@ -223,6 +223,16 @@ struct Step {
     /// the infeasibility does not show local infeasibility).
     restricted: bool,
     status: SolverStatus,
+    /// The full step's trial, when the model evaluated it already (beside its multipliers).
+    full_trial: Option<FullTrial>,
+}
+
+/// The full step's trial point x + d (within the bounds), its values, and the model's
+/// second-order correction for them.
+struct FullTrial {
+    x: Vec<f64>,
+    values: Values,
+    correction: Option<Vec<f64>>,
 }
 
 impl Step {
@@ -234,6 +244,7 @@ impl Step {
             curvature: 0.0,
             restricted: false,
             status,
+            full_trial: None,
         }
     }
 }
@@ -292,6 +303,13 @@ impl Values {
             jac,
         }
     }
+}
+
+/// The point `x` clamped into the bounds.
+fn within(x: impl Iterator<Item = f64>, bounds: &Bounds) -> Vec<f64> {
+    x.enumerate()
+        .map(|(j, xi)| xi.clamp(bounds.0[j], bounds.1[j]))
+        .collect()
 }
 
 fn evaluate_values(nlp: &dyn Nlp, x: &[f64]) -> Values {
@@ -471,6 +489,10 @@ fn column_scales(nlp: &dyn Nlp, x0: &[f64]) -> Vec<f64> {
 
 /// Solves `nlp` from `x0` (clamped into the bounds).
 pub fn solve(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
+    rayon::scope(|_| solve_on_worker(nlp, x0, settings))
+}
+
+fn solve_on_worker(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpResult {
     let scale = settings.objective_scale;
     if scale == 1.0 && !settings.scale_variables {
         return solve_keeping_best(nlp, x0, settings);
@@ -582,7 +604,7 @@ fn solve_scaled(
             return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
         }
         let tq = Instant::now();
-        let qp = model.step(nlp, &x, &p, &w, &bounds, (10.0 * nu).clamp(1e3, 1e5));
+        let mut qp = model.step(nlp, &x, &p, &w, &bounds, (10.0 * nu).clamp(1e3, 1e5));
         let qp_time = tq.elapsed().as_secs_f64();
         match qp.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
@@ -687,18 +709,19 @@ fn solve_scaled(
             }
         };
         let mut alpha = 1.0;
-        let clamp = |v: Vec<f64>| -> Vec<f64> {
-            v.into_iter()
-                .enumerate()
-                .map(|(j, xi)| xi.clamp(bounds.0[j], bounds.1[j]))
-                .collect()
+        let (full, full_point, correction) = match qp.full_trial.take() {
+            Some(t) => (t.x, t.values, Some(t.correction)),
+            None => {
+                let full = within(x.iter().zip(&qp.d).map(|(xi, di)| xi + di), &bounds);
+                let values = evaluate_values(nlp, &full);
+                (full, values, None)
+            }
         };
-        let full: Vec<f64> = clamp(x.iter().zip(&qp.d).map(|(xi, di)| xi + di).collect());
-        let full_point = evaluate_values(nlp, &full);
         let mut corrected = None;
         if !accept(&full_point, 1.0) {
-            if let Some(dc) = model.correction(nlp, &p, &full_point.g) {
-                let trial = clamp(full.iter().zip(&dc).map(|(a, b)| a + b).collect());
+            let correction = correction.unwrap_or_else(|| model.correction(nlp, &p, &full_point.g));
+            if let Some(dc) = correction {
+                let trial = within(full.iter().zip(&dc).map(|(a, b)| a + b), &bounds);
                 let pt = evaluate_values(nlp, &trial);
                 if accept(&pt, 1.0) {
                     corrected = Some((trial, pt));

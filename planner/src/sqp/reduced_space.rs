@@ -31,7 +31,7 @@ use nalgebra::{DMatrix, DVector, DVectorViewMut};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Bounds, Point, ReducedQpMethod, Step, StepModel};
+use super::{Bounds, FullTrial, Point, ReducedQpMethod, Step, StepModel};
 use crate::dense_qp::{self, DenseQp};
 use crate::nlp::{HessianBlock, Nlp};
 use crate::nullspace::NullSpace;
@@ -110,15 +110,18 @@ impl ReducedSpaceQp {
         // The first basis projects random directions; later ones correct the previous basis,
         // which the last step moved only slightly off the new null space.
         let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-        let (z, p_y) = rayon::join(
-            || match &self.basis {
-                Some(old) => orthonormal(&ns.reproject(old), 1),
-                None => orthonormal(&ns.project(&random_directions(n, r)), 2),
-            },
-            || ns.minimum_norm(&minus_g),
-        );
+        let (z, p_y) = match &self.basis {
+            Some(old) => {
+                let (z, p_y) = ns.reproject_and_minimum_norm(old, &minus_g);
+                (orthonormal(&z, 1), p_y)
+            }
+            None => rayon::join(
+                || orthonormal(&ns.project(&random_directions(n, r)), 2),
+                || ns.minimum_norm(&minus_g),
+            ),
+        };
         if let Some(old) = &self.basis {
-            let t = z.transpose() * old;
+            let t = product_by_columns(&z.transpose(), old);
             self.hessian = &t * &self.hessian * t.transpose();
         }
         self.basis = Some(z);
@@ -192,8 +195,23 @@ impl StepModel for ReducedSpaceQp {
             *di += v;
         }
         let (mut w_new, bound_z) = qp.multipliers(&solution, n, ni);
-        equality_multipliers(ns, p, ne, &mut w_new, &bound_z);
         self.inequality_jacobian = qp.jz.clone();
+        // The full step's trial and its correction need the factorization but not the
+        // multipliers: the other thread evaluates them meanwhile.
+        let this = &*self;
+        let ((), full_trial) = rayon::join(
+            || equality_multipliers(ns, p, ne, &mut w_new, &bound_z),
+            || {
+                let x = super::within(x.iter().zip(&d).map(|(xi, di)| xi + di), bounds);
+                let values = super::evaluate_values(nlp, &x);
+                let correction = this.correction(nlp, p, &values.g);
+                FullTrial {
+                    x,
+                    values,
+                    correction,
+                }
+            },
+        );
         Step {
             d,
             w: w_new,
@@ -201,6 +219,7 @@ impl StepModel for ReducedSpaceQp {
             curvature: p_z.dot(&(&self.hessian * p_z)),
             restricted,
             status: solution.status,
+            full_trial: Some(full_trial),
         }
     }
 
@@ -711,10 +730,10 @@ fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
 /// for Cholesky.
 fn orthonormal(a: &DMatrix<f64>, passes: usize) -> DMatrix<f64> {
     let once = |a: &DMatrix<f64>| -> Option<DMatrix<f64>> {
-        let r_t = (a.transpose() * a).cholesky()?.l();
+        let r_t = product_by_columns(&a.transpose(), a).cholesky()?.l();
         let identity = DMatrix::identity(a.ncols(), a.ncols());
         let r_inverse = r_t.transpose().solve_upper_triangular(&identity)?;
-        Some(a * r_inverse)
+        Some(product_by_rows(a, &r_inverse))
     };
     let mut q = Some(a.clone());
     for _ in 0..passes {
@@ -734,6 +753,33 @@ fn orthonormal(a: &DMatrix<f64>, passes: usize) -> DMatrix<f64> {
     q
 }
 
+/// a·b with b's columns in two halves on two threads. Each entry's sum runs in the same order
+/// as in one product, so the bits are the same.
+fn product_by_columns(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let half = b.ncols() / 2;
+    let (left, right) = rayon::join(
+        || a * b.columns(0, half),
+        || a * b.columns(half, b.ncols() - half),
+    );
+    let mut out = DMatrix::zeros(a.nrows(), b.ncols());
+    out.columns_mut(0, half).copy_from(&left);
+    out.columns_mut(half, b.ncols() - half).copy_from(&right);
+    out
+}
+
+/// a·b with a's rows in two halves on two threads (bits as in [`product_by_columns`]).
+fn product_by_rows(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let half = a.nrows() / 2;
+    let (top, bottom) = rayon::join(
+        || a.rows(0, half) * b,
+        || a.rows(half, a.nrows() - half) * b,
+    );
+    let mut out = DMatrix::zeros(a.nrows(), b.ncols());
+    out.rows_mut(0, half).copy_from(&top);
+    out.rows_mut(half, a.nrows() - half).copy_from(&bottom);
+    out
+}
+
 fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
     DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
@@ -742,6 +788,18 @@ fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The two-thread products give the bits of the one-thread product (the basis, and with it
+    /// every iterate, depends on them).
+    #[test]
+    fn split_products_equal_the_plain_product_to_the_bit() {
+        let a = random_directions(301, 77);
+        let b = DMatrix::from_fn(77, 77, |i, j| ((i * 31 + j * 17) % 23) as f64 / 7.0 - 1.5);
+        assert_eq!(product_by_rows(&a, &b), &a * &b);
+        let at = a.transpose();
+        assert_eq!(product_by_columns(&at, &a), &at * &a);
+        assert!((&at * &a).amax() > 1.0);
+    }
 
     /// An orthonormal Z (n × r) of random directions, and a p_y orthogonal to it scaled so that
     /// its largest entry is `top`.
