@@ -9,7 +9,8 @@
 //! turn negative, so every iterate is optimal for the rows it has made active. The
 //! factorization is J (n × n) with G⁻¹ = J Jᵀ and Jᵀ N_A = [R; 0] (N_A the active normals, R
 //! upper triangular), updated by Givens rotations: O(n²) per change of the active set, plus
-//! O(mn) per addition to find the next violated row. For the reduced SQP's QP (n ≈ 80, m ≈ 2000,
+//! O(mn) per addition to find the next violated row (less: rows that certainly hold since the
+//! last full product are skipped). For the reduced SQP's QP (n ≈ 80, m ≈ 2000,
 //! a few dozen active rows) that is far below an interior-point method's O(mn²) per iteration.
 
 use nalgebra::{DMatrix, DVector};
@@ -165,7 +166,8 @@ pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQ
     };
     let norms: Vec<f64> = (0..m).map(|i| qp.normals.column(i).norm()).collect();
     let mut changes = 0;
-    while let Some(p) = most_violated(qp, &norms, &x) {
+    let mut reference = None;
+    while let Some(p) = most_violated(qp, &norms, &x, &mut reference) {
         let np = qp.normals.column(p);
         let mut up = 0.0;
         loop {
@@ -226,13 +228,66 @@ pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQ
     })
 }
 
+/// Nᵀx at some earlier x of the same solve: a row whose product there exceeds b_i by more than
+/// ‖N_i‖ ‖x − x_ref‖ (and a margin for round-off) holds at x too and need not be multiplied again.
+struct Reference {
+    x: DVector<f64>,
+    norm: f64,
+    products: DVector<f64>,
+}
+
+impl Reference {
+    fn at(qp: &DenseQp, x: &DVector<f64>) -> Reference {
+        Reference {
+            x: x.clone(),
+            norm: x.norm(),
+            products: qp.normals.tr_mul(x),
+        }
+    }
+}
+
+/// The rows [`most_violated`] recomputes before it takes a new reference point, as a fraction
+/// of all rows.
+const RECOMPUTED_FRACTION: usize = 4;
+
 /// The row with the most negative N_iᵀx − b_i relative to ‖N_i‖, if any violates its
-/// tolerance.
-fn most_violated(qp: &DenseQp, norms: &[f64], x: &DVector<f64>) -> Option<usize> {
-    let s = qp.normals.tr_mul(x);
+/// tolerance. Rows that certainly hold (by `reference`) are skipped; every other row's N_iᵀx is
+/// the column's dot product, as in Nᵀx, so the row found is the one a full product would give.
+fn most_violated(
+    qp: &DenseQp,
+    norms: &[f64],
+    x: &DVector<f64>,
+    reference: &mut Option<Reference>,
+) -> Option<usize> {
+    let m = qp.lower.len();
     let xn = x.norm();
+    let mut candidates = Vec::new();
+    if let Some(r) = reference.as_ref() {
+        let moved = (x - &r.x).norm();
+        for (i, (&si, &bi)) in r.products.iter().zip(qp.lower).enumerate() {
+            // fl(N_iᵀx) ≥ fl(N_iᵀx_ref) − ‖N_i‖ (‖x − x_ref‖ + γ (‖x‖ + ‖x_ref‖)), γ ≥ nε.
+            let reach = norms[i] * (moved + ROUND_OFF * (xn + r.norm));
+            let lower = si - bi - reach;
+            let margin = ROUND_OFF * (si.abs() + bi.abs() + reach);
+            if !(lower > margin) {
+                candidates.push(i);
+            }
+        }
+    }
+    if reference.is_none() || candidates.len() * RECOMPUTED_FRACTION > m {
+        *reference = Some(Reference::at(qp, x));
+        candidates = (0..m).collect();
+    }
+    let r = reference.as_ref().expect("set above");
+    let same_point = r.x == *x;
     let mut worst: Option<(usize, f64)> = None;
-    for (i, (&si, &bi)) in s.iter().zip(qp.lower).enumerate() {
+    for i in candidates {
+        let bi = qp.lower[i];
+        let si = if same_point {
+            r.products[i]
+        } else {
+            qp.normals.column(i).dot(x)
+        };
         let slack = si - bi;
         if slack >= -FEASIBILITY * (1.0 + bi.abs() + norms[i] * xn) {
             continue;
@@ -249,3 +304,7 @@ fn most_violated(qp: &DenseQp, norms: &[f64], x: &DVector<f64>) -> Option<usize>
     }
     worst.map(|(i, _)| i)
 }
+
+/// Bound on the relative round-off of a dot product of the QP's size (n ε for n up to ~10⁴),
+/// with room to spare; it only decides which rows are recomputed.
+const ROUND_OFF: f64 = 1e-11;

@@ -111,50 +111,73 @@ fn clarabel_reference(
     DVector::from_column_slice(&s.solution.x)
 }
 
+/// Asserts the KKT conditions of `solve`'s answer to 1e-11 and a non-trivial active set
+/// (`min_active` rows), then that clarabel finds the same x (unique: G is positive definite;
+/// clarabel's accuracy here is about 1e-9).
+fn assert_solves(
+    label: &str,
+    (g, a, normals, lower): &(DMatrix<f64>, DVector<f64>, DMatrix<f64>, Vec<f64>),
+    min_active: usize,
+) {
+    let s = solve(
+        &DenseQp {
+            hessian: g,
+            gradient: a,
+            normals,
+            lower,
+        },
+        10 * (g.nrows() + lower.len()),
+    )
+    .expect("solved");
+    let u = DVector::from_column_slice(&s.multipliers);
+    let slack = normals.tr_mul(&s.x) - DVector::from_column_slice(lower);
+    let active = u.iter().filter(|&&v| v > 0.0).count();
+    assert!(
+        active >= min_active,
+        "{label}: a non-trivial active set ({active})"
+    );
+    // Stationarity Gx + a − N u = 0, dual feasibility, primal feasibility, complementarity.
+    let stationarity = (g * &s.x + a - normals * &u).amax();
+    assert!(
+        stationarity < 1e-11,
+        "{label}: stationarity {stationarity:e}"
+    );
+    assert!(u.iter().all(|&v| v >= 0.0), "{label}: u ≥ 0");
+    assert!(
+        slack.min() > -1e-11,
+        "{label}: feasibility {:e}",
+        slack.min()
+    );
+    let complementarity = u.component_mul(&slack).amax();
+    assert!(
+        complementarity < 1e-11,
+        "{label}: complementarity {complementarity:e}"
+    );
+    let reference = clarabel_reference(g, a, normals, lower);
+    let err = (&s.x - &reference).amax();
+    assert!(err < 1e-6, "{label}: |x − x_clarabel| = {err:e}");
+}
+
 #[test]
 fn random_qps_meet_their_kkt_conditions_and_match_clarabel() {
     for (seed, duplicate) in [(1, false), (2, false), (3, true), (4, true)] {
-        let (n, m) = (12, 40);
-        let (g, a, normals, lower) = random_qp(n, m, seed, duplicate);
-        let s = solve(
-            &DenseQp {
-                hessian: &g,
-                gradient: &a,
-                normals: &normals,
-                lower: &lower,
-            },
-            1000,
-        )
-        .expect("solved");
-        let u = DVector::from_column_slice(&s.multipliers);
-        let slack = normals.tr_mul(&s.x) - DVector::from_column_slice(&lower);
-        let active = u.iter().filter(|&&v| v > 0.0).count();
-        assert!(
-            active >= 2,
-            "seed {seed}: a non-trivial active set ({active})"
-        );
-        // Stationarity Gx + a − N u = 0, dual feasibility, primal feasibility, complementarity.
-        let stationarity = (&g * &s.x + &a - &normals * &u).amax();
-        assert!(
-            stationarity < 1e-11,
-            "seed {seed}: stationarity {stationarity:e}"
-        );
-        assert!(u.iter().all(|&v| v >= 0.0), "seed {seed}: u ≥ 0");
-        assert!(
-            slack.min() > -1e-11,
-            "seed {seed}: feasibility {:e}",
-            slack.min()
-        );
-        let complementarity = u.component_mul(&slack).amax();
-        assert!(
-            complementarity < 1e-11,
-            "seed {seed}: complementarity {complementarity:e}"
-        );
-        // The solution is unique (G is positive definite), so an interior-point solver must
-        // find the same x; its accuracy is about 1e-9 here.
-        let reference = clarabel_reference(&g, &a, &normals, &lower);
-        let err = (&s.x - &reference).amax();
-        assert!(err < 1e-6, "seed {seed}: |x − x_clarabel| = {err:e}");
+        let qp = random_qp(12, 40, seed, duplicate);
+        assert_solves(&format!("seed {seed}"), &qp, 2);
+    }
+}
+
+/// Like the reduced SQP's QPs: many rows, most far from active, so that most rows are skipped
+/// by the reference product between additions (see `most_violated`).
+#[test]
+fn qps_with_many_slack_rows_meet_their_kkt_conditions() {
+    for seed in [5, 6] {
+        let (g, a, normals, mut lower) = random_qp(20, 2000, seed, false);
+        for (i, b) in lower.iter_mut().enumerate() {
+            if i % 20 != 0 {
+                *b -= 3.0;
+            }
+        }
+        assert_solves(&format!("seed {seed}"), &(g, a, normals, lower), 2);
     }
 }
 
