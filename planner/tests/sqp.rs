@@ -402,3 +402,32 @@ fn the_filter_line_search_solves_the_same_problems() {
     assert!((r.objective - 1.0 / 9.0).abs() < 1e-6);
     eprintln!("filter: HS71 and HS35 converged");
 }
+
+/// The reduced-space step runs on rayon's threads (the re-projection's columns, p_y, the
+/// multipliers beside the full step's trial, the split products, the output rows' Jacobian);
+/// each thread's share is computed as one thread would, so the iterates are the same bits on
+/// one thread and on three.
+#[test]
+fn the_iterates_do_not_depend_on_the_thread_count() {
+    use gaitlab_planner::problem::GaitProblem;
+    use gaitlab_planner::seed::{simulated_seed, SeedShape};
+    use gaitlab_sim::RobotModel;
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 4, 5);
+    let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 6);
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        pool.install(|| solve(&p, &x0, &settings))
+    };
+    let (one, three) = (on(1), on(3));
+    assert_eq!(one.log.len(), 6, "six iterations taken");
+    assert!(one.x != x0, "the iterates moved");
+    assert_eq!(one.x, three.x);
+    let objectives = |r: &gaitlab_planner::sqp::SqpResult| -> Vec<f64> {
+        r.log.iter().map(|l| l.objective).collect()
+    };
+    assert_eq!(objectives(&one), objectives(&three));
+}
