@@ -156,8 +156,9 @@ impl Rows {
 }
 
 /// The refined minimum-norm solve's cost in columns of the unrefined multi-column solve
-/// (measured on P1: 2.3 against 0.12 ms per column).
-const MINIMUM_NORM_COLUMNS: usize = 16;
+/// (measured on P1: 2.3 against 0.12 ms per column). On P1 the split falls at 48 of the 77
+/// columns (blocks of [`LANES`]), the other thread taking 29 after p.
+const MINIMUM_NORM_COLUMNS: usize = 19;
 
 /// The block width of the row kernels: 8 doubles, so that the compiler's vector code has no
 /// remainder loop (the column blocks are padded to it).

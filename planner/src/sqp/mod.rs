@@ -735,12 +735,7 @@ fn solve_scaled(
         } else {
             alpha = 0.5;
             loop {
-                let trial: Vec<f64> = x
-                    .iter()
-                    .zip(&qp.d)
-                    .enumerate()
-                    .map(|(j, (xi, di))| (xi + alpha * di).clamp(bounds.0[j], bounds.1[j]))
-                    .collect();
+                let trial = within(x.iter().zip(&qp.d).map(|(xi, di)| xi + alpha * di), &bounds);
                 let pt = evaluate_values(nlp, &trial);
                 if accept(&pt, alpha) {
                     break Some((trial, pt));
