@@ -20,6 +20,7 @@
 
 pub mod bfgs;
 pub mod check;
+pub mod coordinate_basis;
 pub mod dense_qp;
 pub mod layout;
 pub mod nlp;

@@ -1,9 +1,9 @@
 //! The reduced-space (null-space) QP step.
 //!
 //! At x the step is d = p_y + Z p_z. p_y is the minimum-norm solution of J_E p = −g_E and Z
-//! (n × r, r = n − m_E) an orthonormal basis of null(J_E), both from one factorization of the
-//! augmented matrix ([`crate::nullspace`]); where p_y would leave a variable's bounds it is moved
-//! back onto them within null(J_E) ([`within_bounds`]). p_z solves the dense QP
+//! (n × r, r = n − m_E) an orthonormal basis of null(J_E), both from one sparse LU of a square
+//! block of J_E ([`crate::coordinate_basis`]); where p_y would leave a variable's bounds it is
+//! moved back onto them within null(J_E) ([`within_bounds`]). p_z solves the dense QP
 //!
 //! min ½ p_zᵀ B p_z + (Zᵀ∇f)ᵀ p_z + ρ Σ t
 //! s.t. g_I + J_I p_y + J_I Z p_z + t ≥ 0,  lo − t ≤ x + p_y + Z p_z ≤ hi + t,  t ≥ 0,
@@ -21,7 +21,8 @@
 //! (Powell) on the reduced Lagrangian gradient, started from the problem's exact part. Z moves
 //! continuously: each iteration projects the previous basis onto the new null space and
 //! re-orthonormalizes it (Cholesky QR, positive diagonal), and B is carried over as T B Tᵀ with
-//! T = Z_newᵀ Z_old. Curvature pairs: s = Zᵀ(x⁺ − x), y = Zᵀ(∇L(x⁺, w⁺) − ∇L(x, w⁺)).
+//! T = Z_newᵀ Z_old (both in r × r algebra, [`CoordinateBasis::orthonormal_projection`]).
+//! Curvature pairs: s = Zᵀ(x⁺ − x), y = Zᵀ(∇L(x⁺, w⁺) − ∇L(x, w⁺)).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -32,9 +33,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{Bounds, FullTrial, Point, ReducedQpMethod, Step, StepModel};
+use crate::coordinate_basis::CoordinateBasis;
 use crate::dense_qp::{self, DenseQp};
 use crate::nlp::{HessianBlock, Nlp};
-use crate::nullspace::NullSpace;
 
 /// Smallest eigenvalue of B relative to its largest (and absolute, for a zero Hessian).
 const RELATIVE_FLOOR: f64 = 1e-6;
@@ -48,7 +49,7 @@ const BASIS_SEED: u64 = 1;
 
 /// The reduced model's state across iterations.
 pub(super) struct ReducedSpaceQp {
-    null_space: Option<NullSpace>,
+    coordinates: Option<CoordinateBasis>,
     /// Z at the last step.
     basis: Option<DMatrix<f64>>,
     /// B in the coordinates of `basis`.
@@ -81,7 +82,7 @@ impl ReducedSpaceQp {
     ) -> Self {
         let exact = !quasi_newton || nlp.quasi_newton_elements().iter().all(Option::is_none);
         ReducedSpaceQp {
-            null_space: None,
+            coordinates: None,
             basis: None,
             hessian: DMatrix::zeros(0, 0),
             exact,
@@ -95,37 +96,36 @@ impl ReducedSpaceQp {
         }
     }
 
-    /// Factors the augmented matrix at p and moves the basis to the new null space; p_y, the
-    /// minimum-norm solution of J_E p = −g_E, is solved meanwhile on the other thread.
+    /// Factors B at p and moves the basis to the new null space; p_y is the minimum-norm
+    /// solution of J_E p = −g_E.
+    ///
+    /// The first basis projects random directions, from which the split into basic and
+    /// nonbasic variables is chosen too; later ones project the previous basis, which the last
+    /// step moved only slightly off the new null space, and carry B over.
     fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<Vec<f64>, String> {
         let (n, ne) = (nlp.n(), nlp.n_eq());
-        match &mut self.null_space {
-            Some(ns) => ns.refactor(&p.jac).map_err(|e| e.to_string())?,
-            None => {
-                self.null_space = Some(NullSpace::new(n, ne, &p.jac).map_err(|e| e.to_string())?)
+        let lost_rank = || "the projected basis lost rank".to_string();
+        let z = match (&mut self.coordinates, &self.basis) {
+            (Some(cb), Some(old)) => {
+                cb.refactor(&p.jac, old).map_err(|e| e.to_string())?;
+                let (z, t) = cb.orthonormal_projection(old).ok_or_else(lost_rank)?;
+                self.hessian = &t * &self.hessian * t.transpose();
+                z
             }
-        }
-        let ns = self.null_space.as_ref().expect("factored above");
-        let r = n.saturating_sub(ne);
-        // The first basis projects random directions; later ones correct the previous basis,
-        // which the last step moved only slightly off the new null space.
-        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-        let (z, p_y) = match &self.basis {
-            Some(old) => {
-                let (z, p_y) = ns.reproject_and_minimum_norm(old, &minus_g);
-                (orthonormal(&z, 1), p_y)
+            _ => {
+                let random = random_directions(n, n.saturating_sub(ne));
+                let cb = CoordinateBasis::new(n, ne, &p.jac, &random).map_err(|e| e.to_string())?;
+                let cb = self.coordinates.insert(cb);
+                // Twice: one pass leaves Z orthonormal only to about κ(G)κ(S)ε, with S the
+                // random directions' projected Gram matrix.
+                let (z, _) = cb.orthonormal_projection(&random).ok_or_else(lost_rank)?;
+                cb.orthonormal_projection(&z).ok_or_else(lost_rank)?.0
             }
-            None => rayon::join(
-                || orthonormal(&ns.project(&random_directions(n, r)), 2),
-                || ns.minimum_norm(&minus_g),
-            ),
         };
-        if let Some(old) = &self.basis {
-            let t = product_by_columns(&z.transpose(), old);
-            self.hessian = &t * &self.hessian * t.transpose();
-        }
         self.basis = Some(z);
-        Ok(p_y)
+        let cb = self.coordinates.as_ref().expect("factored above");
+        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
+        Ok(cb.minimum_norm(&minus_g))
     }
 
     /// Zᵀ H Z (convexified) with H the problem's exact Hessian blocks at (x, w).
@@ -173,7 +173,7 @@ impl StepModel for ReducedSpaceQp {
                 self.hessian[(k, k)] += self.proximal;
             }
         }
-        let ns = self.null_space.as_ref().expect("factored");
+        let cb = self.coordinates.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
         let p_y = within_bounds(p_y, z, x, bounds);
         let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
@@ -200,7 +200,7 @@ impl StepModel for ReducedSpaceQp {
         // multipliers: the other thread evaluates them meanwhile.
         let this = &*self;
         let ((), full_trial) = rayon::join(
-            || equality_multipliers(ns, p, ne, &mut w_new, &bound_z),
+            || equality_multipliers(cb, p, ne, &mut w_new, &bound_z),
             || {
                 let x = super::within(x.iter().zip(&d).map(|(xi, di)| xi + di), bounds);
                 let values = super::evaluate_values(nlp, &x);
@@ -230,11 +230,11 @@ impl StepModel for ReducedSpaceQp {
     /// J_I (p_c + Z q) ≥ −g_I(x + d) follows from a dense QP in q (J_I Z is the step's).
     fn correction(&self, nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<Vec<f64>> {
         let ne = nlp.n_eq();
-        let (Some(ns), Some(z)) = (&self.null_space, &self.basis) else {
+        let (Some(cb), Some(z)) = (&self.coordinates, &self.basis) else {
             return super::second_order_correction(nlp, p, g_trial);
         };
         let minus_g: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
-        let mut d = ns.minimum_norm(&minus_g);
+        let mut d = cb.minimum_norm(&minus_g);
         let violated: Vec<usize> = (0..nlp.n_ineq())
             .filter(|&k| g_trial[ne + k] < 0.0)
             .collect();
@@ -627,7 +627,13 @@ impl<'a> ReducedQp<'a> {
 
 /// Sets w_E to the least-squares multipliers of c = ∇f + J_Iᵀw_I + z_bounds, so that
 /// ∇L = c + J_Eᵀw_E is the part of c in null(J_E).
-fn equality_multipliers(ns: &NullSpace, p: &Point, ne: usize, w: &mut [f64], bound_z: &[f64]) {
+fn equality_multipliers(
+    cb: &CoordinateBasis,
+    p: &Point,
+    ne: usize,
+    w: &mut [f64],
+    bound_z: &[f64],
+) {
     let mut c = p.grad.clone();
     for &(i, j, v) in &p.jac {
         if i >= ne {
@@ -637,7 +643,7 @@ fn equality_multipliers(ns: &NullSpace, p: &Point, ne: usize, w: &mut [f64], bou
     for (ci, zi) in c.iter_mut().zip(bound_z) {
         *ci += zi;
     }
-    let (mu, _) = ns.least_squares_multipliers(&c);
+    let (mu, _) = cb.least_squares_multipliers(&c);
     w[..ne].copy_from_slice(&mu);
 }
 
@@ -722,64 +728,6 @@ fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }
 
-/// Orthonormal columns spanning those of a: Q = a R⁻¹ with RᵀR = aᵀa (Cholesky QR), `passes`
-/// times. Q's departure from orthonormality is about κ(a)²ε per pass, so one pass serves the
-/// re-projected basis (orthonormal up to the O(step) correction, κ ≈ 1) and two the first,
-/// random one. R has a positive diagonal, so a basis that is already orthonormal maps to
-/// itself, as with QR. Householder QR (diagonal made positive) where aᵀa is too ill-conditioned
-/// for Cholesky.
-fn orthonormal(a: &DMatrix<f64>, passes: usize) -> DMatrix<f64> {
-    let once = |a: &DMatrix<f64>| -> Option<DMatrix<f64>> {
-        let r_t = product_by_columns(&a.transpose(), a).cholesky()?.l();
-        let identity = DMatrix::identity(a.ncols(), a.ncols());
-        let r_inverse = r_t.transpose().solve_upper_triangular(&identity)?;
-        Some(product_by_rows(a, &r_inverse))
-    };
-    let mut q = Some(a.clone());
-    for _ in 0..passes {
-        q = q.and_then(|q| once(&q));
-    }
-    if let Some(q) = q {
-        return q;
-    }
-    let qr = a.clone().qr();
-    let mut q = qr.q();
-    let r = qr.r();
-    for k in 0..q.ncols() {
-        if r[(k, k)] < 0.0 {
-            q.column_mut(k).neg_mut();
-        }
-    }
-    q
-}
-
-/// a·b with b's columns in two halves on two threads. Each entry's sum runs in the same order
-/// as in one product, so the bits are the same.
-fn product_by_columns(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
-    let half = b.ncols() / 2;
-    let (left, right) = rayon::join(
-        || a * b.columns(0, half),
-        || a * b.columns(half, b.ncols() - half),
-    );
-    let mut out = DMatrix::zeros(a.nrows(), b.ncols());
-    out.columns_mut(0, half).copy_from(&left);
-    out.columns_mut(half, b.ncols() - half).copy_from(&right);
-    out
-}
-
-/// a·b with a's rows in two halves on two threads (bits as in [`product_by_columns`]).
-fn product_by_rows(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
-    let half = a.nrows() / 2;
-    let (top, bottom) = rayon::join(
-        || a.rows(0, half) * b,
-        || a.rows(half, a.nrows() - half) * b,
-    );
-    let mut out = DMatrix::zeros(a.nrows(), b.ncols());
-    out.rows_mut(0, half).copy_from(&top);
-    out.rows_mut(half, a.nrows() - half).copy_from(&bottom);
-    out
-}
-
 fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
     DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
@@ -789,22 +737,10 @@ fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
 mod tests {
     use super::*;
 
-    /// The two-thread products give the bits of the one-thread product (the basis, and with it
-    /// every iterate, depends on them).
-    #[test]
-    fn split_products_equal_the_plain_product_to_the_bit() {
-        let a = random_directions(301, 77);
-        let b = DMatrix::from_fn(77, 77, |i, j| ((i * 31 + j * 17) % 23) as f64 / 7.0 - 1.5);
-        assert_eq!(product_by_rows(&a, &b), &a * &b);
-        let at = a.transpose();
-        assert_eq!(product_by_columns(&at, &a), &at * &a);
-        assert!((&at * &a).amax() > 1.0);
-    }
-
     /// An orthonormal Z (n × r) of random directions, and a p_y orthogonal to it scaled so that
     /// its largest entry is `top`.
     fn setup(n: usize, r: usize, top: f64) -> (DMatrix<f64>, Vec<f64>) {
-        let z = orthonormal(&random_directions(n, r), 2);
+        let z = random_directions(n, r).qr().q();
         let raw = DVector::from_fn(n, |i, _| (i as f64 * 1.3).sin());
         let p_y = &raw - &z * z.tr_mul(&raw);
         let p_y = &p_y * (top / p_y.amax());
