@@ -12,6 +12,7 @@ use gaitlab_planner::seed::{from_gait, simulated_seed, SeedShape};
 use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
 
 fn bench_plan(c: &mut Criterion) {
+    gaitlab::allocator::retain_freed_memory();
     let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 200);
     let p1 = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let seed = simulated_seed(&p1, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");

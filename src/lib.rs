@@ -8,6 +8,7 @@
 pub use gaitlab_planner as planner;
 pub use gaitlab_sim as sim;
 
+pub mod allocator;
 pub mod batch;
 pub mod cli;
 pub mod commands;

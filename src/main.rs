@@ -46,6 +46,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
 }
 
 fn main() {
+    gaitlab::allocator::retain_freed_memory();
     restore_sigpipe();
     let code = match run(Cli::parse()) {
         Ok(code) => code,

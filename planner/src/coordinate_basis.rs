@@ -357,27 +357,26 @@ impl CoordinateBasis {
         // M = C R⁻¹ = C L⁻ᵀ, i.e. L Mᵀ = Cᵀ.
         let m_t = l.solve_lower_triangular(&c.transpose())?;
         let m = m_t.transpose();
-        let rows = self.m / 2;
-        let (top, bottom) = rayon::join(
-            || self.x.rows(0, rows) * &m,
-            || self.x.rows(rows, self.m - rows) * &m,
-        );
-        let mut z = DMatrix::zeros(self.n, v.ncols());
-        for (c, &j) in self.basic.iter().enumerate() {
-            let row = if c < rows {
-                top.row(c)
-            } else {
-                bottom.row(c - rows)
-            };
-            for k in 0..v.ncols() {
-                z[(j, k)] = -row[k];
+        // Z's columns in two halves on two threads, each −X M's basic rows and M's nonbasic ones
+        // written column by column.
+        let columns = |range: std::ops::Range<usize>| -> DMatrix<f64> {
+            let xm = &self.x * m.columns(range.start, range.len());
+            let mut z = DMatrix::zeros(self.n, range.len());
+            for (k, mut column) in z.column_iter_mut().enumerate() {
+                for (&j, value) in self.basic.iter().zip(xm.column(k).iter()) {
+                    column[j] = -value;
+                }
+                for (&j, value) in self.nonbasic.iter().zip(m.column(range.start + k).iter()) {
+                    column[j] = *value;
+                }
             }
-        }
-        for (c, &j) in self.nonbasic.iter().enumerate() {
-            for k in 0..v.ncols() {
-                z[(j, k)] = m[(c, k)];
-            }
-        }
+            z
+        };
+        let k = v.ncols();
+        let (left, right) = rayon::join(|| columns(0..k / 2), || columns(k / 2..k));
+        let mut z = DMatrix::zeros(self.n, k);
+        z.columns_mut(0, k / 2).copy_from(&left);
+        z.columns_mut(k / 2, k - k / 2).copy_from(&right);
         let transport = &m_t * &w;
         Some((z, transport))
     }
