@@ -4,8 +4,10 @@
 //! The variables are split once into m_E basic and r = n − m_E nonbasic ones, J_E = [B N]
 //! (columns permuted), with B (m_E × m_E) nonsingular. Then X = B⁻¹N (m_E × r) and
 //!
+//! ```text
 //! Z_s = [ −X ]   (basic rows)
 //!       [  I ]   (nonbasic rows),     n × r,
+//! ```
 //!
 //! spans null(J_E). With G = Z_sᵀZ_s = I + XᵀX (r × r, Cholesky) every quantity of the
 //! reduced-space step follows from B's LU and r-sized algebra:
@@ -15,13 +17,19 @@
 //!   Bᵀμ = (P c − c)_basic.
 //!
 //! This replaces the factorization of the augmented matrix [I Jᵀ; J 0] ((n + m_E) square, with
-//! its fill) for every iteration: on P1, B's LU takes 3.2 ms and B⁻¹N 2.7 ms of one core, against
-//! 4.2 ms and 9–10.6 ms for the augmented matrix's factorization and unrefined 77-column solve.
+//! its fill) for every iteration: on P1, B's LU takes 3.2–3.5 ms and B⁻¹N 2.7–2.9 ms of one core,
+//! against 4.2 ms and 9–10.6 ms for the augmented matrix's factorization and unrefined 77-column
+//! solve, and the projections are exact to round-off (along P1 |J_E Z| ≤ 3e-13, where the
+//! unrefined re-projection left 4e-9).
 //! The split is chosen by Gaussian elimination with partial pivoting on the rows of an
 //! approximate basis of null(J_E) ([`choose_nonbasic`]): its r pivot rows form a well-conditioned
 //! block, and X = −(Z_s's basic rows) is that basis' basic rows times the block's inverse, so |X|
-//! stays small (measured on P1's seed: max |X| ≈ 1.6). It is chosen anew when |X| grows past
-//! [`GROWTH_LIMIT`] or B turns singular.
+//! stays small (measured: max |X| 1.5–1.6 at P1's seed and the warm start's, at most 86 along P1).
+//! It is chosen anew when |X| grows past [`GROWTH_LIMIT`] or B turns singular.
+//!
+//! The bits of X, and of every iterate after it, depend on faer's and nalgebra's dense kernels,
+//! which are chosen by the CPU's instruction set: the same on one thread and on many, and on every
+//! machine of one kind.
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::lu::{

@@ -13,10 +13,11 @@
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
 //! Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
-//! equality Jacobian's null space ([`nullspace`], [`dense_qp`]) and its full-space step, the
-//! finite-difference checker ([`check`]), the gait problem on the constraint manifold ([`problem`]), its seed and
-//! warm start ([`seed`]) and the gait-file writer ([`solution`]) are written and tested.
-//! Benchmark P1 converges from its seed in 23 iterations, about 0.9 s (see the README).
+//! equality Jacobian's null space ([`coordinate_basis`], [`nullspace`], [`dense_qp`]) and its
+//! full-space step, the finite-difference checker ([`check`]), the gait problem on the constraint
+//! manifold ([`problem`]), its seed and warm start ([`seed`]) and the gait-file writer
+//! ([`solution`]) are written and tested. Benchmark P1 converges from its seed in 19 iterations,
+//! about 0.45 s (see the README).
 
 pub mod bfgs;
 pub mod check;

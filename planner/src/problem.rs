@@ -182,7 +182,7 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
 ///   from the paper's 5 cm initial error, and on a ground 1 mm lower, the decoupling matrix
 ///   turns singular in the first OA (a model failure).
 ///
-/// With 0.05 rad P1 converges (cost 8 737) and walks from 5 cm, and F1 built from it has all
+/// With 0.05 rad P1 converges (cost 8 614) and walks from 5 cm, and F1 built from it has all
 /// nine members verified and stable (README).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Margins {
