@@ -24,7 +24,7 @@
 //! The split is chosen by Gaussian elimination with partial pivoting on the rows of an
 //! approximate basis of null(J_E) ([`choose_nonbasic`]): its r pivot rows form a well-conditioned
 //! block, and X = −(Z_s's basic rows) is that basis' basic rows times the block's inverse, so |X|
-//! stays small (measured: max |X| 1.5–1.6 at P1's seed and the warm start's, at most 86 along P1).
+//! stays small (measured: max |X| 2.4 at P1's seed, 1.5 at the warm start's, at most 86 along P1).
 //! It is chosen anew when |X| grows past [`GROWTH_LIMIT`] or B turns singular.
 //!
 //! The bits of X, and of every iterate after it, depend on faer's and nalgebra's dense kernels,
