@@ -25,7 +25,8 @@
 //! approximate basis of null(J_E) ([`choose_nonbasic`]): its r pivot rows form a well-conditioned
 //! block, and X = −(Z_s's basic rows) is that basis' basic rows times the block's inverse, so |X|
 //! stays small (measured: max |X| 2.4 at P1's seed, 1.5 at the warm start's, at most 86 along P1).
-//! It is chosen anew when |X| grows past [`GROWTH_LIMIT`] or B turns singular.
+//! It is chosen anew when |X| grows past [`GROWTH_LIMIT`] or B turns singular. J_E must have full
+//! row rank (no split gives a nonsingular B otherwise).
 //!
 //! The bits of X, and of every iterate after it, depend on faer's and nalgebra's dense kernels,
 //! which are chosen by the CPU's instruction set: the same on one thread and on many, and on every
