@@ -5,8 +5,8 @@
 //! the heap's free top; each return costs page faults when the memory is touched again, and, with
 //! a second thread running, a TLB shoot-down interrupt to the other core. Measured with `perf` on
 //! the 0.25 m/s warm start: 9 % of the samples in page faults and 3.7 % in TLB flushes, against
-//! 5 % and 0.9 % with the thresholds below (the rest of the faults are the heap's first growth).
-//! The memory is kept for reuse instead; the process's peak footprint is unchanged.
+//! 5 % and 0.9 % with the thresholds below (set through `GLIBC_TUNABLES` for that measurement).
+//! The memory is kept for reuse instead.
 
 /// Blocks below this size come from the heap, whose free memory is kept.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]

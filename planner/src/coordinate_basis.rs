@@ -56,7 +56,7 @@ pub enum BasisError {
 }
 
 /// Where a variable is: its column in B or in N.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug)]
 enum Place {
     Basic(usize),
     Nonbasic(usize),
@@ -246,19 +246,10 @@ impl CoordinateBasis {
             return Err(BasisError::Singular("B⁻¹N is not finite".into()));
         }
         let x_t = x.transpose();
-        let half = r / 2;
-        let (left, right) = rayon::join(
-            || &x_t * x.columns(0, half),
-            || &x_t * x.columns(half, r - half),
-        );
-        let g = DMatrix::from_fn(r, r, |i, k| {
-            let product = if k < half {
-                left[(i, k)]
-            } else {
-                right[(i, k - half)]
-            };
-            product + if i == k { 1.0 } else { 0.0 }
-        });
+        let mut g = product_by_columns(&x_t, &x);
+        for k in 0..r {
+            g[(k, k)] += 1.0;
+        }
         self.gram = g
             .cholesky()
             .ok_or_else(|| BasisError::Singular("I + XᵀX is not positive definite".into()))?;
@@ -346,18 +337,9 @@ impl CoordinateBasis {
     pub fn orthonormal_projection(&self, v: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         let r = self.nonbasic.len();
         let v_basic = DMatrix::from_fn(self.m, v.ncols(), |c, k| v[(self.basic[c], k)]);
-        let half = v.ncols() / 2;
-        let (left, right) = rayon::join(
-            || &self.x_t * v_basic.columns(0, half),
-            || &self.x_t * v_basic.columns(half, v.ncols() - half),
-        );
+        let product = product_by_columns(&self.x_t, &v_basic);
         let w = DMatrix::from_fn(r, v.ncols(), |c, k| {
-            let product = if k < half {
-                left[(c, k)]
-            } else {
-                right[(c, k - half)]
-            };
-            v[(self.nonbasic[c], k)] - product
+            v[(self.nonbasic[c], k)] - product[(c, k)]
         });
         let c = self.gram.solve(&w);
         let s = w.tr_mul(&c);
@@ -389,6 +371,20 @@ impl CoordinateBasis {
         let transport = &m_t * &w;
         Some((z, transport))
     }
+}
+
+/// a·b with b's columns in two halves on two threads. Each entry's sum runs in the same order
+/// as in one product, so the bits are those of `a * b`.
+fn product_by_columns(a: &DMatrix<f64>, b: &DMatrix<f64>) -> DMatrix<f64> {
+    let half = b.ncols() / 2;
+    let (left, right) = rayon::join(
+        || a * b.columns(0, half),
+        || a * b.columns(half, b.ncols() - half),
+    );
+    let mut out = DMatrix::zeros(a.nrows(), b.ncols());
+    out.columns_mut(0, half).copy_from(&left);
+    out.columns_mut(half, b.ncols() - half).copy_from(&right);
+    out
 }
 
 /// Solves B X = N in place for the columns of `x` (column-major, m rows).
@@ -455,4 +451,20 @@ pub fn choose_nonbasic(z: &DMatrix<f64>) -> Vec<usize> {
     let mut order = DMatrix::from_fn(n, 1, |i, _| i as f64);
     z.clone().lu().p().permute_rows(&mut order);
     order.iter().take(r).map(|&i| i as usize).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The two-thread product gives the bits of the one-thread product (X's Gram matrix and
+    /// the basis transport, and with them every iterate, depend on it).
+    #[test]
+    fn the_split_product_equals_the_plain_product_to_the_bit() {
+        let a = DMatrix::from_fn(77, 301, |i, j| ((i * 31 + j * 17) % 23) as f64 / 7.0 - 1.5);
+        let b = DMatrix::from_fn(301, 77, |i, j| ((i * 13 + j * 29) % 19) as f64 / 5.0 - 1.7);
+        let plain = &a * &b;
+        assert!(plain.amax() > 1.0);
+        assert_eq!(product_by_columns(&a, &b), plain);
+    }
 }

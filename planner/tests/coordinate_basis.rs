@@ -18,13 +18,42 @@ fn basis(m: usize, n: usize, t: &[(usize, usize, f64)]) -> CoordinateBasis {
     CoordinateBasis::new(n, m, t, &random_matrix(n, n - m, 1)).expect("factored")
 }
 
-#[test]
-fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
+/// The random 20 × 35 J, its dense form, projector and pseudo-inverse, and its basis.
+struct Case {
+    m: usize,
+    n: usize,
+    j: DMatrix<f64>,
+    projector: DMatrix<f64>,
+    pinv: DMatrix<f64>,
+    cb: CoordinateBasis,
+}
+
+fn case() -> Case {
     let (m, n) = (20, 35);
     let t = random_jacobian(m, n);
     let j = dense(m, n, &t);
     let (projector, pinv) = projector(&j);
     let cb = basis(m, n, &t);
+    Case {
+        m,
+        n,
+        j,
+        projector,
+        pinv,
+        cb,
+    }
+}
+
+#[test]
+fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
+    let Case {
+        m,
+        n,
+        j,
+        projector,
+        pinv,
+        cb,
+    } = case();
     assert!(
         cb.growth() > 0.0 && cb.growth() < 1e2,
         "growth {}",
@@ -71,11 +100,14 @@ fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
 /// and the transport is Zᵀ V.
 #[test]
 fn the_orthonormal_projection_is_the_q_factor_of_the_projected_directions() {
-    let (m, n) = (20, 35);
-    let t = random_jacobian(m, n);
-    let j = dense(m, n, &t);
-    let (projector, _) = projector(&j);
-    let cb = basis(m, n, &t);
+    let Case {
+        m,
+        n,
+        j,
+        projector,
+        cb,
+        ..
+    } = case();
     let v = random_matrix(n, n - m, 2);
     let (z, transport) = cb.orthonormal_projection(&v).expect("full rank");
     let r = z.ncols();

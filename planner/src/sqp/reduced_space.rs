@@ -96,12 +96,12 @@ impl ReducedSpaceQp {
         }
     }
 
-    /// Factors B at p and moves the basis to the new null space; p_y is the minimum-norm
-    /// solution of J_E p = −g_E.
+    /// Factors J_E's basic block at p and moves the basis to the new null space; p_y is the
+    /// minimum-norm solution of J_E p = −g_E.
     ///
     /// The first basis projects random directions, from which the split into basic and
     /// nonbasic variables is chosen too; later ones project the previous basis, which the last
-    /// step moved only slightly off the new null space, and carry B over.
+    /// step moved only slightly off the new null space, and carry the reduced Hessian B over.
     fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<Vec<f64>, String> {
         let (n, ne) = (nlp.n(), nlp.n_eq());
         let lost_rank = || "the projected basis lost rank".to_string();
