@@ -85,9 +85,9 @@ fn robot_eval_prints_the_model_and_domain_dynamics() {
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     let m = v["M"].as_array().unwrap();
     assert_eq!(m.len(), 9);
-    for i in 0..9 {
-        for j in 0..9 {
-            assert_eq!(m[i][j], m[j][i]);
+    for (i, row) in m.iter().enumerate() {
+        for (j, value) in row.as_array().unwrap().iter().enumerate() {
+            assert_eq!(*value, m[j][i]);
         }
     }
     assert_eq!(v["bias"].as_array().unwrap().len(), 9);

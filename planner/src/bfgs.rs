@@ -49,7 +49,6 @@ impl PartitionedBfgs {
         jac_new: &[(usize, usize, f64)],
         elements: &[Option<usize>],
     ) {
-        let count = self.blocks.len();
         let mut y: Vec<DVector<f64>> = self.vars.iter().map(|v| DVector::zeros(v.len())).collect();
         let position = |e: usize, c: usize, vars: &Vec<Vec<usize>>| vars[e].binary_search(&c).ok();
         for (jac, sign) in [(jac_new, 1.0), (jac_old, -1.0)] {
@@ -61,16 +60,14 @@ impl PartitionedBfgs {
                 }
             }
         }
-        for e in 0..count {
-            let s =
-                DVector::from_iterator(self.vars[e].len(), self.vars[e].iter().map(|&j| step[j]));
+        for ((vars, block), ye) in self.vars.iter().zip(&mut self.blocks).zip(&y) {
+            let s = DVector::from_iterator(vars.len(), vars.iter().map(|&j| step[j]));
             let ss = s.dot(&s);
             // A negligible step carries no curvature information, only rounding.
             if ss < 1e-16 {
                 continue;
             }
-            let ye = &y[e];
-            let b = self.blocks[e].get_or_insert_with(|| {
+            let b = block.get_or_insert_with(|| {
                 let scale = (ye.norm() / ss.sqrt()).max(1e-6);
                 DMatrix::identity(s.len(), s.len()) * scale
             });

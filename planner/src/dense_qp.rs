@@ -269,7 +269,9 @@ fn most_violated(
             let reach = norms[i] * (moved + ROUND_OFF * (xn + r.norm));
             let lower = si - bi - reach;
             let margin = ROUND_OFF * (si.abs() + bi.abs() + reach);
-            if !(lower > margin) {
+            // A NaN leaves the row a candidate.
+            let certainly_holds = lower > margin;
+            if !certainly_holds {
                 candidates.push(i);
             }
         }

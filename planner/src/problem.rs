@@ -98,6 +98,9 @@ pub struct GaitProblem {
 /// (block name, first row) of each block of constraint rows, in order.
 type RowBlocks = Vec<(&'static str, usize)>;
 
+/// One point's rows: each row's value and its Jacobian entries (variable, derivative).
+type PointRows = Vec<(f64, Vec<(usize, f64)>)>;
+
 /// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
 struct Rows<'a> {
     g: &'a mut Vec<f64>,
@@ -569,6 +572,7 @@ impl GaitProblem {
     }
 
     /// A contact point's height or x at point p as a row (value − offset).
+    #[allow(clippy::too_many_arguments)]
     fn point_row(
         &self,
         x: &[f64],
@@ -655,7 +659,7 @@ impl GaitProblem {
         let points: Vec<(usize, usize)> = (0..self.layout.domains.len())
             .flat_map(|k| (0..self.layout.domains[k].points.len()).map(move |p| (k, p)))
             .collect();
-        let per_point: Vec<Vec<(f64, Vec<(usize, f64)>)>> = points
+        let per_point: Vec<PointRows> = points
             .par_iter()
             .with_min_len(8)
             .map(|&(k, p)| self.output_point_rows(x, &self.layout.domains[k], p, &alphas[k]))
@@ -676,7 +680,7 @@ impl GaitProblem {
         d: &DomainLayout,
         p: usize,
         alpha: &[Vec<f64>],
-    ) -> Vec<(f64, Vec<(usize, f64)>)> {
+    ) -> PointRows {
         type D = DualSVec64<21>;
         let dom = d.domain;
         let skip = tracks_global_position(dom) as usize;
@@ -738,7 +742,7 @@ impl GaitProblem {
                     e.push((ti, eps[20] * c));
                 }
                 if i >= skip {
-                    for k in 0..d.alpha_len {
+                    for (k, unit_k) in unit.iter().enumerate() {
                         let pick = |o: &(OutputVector, OutputVector, OutputVector)| {
                             let (y, dy, ddy) = o;
                             match kind {
@@ -747,7 +751,7 @@ impl GaitProblem {
                                 _ => ddy[i],
                             }
                         };
-                        e.push((d.alpha_index(i - skip, k), pick(&unit[k]) - pick(&base)));
+                        e.push((d.alpha_index(i - skip, k), pick(unit_k) - pick(&base)));
                     }
                 }
                 point_rows.push((v.re, e));
@@ -840,7 +844,7 @@ impl GaitProblem {
                         .collect(),
                     Domain::UA => [StHeel, SwHeel, SwToe]
                         .into_iter()
-                        .filter(|&c| !(p == 0 && c == StHeel) && !(p == last && c == SwHeel))
+                        .filter(|&c| !(p == 0 && c == StHeel || p == last && c == SwHeel))
                         .collect(),
                     Domain::OA => [StHeel, SwToe]
                         .into_iter()

@@ -360,7 +360,7 @@ pub fn from_gait(
         max_step: 1e-3,
         ..SimOptions::default()
     };
-    let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+    let run = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &opts);
     if run.termination != Termination::Completed {
         return Err(format!(
             "{:?} after {} trace rows",

@@ -265,7 +265,7 @@ fn the_knee_margin_raises_only_the_knees_lower_bounds() {
     use gaitlab_planner::problem::{Margins, KNEE_MARGIN};
     let default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     assert_eq!(default.margins.knee, KNEE_MARGIN);
-    assert!(KNEE_MARGIN > 0.0);
+    const { assert!(KNEE_MARGIN > 0.0) };
     let mut literal = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     literal.margins.knee = 0.0;
     let ((lo0, hi0), (lo1, hi1)) = (literal.bounds(), default.bounds());

@@ -199,8 +199,11 @@ fn every_trace_row_satisfies_the_constrained_dynamics() {
     }
 }
 
+/// A link's COM (x, z), mass and inertia about its COM.
+type LinkPoints = (f64, f64, f64, f64);
+
 /// Independent link COMs (x, z) and the heel of the swing foot, for the pendulum reference.
-fn rigid_points(m: &RobotModel, q: &VectorQ) -> (Vec<(f64, f64, f64, f64)>, (f64, f64)) {
+fn rigid_points(m: &RobotModel, q: &VectorQ) -> (Vec<LinkPoints>, (f64, f64)) {
     let kin = Kinematics::new(m, q, &VectorQ::zeros());
     let bodies = Body::ALL
         .iter()

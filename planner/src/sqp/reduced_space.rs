@@ -762,8 +762,8 @@ mod tests {
         );
         let bounds = (vec![-1.0; 10], vec![1.0; 10]);
         let p = within_bounds(p_y.clone(), &z, &[0.0; 10], &bounds);
-        for j in 0..10 {
-            assert!(p[j].abs() <= 1.0 + 1e-12, "p[{j}] = {}", p[j]);
+        for (j, pj) in p.iter().enumerate() {
+            assert!(pj.abs() <= 1.0 + 1e-12, "p[{j}] = {pj}");
         }
         let diff = DVector::from_iterator(10, p.iter().zip(&p_y).map(|(a, b)| a - b));
         assert!(diff.norm() > 0.1, "the step was moved");
