@@ -1,27 +1,35 @@
 //! `gaitlab library build` on a small family anchored at the shipped P1 gait, and a batch over
 //! its index.
 
+use std::path::Path;
+use std::process::Output;
+
 mod common;
 use common::{gaitlab, p1};
+
+/// `gaitlab library build` of `speeds` from the shipped P1, without the stability analysis,
+/// into `out`.
+fn build_from_p1(out: &Path, speeds: &str, max_iterations: &str) -> Output {
+    gaitlab(&[
+        "library",
+        "build",
+        "--speeds",
+        speeds,
+        "--init",
+        &p1(),
+        "--max-iterations",
+        max_iterations,
+        "--no-stability",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
 
 #[test]
 fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
-    let p1 = p1();
-    let o = gaitlab(&[
-        "library",
-        "build",
-        "--speeds",
-        "0.20:0.21:0.01",
-        "--init",
-        &p1,
-        "--max-iterations",
-        "2",
-        "--no-stability",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = build_from_p1(&out, "0.20:0.21:0.01", "2");
     let text = String::from_utf8_lossy(&o.stdout);
     let index: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
@@ -103,28 +111,15 @@ fn bad_speeds_are_exit_2() {
 }
 
 /// Continuation works: from P1, the 0.25 m/s member is feasible and verifies within 20 SQP
-/// iterations (measured: 16, violation 6.1e-8, from the P1 planned with the knee margin; 11
-/// from the P1 before it). (Before the second-order correction covered the inequality rows a
+/// iterations (measured: 15, violation 2.6e-7, from the shipped P1; 16 and 11 from earlier
+/// P1s). (Before the second-order correction covered the inequality rows a
 /// full step violates, this warm start stalled at violation 3.3e-6 on a heel-impulse cone row,
 /// with steps of 1/128, and failed verification.)
 #[test]
 fn a_warm_started_neighbour_verifies_within_twenty_iterations() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
-    let p1 = p1();
-    let o = gaitlab(&[
-        "library",
-        "build",
-        "--speeds",
-        "0.20:0.25:0.05",
-        "--init",
-        &p1,
-        "--max-iterations",
-        "20",
-        "--no-stability",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = build_from_p1(&out, "0.20:0.25:0.05", "20");
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{text}");
     let index: serde_json::Value =

@@ -1,24 +1,19 @@
 //! End-to-end tests of `gaitlab plan` on a coarse transcription (2 intervals per domain, a few
 //! iterations): the written file, its planner record, exit codes, warm starts and bad input.
 
+use std::process::{Command, Output};
+
 use gaitlab::sim::gait::Gait;
 
 mod common;
 use common::gaitlab;
 
-/// `gaitlab plan --quiet` of the coarse problem (2 intervals per domain, 2 iterations) with
-/// `extra` options and environment variables, writing `out`; it must stop at the iteration limit
-/// (exit 1). Returns the file's bytes.
-fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Vec<u8> {
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
-        .args([
-            "plan",
-            "--intervals",
-            "2",
-            "--max-iterations",
-            "2",
-            "--quiet",
-        ])
+/// `gaitlab plan` of the coarse problem (2 intervals per domain, 2 iterations) with `extra`
+/// options and environment variables, writing `out`; it must stop at the iteration limit
+/// (exit 1).
+fn coarse_run(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Output {
+    let o = Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(["plan", "--intervals", "2", "--max-iterations", "2"])
         .args(extra)
         .arg("--out")
         .arg(out)
@@ -31,6 +26,12 @@ fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> V
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    o
+}
+
+/// [`coarse_run`] with `--quiet`; returns the file's bytes.
+fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Vec<u8> {
+    coarse_run(out, &[&["--quiet"], extra].concat(), env);
     std::fs::read(out).unwrap()
 }
 
@@ -38,21 +39,7 @@ fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> V
 fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("coarse.json");
-    let o = gaitlab(&[
-        "plan",
-        "--intervals",
-        "2",
-        "--max-iterations",
-        "2",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let o = coarse_run(&out, &[], &[]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("iteration_limit"), "{stdout}");
     let gait = Gait::from_file(&out).expect("a valid gait file");
@@ -168,28 +155,15 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
 fn margins_are_recorded() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("margins.json");
-    let o = gaitlab(&[
-        "plan",
-        "--intervals",
-        "2",
-        "--max-iterations",
-        "2",
+    let margins = [
         "--friction-margin",
         "0.2",
         "--torque-margin",
         "0.1",
         "--joint-margin",
         "0.05",
-        "--quiet",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(
-        o.status.code(),
-        Some(1),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    ];
+    coarse_plan(&out, &margins, &[]);
     let record = Gait::from_file(&out).unwrap().planner.unwrap();
     assert_eq!(
         (

@@ -98,6 +98,30 @@ pub struct GaitProblem {
 /// (block name, first row) of each block of constraint rows, in order.
 type RowBlocks = Vec<(&'static str, usize)>;
 
+/// The blocks of constraint rows in their order, by name: the equality blocks first
+/// ([`EQUALITY_BLOCKS`] of them), then the inequality blocks.
+type RowBlock = fn(&GaitProblem, &[f64], &mut Rows);
+const ROW_BLOCKS: [(&str, RowBlock); 11] = [
+    ("dynamics", GaitProblem::dynamics_rows),
+    ("UA x_b defects", GaitProblem::collocation_rows),
+    ("held contacts", GaitProblem::held_contact_rows),
+    ("FA-UA continuity", GaitProblem::junction_rows),
+    ("heel strike", GaitProblem::heel_strike_rows),
+    ("toe strike and periodicity", GaitProblem::toe_strike_rows),
+    (
+        "toe x, phase range, guards",
+        GaitProblem::kinematic_equality_rows,
+    ),
+    ("virtual constraints", GaitProblem::output_rows),
+    ("friction", GaitProblem::friction_rows),
+    ("clearance", GaitProblem::clearance_rows),
+    (
+        "impact admissibility",
+        GaitProblem::impact_admissibility_rows,
+    ),
+];
+const EQUALITY_BLOCKS: usize = 8;
+
 /// One point's rows: each row's value and its Jacobian entries (variable, derivative).
 type PointRows = Vec<(f64, Vec<(usize, f64)>)>;
 
@@ -310,29 +334,14 @@ impl GaitProblem {
             next_element: 0,
             blocks: Vec::new(),
         };
-        rows.block("dynamics");
-        self.dynamics_rows(x, &mut rows);
-        rows.block("UA x_b defects");
-        self.collocation_rows(x, &mut rows);
-        rows.block("held contacts");
-        self.held_contact_rows(x, &mut rows);
-        rows.block("FA-UA continuity");
-        self.junction_rows(&mut rows, x);
-        rows.block("heel strike");
-        self.heel_strike_rows(x, &mut rows);
-        rows.block("toe strike and periodicity");
-        self.toe_strike_rows(x, &mut rows);
-        rows.block("toe x, phase range, guards");
-        self.kinematic_equality_rows(x, &mut rows);
-        rows.block("virtual constraints");
-        self.output_rows(x, &mut rows);
-        let n_eq = rows.g.len();
-        rows.block("friction");
-        self.friction_rows(x, &mut rows);
-        rows.block("clearance");
-        self.clearance_rows(x, &mut rows);
-        rows.block("impact admissibility");
-        self.impact_admissibility_rows(x, &mut rows);
+        let mut n_eq = 0;
+        for (k, &(name, block)) in ROW_BLOCKS.iter().enumerate() {
+            if k == EQUALITY_BLOCKS {
+                n_eq = rows.g.len();
+            }
+            rows.block(name);
+            block(self, x, &mut rows);
+        }
         (n_eq, rows.elements, rows.blocks)
     }
 
@@ -450,7 +459,7 @@ impl GaitProblem {
         }
     }
 
-    fn junction_rows(&self, rows: &mut Rows, x: &[f64]) {
+    fn junction_rows(&self, x: &[f64], rows: &mut Rows) {
         let (f, u) = (
             self.layout.domain(Domain::FA),
             self.layout.domain(Domain::UA),

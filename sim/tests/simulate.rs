@@ -345,8 +345,37 @@ fn leg_ik(m: &RobotModel, hip: [f64; 2], world: [f64; 2], local: [f64; 2], pitch
     [thigh, knee, pitch - thigh - knee]
 }
 
+/// A double-support state at rest on OA's desired outputs.
+struct OaCase {
+    q: VectorQ,
+    outputs: DomainOutputs,
+    xd: DesiredPosition,
+}
+
+impl OaCase {
+    /// The paper's controller at this state with `m`'s limits and the default gains.
+    fn control(
+        &self,
+        m: &RobotModel,
+        solver: gaitlab_sim::controller::TorqueSolver,
+    ) -> gaitlab_sim::Result<gaitlab_sim::controller::ControlOutput> {
+        use gaitlab_sim::controller::{control_with, Gains};
+        let dq = VectorQ::zeros();
+        control_with(
+            m,
+            Domain::OA,
+            &self.outputs,
+            Gains::default(),
+            solver,
+            &self.q,
+            &dq,
+            &self.xd,
+        )
+    }
+}
+
 /// Double support: the stance foot rolling on its toe at the origin, the swing heel down ahead.
-fn oa_case(m: &RobotModel) -> (VectorQ, VectorQ, DomainOutputs, DesiredPosition) {
+fn oa_case(m: &RobotModel) -> OaCase {
     let hip = [0.07, 0.80];
     let st = leg_ik(m, hip, [0.0, 0.0], m.foot.toe, 0.35);
     let sw = leg_ik(m, hip, [0.14, 0.0], m.foot.heel, -0.2);
@@ -365,36 +394,16 @@ fn oa_case(m: &RobotModel) -> (VectorQ, VectorQ, DomainOutputs, DesiredPosition)
         dx: 0.0,
         ddx: 0.0,
     };
-    (q0, VectorQ::zeros(), outputs, xd)
+    OaCase { q: q0, outputs, xd }
 }
 
 #[test]
 fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
-    use gaitlab_sim::controller::{control_with, Gains, TorqueSolver};
+    use gaitlab_sim::controller::TorqueSolver;
     let m = RobotModel::planar7();
-    let (q, dq, o, xd) = oa_case(&m);
-    let mn = control_with(
-        &m,
-        Domain::OA,
-        &o,
-        Gains::default(),
-        TorqueSolver::MinimumNorm,
-        &q,
-        &dq,
-        &xd,
-    )
-    .unwrap();
-    let qp = control_with(
-        &m,
-        Domain::OA,
-        &o,
-        Gains::default(),
-        TorqueSolver::Qp,
-        &q,
-        &dq,
-        &xd,
-    )
-    .unwrap();
+    let case = oa_case(&m);
+    let mn = case.control(&m, TorqueSolver::MinimumNorm).unwrap();
+    let qp = case.control(&m, TorqueSolver::Qp).unwrap();
     let limits = m.torque_limits_u();
     assert!(
         mn.u.iter().zip(limits).all(|(u, l)| u.abs() < 0.9 * l),
@@ -413,19 +422,11 @@ fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
 
 #[test]
 fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
-    use gaitlab_sim::controller::{control_with, Gains, TorqueSolver};
-    let (q, dq, o, xd) = oa_case(&RobotModel::planar7());
-    let base = control_with(
-        &RobotModel::planar7(),
-        Domain::OA,
-        &o,
-        Gains::default(),
-        TorqueSolver::MinimumNorm,
-        &q,
-        &dq,
-        &xd,
-    )
-    .unwrap();
+    use gaitlab_sim::controller::TorqueSolver;
+    let case = oa_case(&RobotModel::planar7());
+    let base = case
+        .control(&RobotModel::planar7(), TorqueSolver::MinimumNorm)
+        .unwrap();
     let peak = base.u.amax();
     let mut binding = 0;
     for shrink in [0.99, 0.97, 0.95, 0.9, 0.8] {
@@ -436,16 +437,7 @@ fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
             knee: l,
             ankle: l,
         };
-        match control_with(
-            &m,
-            Domain::OA,
-            &o,
-            Gains::default(),
-            TorqueSolver::Qp,
-            &q,
-            &dq,
-            &xd,
-        ) {
+        match case.control(&m, TorqueSolver::Qp) {
             Ok(c) => {
                 assert!(c.u.amax() <= l * (1.0 + 1e-6), "limit {l}: {:?}", c.u);
                 assert!(
@@ -650,16 +642,26 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
     }
     // The torque QP changes the internal force only, not the motion (static double support,
     // where it is feasible).
-    let (q, dq, o, xd) = oa_case(&m);
+    let case = oa_case(&m);
     let o = DomainOutputs {
-        alpha: o
+        alpha: case
+            .outputs
             .alpha
             .iter()
             .map(|r| r.iter().map(|a| a + 0.01).collect())
             .collect(),
-        ..o
+        ..case.outputs
     };
-    check(Domain::OA, &q, &dq, &o, &xd, TorqueSolver::Qp, 1e-5);
+    let dq = VectorQ::zeros();
+    check(
+        Domain::OA,
+        &case.q,
+        &dq,
+        &o,
+        &case.xd,
+        TorqueSolver::Qp,
+        1e-5,
+    );
 }
 
 /// x̄_d's blend at and just past its end, σ = 1: up to σ = 1 + 1e-9 it is the blend's left limit
