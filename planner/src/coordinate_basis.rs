@@ -25,8 +25,10 @@
 //! approximate basis of null(J_E) ([`choose_nonbasic`]): its r pivot rows form a well-conditioned
 //! block, and X = −(Z_s's basic rows) is that basis' basic rows times the block's inverse, so |X|
 //! stays small (measured: max |X| 2.4 at P1's seed, 1.5 at the warm start's, at most 86 along P1).
-//! It is chosen anew when |X| grows past [`GROWTH_LIMIT`] or B turns singular. J_E must have full
-//! row rank (no split gives a nonsingular B otherwise).
+//! It is chosen anew when |X| grows past [`GROWTH_LIMIT`], B turns singular or J_E's pattern
+//! changes. J_E must have full row rank (no split gives a nonsingular B otherwise).
+//! While one thread factors B, the other scatters N into X, checks J_E's pattern and gathers
+//! the basic rows of the basis to be projected ([`CoordinateBasis::refactor`]).
 //!
 //! The bits of X, and of every iterate after it, depend on faer's and nalgebra's dense kernels,
 //! which are chosen by the CPU's instruction set: the same on one thread and on many, and on every
@@ -95,6 +97,8 @@ pub struct CoordinateBasis {
     x_t: DMatrix<f64>,
     /// Cholesky factor of G = I + XᵀX.
     gram: Cholesky<f64, Dyn>,
+    /// Largest |X| entry.
+    growth: f64,
 }
 
 impl CoordinateBasis {
@@ -173,36 +177,34 @@ impl CoordinateBasis {
             gram: DMatrix::<f64>::identity(r, r)
                 .cholesky()
                 .expect("the identity is positive definite"),
+            growth: 0.0,
         };
-        this.factor(jacobian)?;
+        this.factor(jacobian, None)?;
         Ok(this)
     }
 
-    /// Factors B for a new J_E, keeping the split unless B is singular or |X| grows past
-    /// [`GROWTH_LIMIT`]; then the split is chosen anew as in [`CoordinateBasis::new`], from the
-    /// directions `current` (the last step's basis).
+    /// Factors B for a new J_E, keeping the split unless J_E's pattern changed, B is singular
+    /// or |X| grows past [`GROWTH_LIMIT`]; then the split is chosen anew as in
+    /// [`CoordinateBasis::new`], from the directions `current` (the last step's basis). Returns
+    /// the orthonormal projection of `current` onto the new null space and its transport
+    /// ([`CoordinateBasis::orthonormal_projection`]; `None` when the projection lost rank).
     pub fn refactor(
         &mut self,
         triplets: &[(usize, usize, f64)],
         current: &DMatrix<f64>,
-    ) -> Result<(), BasisError> {
-        let m = self.m;
-        let mut rows = triplets.iter().filter(|t| t.0 < m);
-        let same = self
-            .pattern
-            .iter()
-            .all(|&(i, j)| rows.next().is_some_and(|t| (t.0, t.1) == (i, j)))
-            && rows.next().is_none();
-        if same && self.factor(triplets).is_ok() && self.growth() <= GROWTH_LIMIT {
-            return Ok(());
+    ) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>, BasisError> {
+        if let Ok(Some(current_basic)) = self.factor(triplets, Some(current)) {
+            if self.growth <= GROWTH_LIMIT {
+                return Ok(self.project_gathered(current, &current_basic));
+            }
         }
-        *self = CoordinateBasis::new(self.n, m, triplets, current)?;
-        Ok(())
+        *self = CoordinateBasis::new(self.n, self.m, triplets, current)?;
+        Ok(self.orthonormal_projection(current))
     }
 
     /// Largest |X| entry.
     pub fn growth(&self) -> f64 {
-        self.x.amax()
+        self.growth
     }
 
     /// The nonbasic variables, in N's column order.
@@ -212,29 +214,62 @@ impl CoordinateBasis {
 
     /// B's numeric LU, X = B⁻¹N (two halves of the columns on two threads) and G's Cholesky,
     /// for J_E's triplets in the stored pattern (rows ≥ m ignored).
-    fn factor(&mut self, triplets: &[(usize, usize, f64)]) -> Result<(), BasisError> {
+    ///
+    /// With `current` (from [`CoordinateBasis::refactor`]), the other thread checks during B's
+    /// LU that the triplets have the stored pattern and gathers `current`'s basic rows, which
+    /// are returned; `None` (and no X) when the pattern differs.
+    fn factor(
+        &mut self,
+        triplets: &[(usize, usize, f64)],
+        current: Option<&DMatrix<f64>>,
+    ) -> Result<Option<DMatrix<f64>>, BasisError> {
         let (m, r) = (self.m, self.nonbasic.len());
-        let mut x = DMatrix::zeros(m, r);
-        self.b_values.iter_mut().for_each(|v| *v = 0.0);
-        let rows = triplets.iter().filter(|t| t.0 < m);
-        for (t, destination) in rows.zip(&self.destinations) {
-            match *destination {
-                Destination::B(k) => self.b_values[k] += t.2,
-                Destination::N(k) => x.as_mut_slice()[k] += t.2,
-            }
+        let rows = || triplets.iter().filter(|t| t.0 < m).zip(&self.destinations);
+        let (b_values, lu_numeric) = (&mut self.b_values, &mut self.lu_numeric);
+        let [lu_scratch, left_scratch, right_scratch] = &mut self.scratch;
+        let (symbolic, b_symbolic) = (&self.lu_symbolic, &self.b_symbolic);
+        let (pattern, basic) = (&self.pattern, &self.basic);
+        let (lu, (mut x, current_basic)) = rayon::join(
+            || {
+                b_values.iter_mut().for_each(|v| *v = 0.0);
+                for (t, destination) in rows() {
+                    if let Destination::B(k) = *destination {
+                        b_values[k] += t.2;
+                    }
+                }
+                let Some(symbolic) = symbolic else {
+                    return Ok(());
+                };
+                let b = SparseColMatRef::new(b_symbolic.as_ref(), b_values);
+                symbolic
+                    .factorize_numeric_lu(
+                        lu_numeric,
+                        b,
+                        Par::Seq,
+                        MemStack::new(lu_scratch),
+                        Default::default(),
+                    )
+                    .map(|_| ())
+                    .map_err(|e| BasisError::Singular(format!("{e:?}")))
+            },
+            || {
+                let mut x = DMatrix::zeros(m, r);
+                for (t, destination) in rows() {
+                    if let Destination::N(k) = *destination {
+                        x.as_mut_slice()[k] += t.2;
+                    }
+                }
+                let gathered = current
+                    .filter(|_| same_pattern(pattern, triplets, m))
+                    .map(|v| basic_rows(v, basic));
+                (x, gathered)
+            },
+        );
+        lu?;
+        if current.is_some() && current_basic.is_none() {
+            return Ok(None);
         }
         if let Some(symbolic) = &self.lu_symbolic {
-            let b = SparseColMatRef::new(self.b_symbolic.as_ref(), &self.b_values);
-            let [lu_scratch, left_scratch, right_scratch] = &mut self.scratch;
-            symbolic
-                .factorize_numeric_lu(
-                    &mut self.lu_numeric,
-                    b,
-                    Par::Seq,
-                    MemStack::new(lu_scratch),
-                    Default::default(),
-                )
-                .map_err(|e| BasisError::Singular(format!("{e:?}")))?;
             let lu = LuRef::new_unchecked(symbolic, &self.lu_numeric);
             let (left, right) = x.as_mut_slice().split_at_mut(r.div_ceil(2) * m);
             rayon::join(
@@ -242,8 +277,12 @@ impl CoordinateBasis {
                 || solve_columns(lu, right, m, right_scratch),
             );
         }
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(BasisError::Singular("B⁻¹N is not finite".into()));
+        let mut growth = 0.0f64;
+        for v in x.iter() {
+            if !v.is_finite() {
+                return Err(BasisError::Singular("B⁻¹N is not finite".into()));
+            }
+            growth = growth.max(v.abs());
         }
         let x_t = x.transpose();
         let mut g = product_by_columns(&x_t, &x);
@@ -255,7 +294,8 @@ impl CoordinateBasis {
             .ok_or_else(|| BasisError::Singular("I + XᵀX is not positive definite".into()))?;
         self.x = x;
         self.x_t = x_t;
-        Ok(())
+        self.growth = growth;
+        Ok(current_basic)
     }
 
     /// Solves B y = b (or Bᵀ y = b) in place.
@@ -335,9 +375,17 @@ impl CoordinateBasis {
     /// R has a positive diagonal, so a basis already in null(J_E) and orthonormal maps to
     /// itself.
     pub fn orthonormal_projection(&self, v: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+        self.project_gathered(v, &basic_rows(v, &self.basic))
+    }
+
+    /// [`CoordinateBasis::orthonormal_projection`] of v with its basic rows `v_basic` gathered.
+    fn project_gathered(
+        &self,
+        v: &DMatrix<f64>,
+        v_basic: &DMatrix<f64>,
+    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
         let r = self.nonbasic.len();
-        let v_basic = DMatrix::from_fn(self.m, v.ncols(), |c, k| v[(self.basic[c], k)]);
-        let product = product_by_columns(&self.x_t, &v_basic);
+        let product = product_by_columns(&self.x_t, v_basic);
         let w = DMatrix::from_fn(r, v.ncols(), |c, k| {
             v[(self.nonbasic[c], k)] - product[(c, k)]
         });
@@ -349,28 +397,43 @@ impl CoordinateBasis {
         let m_t = l.solve_lower_triangular(&c.transpose())?;
         let m = m_t.transpose();
         // Z's columns in two halves on two threads, each −X M's basic rows and M's nonbasic ones
-        // written column by column.
-        let columns = |range: std::ops::Range<usize>| -> DMatrix<f64> {
-            let xm = &self.x * m.columns(range.start, range.len());
-            let mut z = DMatrix::zeros(self.n, range.len());
-            for (k, mut column) in z.column_iter_mut().enumerate() {
-                for (&j, value) in self.basic.iter().zip(xm.column(k).iter()) {
+        // written column by column into its half of Z's column-major storage.
+        let (n, k) = (self.n, v.ncols());
+        let columns = |first: usize, z: &mut [f64]| {
+            if n == 0 {
+                return;
+            }
+            let count = z.len() / n;
+            let xm = &self.x * m.columns(first, count);
+            for (c, column) in z.chunks_exact_mut(n).enumerate() {
+                for (&j, value) in self.basic.iter().zip(xm.column(c).iter()) {
                     column[j] = -value;
                 }
-                for (&j, value) in self.nonbasic.iter().zip(m.column(range.start + k).iter()) {
+                for (&j, value) in self.nonbasic.iter().zip(m.column(first + c).iter()) {
                     column[j] = *value;
                 }
             }
-            z
         };
-        let k = v.ncols();
-        let (left, right) = rayon::join(|| columns(0..k / 2), || columns(k / 2..k));
-        let mut z = DMatrix::zeros(self.n, k);
-        z.columns_mut(0, k / 2).copy_from(&left);
-        z.columns_mut(k / 2, k - k / 2).copy_from(&right);
+        let mut z = DMatrix::zeros(n, k);
+        let (left, right) = z.as_mut_slice().split_at_mut(k / 2 * n);
+        rayon::join(|| columns(0, left), || columns(k / 2, right));
         let transport = &m_t * &w;
         Some((z, transport))
     }
+}
+
+/// The rows `rows` of v, in that order.
+fn basic_rows(v: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
+    DMatrix::from_fn(rows.len(), v.ncols(), |c, k| v[(rows[c], k)])
+}
+
+/// Whether J_E's triplets (the rows < m of `triplets`) have the pattern `pattern`.
+fn same_pattern(pattern: &[(usize, usize)], triplets: &[(usize, usize, f64)], m: usize) -> bool {
+    let mut rows = triplets.iter().filter(|t| t.0 < m);
+    pattern
+        .iter()
+        .all(|&(i, j)| rows.next().is_some_and(|t| (t.0, t.1) == (i, j)))
+        && rows.next().is_none()
 }
 
 /// a·b with b's columns in two halves on two threads. Each entry's sum runs in the same order

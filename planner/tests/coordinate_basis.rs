@@ -135,8 +135,9 @@ fn the_orthonormal_projection_is_the_q_factor_of_the_projected_directions() {
 }
 
 /// A new J with the same pattern keeps the split; one whose basic block turns singular (a basic
-/// column zeroed, its entries kept as explicit zeros) is split anew, and the results stay those
-/// of dense algebra.
+/// column zeroed, its entries kept as explicit zeros, or dropped from the pattern) is split
+/// anew, and the results stay those of dense algebra. The projection `refactor` returns is
+/// `orthonormal_projection`'s of the same directions, to the bit.
 #[test]
 fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
     let (m, n) = (20, 35);
@@ -158,7 +159,15 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         .iter()
         .map(|&(i, j, v)| (i, j, v * (1.0 + 0.1 * ((i * j) as f64).cos())))
         .collect();
-    cb.refactor(&scaled, &current).expect("refactored");
+    let projected = |cb: &mut CoordinateBasis, t: &[(usize, usize, f64)]| {
+        let (z, transport) = cb.refactor(t, &current).expect("refactored").expect("rank");
+        let (z_again, transport_again) = cb.orthonormal_projection(&current).expect("rank");
+        assert_eq!((&z, &transport), (&z_again, &transport_again));
+        let j = dense(m, n, t);
+        assert!((&j * &z).amax() < 1e-12, "Z spans null(J)");
+        assert!((z.transpose() * &z - DMatrix::<f64>::identity(n - m, n - m)).amax() < 1e-12);
+    };
+    projected(&mut cb, &scaled);
     assert_eq!(cb.nonbasic(), split.as_slice());
     check(&cb, &scaled);
     let zeroed_column = (0..n)
@@ -168,13 +177,24 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         .iter()
         .map(|&(i, j, v)| (i, j, if j == zeroed_column { 0.0 } else { v }))
         .collect();
-    cb.refactor(&singular, &current).expect("split anew");
-    assert!(
-        cb.nonbasic().contains(&zeroed_column),
-        "{zeroed_column} is not in {:?}",
-        cb.nonbasic()
-    );
-    check(&cb, &singular);
+    for singular in [
+        singular.clone(),
+        singular
+            .into_iter()
+            .filter(|t| t.1 != zeroed_column)
+            .collect(),
+    ] {
+        let mut cb = basis(m, n, &t);
+        projected(&mut cb, &scaled);
+        assert_eq!(cb.nonbasic(), split.as_slice());
+        projected(&mut cb, &singular);
+        assert!(
+            cb.nonbasic().contains(&zeroed_column),
+            "{zeroed_column} is not in {:?}",
+            cb.nonbasic()
+        );
+        check(&cb, &singular);
+    }
 }
 
 /// With no equality rows the null space is everything: the projection is the identity and the

@@ -107,8 +107,10 @@ impl ReducedSpaceQp {
         let lost_rank = || "the projected basis lost rank".to_string();
         let z = match (&mut self.coordinates, &self.basis) {
             (Some(cb), Some(old)) => {
-                cb.refactor(&p.jac, old).map_err(|e| e.to_string())?;
-                let (z, t) = cb.orthonormal_projection(old).ok_or_else(lost_rank)?;
+                let (z, t) = cb
+                    .refactor(&p.jac, old)
+                    .map_err(|e| e.to_string())?
+                    .ok_or_else(lost_rank)?;
                 self.hessian = &t * &self.hessian * t.transpose();
                 z
             }
