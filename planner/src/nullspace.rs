@@ -21,7 +21,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering,
 };
 use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use faer::{Par, Side};
 use multiversion::multiversion;
 use nalgebra::DMatrix;
@@ -47,17 +47,57 @@ pub struct NullSpace {
     jacobian: Vec<(usize, usize, f64)>,
 }
 
-/// The upper triangle of K − δ·diag(0, I) for J_E given by triplets.
+/// The upper triangle of K − δ·diag(0, I) for J_E given by triplets, in compressed columns:
+/// column j < n holds the identity's 1, column n + i row i of J_E (its entries sorted by column,
+/// duplicates added in the order given) and −δ on the diagonal.
 fn augmented_matrix(
     n: usize,
     m: usize,
     jacobian: &[(usize, usize, f64)],
 ) -> Result<SparseColMat<usize, f64>, NullSpaceError> {
-    let mut triplets = Vec::with_capacity(jacobian.len() + n + m);
-    triplets.extend(jacobian.iter().map(|&(i, j, v)| Triplet::new(j, n + i, v)));
-    triplets.extend((0..n + m).map(|j| Triplet::new(j, j, if j < n { 1.0 } else { -SHIFT })));
-    SparseColMat::try_new_from_triplets(n + m, n + m, &triplets)
-        .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))
+    if let Some(&(i, j, _)) = jacobian.iter().find(|t| t.0 >= m || t.1 >= n) {
+        return Err(NullSpaceError::Pattern(format!(
+            "entry ({i}, {j}) outside J_E's {m} × {n}"
+        )));
+    }
+    let mut start = vec![0usize; m + 1];
+    for &(i, _, _) in jacobian {
+        start[i + 1] += 1;
+    }
+    for i in 0..m {
+        start[i + 1] += start[i];
+    }
+    let mut next = start.clone();
+    let mut by_row = vec![(0usize, 0.0); jacobian.len()];
+    for &(i, j, v) in jacobian {
+        by_row[next[i]] = (j, v);
+        next[i] += 1;
+    }
+    let (mut col_ptr, mut row_idx, mut values) =
+        (Vec::with_capacity(n + m + 1), Vec::new(), Vec::new());
+    col_ptr.push(0);
+    for j in 0..n {
+        row_idx.push(j);
+        values.push(1.0);
+        col_ptr.push(row_idx.len());
+    }
+    for i in 0..m {
+        let row = &mut by_row[start[i]..start[i + 1]];
+        row.sort_by_key(|&(j, _)| j);
+        for (k, &(j, v)) in row.iter().enumerate() {
+            if k > 0 && row[k - 1].0 == j {
+                *values.last_mut().expect("an entry of this column") += v;
+            } else {
+                row_idx.push(j);
+                values.push(v);
+            }
+        }
+        row_idx.push(n + i);
+        values.push(-SHIFT);
+        col_ptr.push(row_idx.len());
+    }
+    let symbolic = SymbolicSparseColMat::new_checked(n + m, n + m, col_ptr, None, row_idx);
+    Ok(SparseColMat::new(symbolic, values))
 }
 
 /// Why the factorization failed.
