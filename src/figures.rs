@@ -81,6 +81,33 @@ fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
 /// A chart of f64 × f64 on the SVG backend.
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// A chart of t (s) against `y_desc` on `area`, with a caption of `font` points when given.
+fn time_chart<'a, 'b>(
+    area: &'a DrawingArea<SVGBackend<'b>, plotters::coord::Shift>,
+    caption: Option<(&str, u32)>,
+    (t0, t1): (f64, f64),
+    (y0, y1): (f64, f64),
+    y_desc: &str,
+) -> Result<Chart<'a, 'b>, String> {
+    let mut builder = ChartBuilder::on(area);
+    if let Some((text, font)) = caption {
+        builder.caption(text, ("sans-serif", font));
+    }
+    let mut chart = builder
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(65)
+        .build_cartesian_2d(t0..t1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(y_desc)
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// A named, coloured curve.
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
@@ -155,19 +182,8 @@ pub fn global_position(walk: &Walk) -> Result<String, String> {
         let (t0, t1) = walk.t_range();
         let rows = walk.rows;
         let (y0, y1) = span(rows.iter().flat_map(|r| [r.q[0], walk.x_d(r.t)]));
-        let mut chart = ChartBuilder::on(&upper)
-            .caption("Global position (paper's Fig. 3)", ("sans-serif", 20))
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(65)
-            .build_cartesian_2d(t0..t1, y0..y1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("x (m)")
-            .draw()
-            .map_err(err)?;
+        let caption = Some(("Global position (paper's Fig. 3)", 20));
+        let mut chart = time_chart(&upper, caption, (t0, t1), (y0, y1), "x (m)")?;
         for (a, b, d) in domain_spans(rows) {
             chart
                 .draw_series(std::iter::once(Rectangle::new(
@@ -210,18 +226,7 @@ pub fn global_position(walk: &Walk) -> Result<String, String> {
             ),
         ];
         let (e0, e1) = span(errors.iter().flat_map(|(_, _, p)| p.iter().map(|v| v.1)));
-        let mut chart = ChartBuilder::on(&lower)
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(65)
-            .build_cartesian_2d(t0..t1, e0..e1)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc("error (m)")
-            .draw()
-            .map_err(err)?;
+        let mut chart = time_chart(&lower, None, (t0, t1), (e0, e1), "error (m)")?;
         for (name, c, pts) in errors {
             labelled_line(&mut chart, name, c, pts)?;
         }
@@ -347,19 +352,7 @@ pub fn contact_forces(walk: &Walk) -> Result<String, String> {
             ),
         ] {
             let (y0, y1) = span(data.iter().flatten().map(|p| p.1).chain([0.0]));
-            let mut chart = ChartBuilder::on(area)
-                .caption(title, ("sans-serif", 18))
-                .margin(10)
-                .x_label_area_size(35)
-                .y_label_area_size(65)
-                .build_cartesian_2d(t0..t1, y0..y1)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("t (s)")
-                .y_desc(desc)
-                .draw()
-                .map_err(err)?;
+            let mut chart = time_chart(area, Some((title, 18)), (t0, t1), (y0, y1), desc)?;
             for (p, pts) in data.iter().enumerate() {
                 let c = colour(p);
                 chart
