@@ -261,7 +261,7 @@ impl CoordinateBasis {
                 }
                 let gathered = current
                     .filter(|_| same_pattern(pattern, triplets, m))
-                    .map(|v| basic_rows(v, basic));
+                    .map(|v| gather_rows(v, basic));
                 (x, gathered)
             },
         );
@@ -375,7 +375,7 @@ impl CoordinateBasis {
     /// R has a positive diagonal, so a basis already in null(J_E) and orthonormal maps to
     /// itself.
     pub fn orthonormal_projection(&self, v: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
-        self.project_gathered(v, &basic_rows(v, &self.basic))
+        self.project_gathered(v, &gather_rows(v, &self.basic))
     }
 
     /// [`CoordinateBasis::orthonormal_projection`] of v with its basic rows `v_basic` gathered.
@@ -423,7 +423,7 @@ impl CoordinateBasis {
 }
 
 /// The rows `rows` of v, in that order.
-fn basic_rows(v: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
+fn gather_rows(v: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
     DMatrix::from_fn(rows.len(), v.ncols(), |c, k| v[(rows[c], k)])
 }
 
