@@ -48,6 +48,10 @@ use crate::nullspace::NullSpace;
 /// projections lose about κ(G)ε of accuracy.
 pub const GROWTH_LIMIT: f64 = 1e3;
 
+/// An orthonormal basis Z of null(J_E) (n × r) and its transport T = Zᵀv (r × r) from the
+/// directions v it was projected from ([`CoordinateBasis::orthonormal_projection`]).
+pub type ProjectedBasis = (DMatrix<f64>, DMatrix<f64>);
+
 /// Why the coordinate basis could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum BasisError {
@@ -192,7 +196,7 @@ impl CoordinateBasis {
         &mut self,
         triplets: &[(usize, usize, f64)],
         current: &DMatrix<f64>,
-    ) -> Result<Option<(DMatrix<f64>, DMatrix<f64>)>, BasisError> {
+    ) -> Result<Option<ProjectedBasis>, BasisError> {
         if let Ok(Some(current_basic)) = self.factor(triplets, Some(current)) {
             if self.growth <= GROWTH_LIMIT {
                 return Ok(self.project_gathered(current, &current_basic));
@@ -374,16 +378,12 @@ impl CoordinateBasis {
     /// RᵀR = (Z_s C)ᵀ(Z_s C) = WᵀC, so that only X·(C R⁻¹) is of size m × r; and T = (C R⁻¹)ᵀW.
     /// R has a positive diagonal, so a basis already in null(J_E) and orthonormal maps to
     /// itself.
-    pub fn orthonormal_projection(&self, v: &DMatrix<f64>) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    pub fn orthonormal_projection(&self, v: &DMatrix<f64>) -> Option<ProjectedBasis> {
         self.project_gathered(v, &gather_rows(v, &self.basic))
     }
 
     /// [`CoordinateBasis::orthonormal_projection`] of v with its basic rows `v_basic` gathered.
-    fn project_gathered(
-        &self,
-        v: &DMatrix<f64>,
-        v_basic: &DMatrix<f64>,
-    ) -> Option<(DMatrix<f64>, DMatrix<f64>)> {
+    fn project_gathered(&self, v: &DMatrix<f64>, v_basic: &DMatrix<f64>) -> Option<ProjectedBasis> {
         let r = self.nonbasic.len();
         let product = product_by_columns(&self.x_t, v_basic);
         let w = DMatrix::from_fn(r, v.ncols(), |c, k| {

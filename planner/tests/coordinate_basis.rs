@@ -13,6 +13,15 @@ fn projector(j: &DMatrix<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
     (DMatrix::identity(j.ncols(), j.ncols()) - &pinv * j, pinv)
 }
 
+/// Asserts that `got` matches a non-trivial `expected` (largest entry above 0.1) to `tol`.
+fn assert_matches(got: &[f64], expected: &DVector<f64>, tol: f64, what: &str) {
+    let err = (DVector::from_column_slice(got) - expected).amax();
+    assert!(
+        expected.amax() > 0.1 && err < tol,
+        "{what} error {err:e} (tolerance {tol:e})"
+    );
+}
+
 /// A coordinate basis of J chosen from random directions.
 fn basis(m: usize, n: usize, t: &[(usize, usize, f64)]) -> CoordinateBasis {
     CoordinateBasis::new(n, m, t, &random_matrix(n, n - m, 1)).expect("factored")
@@ -61,22 +70,12 @@ fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
     );
     // Minimum-norm solution: J⁺ b.
     let b: Vec<f64> = (0..m).map(|i| (i as f64 * 0.7).sin()).collect();
-    let p = DVector::from_vec(cb.minimum_norm(&b));
     let reference = &pinv * DVector::from_column_slice(&b);
-    let err = (&p - &reference).amax();
-    assert!(
-        reference.amax() > 0.1 && err < 1e-12,
-        "min-norm error {err:e}"
-    );
+    assert_matches(&cb.minimum_norm(&b), &reference, 1e-12, "min-norm");
     // Projection: (I − J⁺J) v.
     let v: Vec<f64> = (0..n).map(|i| (i as f64).cos()).collect();
-    let got = DVector::from_vec(cb.project_vector(&v));
     let expected = &projector * DVector::from_column_slice(&v);
-    let err = (&got - &expected).amax();
-    assert!(
-        expected.amax() > 0.1 && err < 1e-12,
-        "projection error {err:e}"
-    );
+    assert_matches(&cb.project_vector(&v), &expected, 1e-12, "projection");
     // Least-squares multipliers: μ = −(J⁺)ᵀ c, residual c + Jᵀμ = (I − J⁺J) c.
     let c: Vec<f64> = (0..n).map(|i| 1.0 + (i as f64).sqrt()).collect();
     let (mu, residual) = cb.least_squares_multipliers(&c);
@@ -86,11 +85,7 @@ fn projections_minimum_norm_steps_and_multipliers_match_dense_algebra() {
     let sv = j.clone().svd(false, false).singular_values;
     let kappa = sv.max() / sv.min();
     let tol = 10.0 * kappa * kappa * f64::EPSILON * mu_ref.amax();
-    let err = (DVector::from_column_slice(&mu) - &mu_ref).amax();
-    assert!(
-        mu_ref.amax() > 0.1 && err < tol,
-        "multiplier error {err:e} (κ = {kappa:.1}, tolerance {tol:e})"
-    );
+    assert_matches(&mu, &mu_ref, tol, &format!("multiplier (κ = {kappa:.1})"));
     let err = (DVector::from_column_slice(&residual) - &projector * &cv).amax();
     assert!(err < 1e-11, "residual error {err:e}");
 }
@@ -142,7 +137,7 @@ fn the_orthonormal_projection_is_the_q_factor_of_the_projected_directions() {
 fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
     let (m, n) = (20, 35);
     let t = random_jacobian(m, n);
-    let mut cb = basis(m, n, &t);
+    let cb = basis(m, n, &t);
     let current = cb
         .orthonormal_projection(&random_matrix(n, n - m, 3))
         .expect("full rank")
@@ -167,9 +162,6 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         assert!((&j * &z).amax() < 1e-12, "Z spans null(J)");
         assert!((z.transpose() * &z - DMatrix::<f64>::identity(n - m, n - m)).amax() < 1e-12);
     };
-    projected(&mut cb, &scaled);
-    assert_eq!(cb.nonbasic(), split.as_slice());
-    check(&cb, &scaled);
     let zeroed_column = (0..n)
         .find(|j| !split.contains(j))
         .expect("a basic variable");
@@ -187,6 +179,7 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         let mut cb = basis(m, n, &t);
         projected(&mut cb, &scaled);
         assert_eq!(cb.nonbasic(), split.as_slice());
+        check(&cb, &scaled);
         projected(&mut cb, &singular);
         assert!(
             cb.nonbasic().contains(&zeroed_column),
