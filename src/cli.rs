@@ -106,8 +106,9 @@ pub struct LibraryBuildArgs {
     pub max_iterations: usize,
     #[command(flatten)]
     pub solver: SolverArgs,
-    /// Warm start the member nearest this gait's speed from it (else from the seed); the
-    /// others continue outward from their neighbours. A member at the gait's own speed, x_0, margins and
+    /// Warm start the member nearest this gait's speed from it (else the member nearest
+    /// 0.2 m/s from the automatic seed, as `gaitlab plan` without --init does); the others
+    /// continue outward from their neighbours. A member at the gait's own speed, x_0, margins and
     /// transcription is the gait itself.
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,
@@ -334,6 +335,14 @@ pub struct PlanArgs {
     /// Warm start from this gait (e.g. one planned at a neighbouring speed).
     #[arg(long, value_name = "GAIT.json")]
     pub init: Option<PathBuf>,
+    /// Without --init: the speed (m/s) the automatic seed is built and planned at. Away from
+    /// it the plan is continued to --speed in warm-started stages (the seed is tuned at P1's
+    /// speed; planned directly from their own seeds, 0.15 and 0.30–0.60 m/s do not converge).
+    #[arg(long, default_value_t = 0.2, conflicts_with = "init")]
+    pub seed_speed: f64,
+    /// The largest speed change (m/s) of one continuation stage.
+    #[arg(long, default_value_t = 0.05, conflicts_with = "init")]
+    pub continuation_step: f64,
     /// Where to write the gait (gaitlab.gait/1), atomically.
     #[arg(long, value_name = "GAIT.json")]
     pub out: PathBuf,

@@ -132,3 +132,29 @@ fn a_warm_started_neighbour_verifies_within_twenty_iterations() {
     assert_eq!(index["members"][0]["planned_from"], "copy");
     assert_eq!(v025["planned_from"], "v0.20");
 }
+
+/// Without --init the family starts at the member nearest the seed's 0.2 m/s, planned by
+/// `gaitlab plan`'s continuation from the seed when it is not at 0.2 m/s itself.
+#[test]
+fn without_init_the_member_nearest_the_seed_speed_anchors_the_family() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("lib");
+    let o = gaitlab(&[
+        "library",
+        "build",
+        "--speeds",
+        "0.25:0.30:0.05",
+        "--no-stability",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["members"][0]["planned_from"], "seed v0.20");
+    assert_eq!(index["members"][1]["planned_from"], "v0.25");
+    for m in 0..2 {
+        assert_eq!(index["members"][m]["verified"], true, "{text}");
+    }
+}

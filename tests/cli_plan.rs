@@ -137,6 +137,22 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--knee-margin=-0.01"], "--knee-margin -0.01"),
         (vec!["--knee-margin", "0.75"], "--knee-margin 0.75"),
         (vec!["--nonmonotone", "0"], "--nonmonotone 0"),
+        (vec!["--seed-speed=-0.2"], "--seed-speed -0.2"),
+        (vec!["--seed-speed", "inf"], "--seed-speed inf"),
+        (vec!["--continuation-step", "0"], "--continuation-step 0"),
+        (
+            vec!["--continuation-step", "NaN"],
+            "--continuation-step NaN",
+        ),
+        // 0.3 m/s from the seed's 0.2 in steps of 1e-4 would be 1000 stages; 100 at most.
+        (
+            vec!["--speed", "0.3", "--continuation-step", "0.0001"],
+            "--continuation-step 0.0001",
+        ),
+        (
+            vec!["--seed-speed", "0.25", "--init", missing.to_str().unwrap()],
+            "--seed-speed",
+        ),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
     ] {
         let mut all = vec!["plan"];
@@ -148,6 +164,40 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         assert!(err.contains(needle), "{all:?}: {err}");
     }
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "what the user had");
+}
+
+/// Without --init, a speed away from the seed's 0.2 m/s is reached by continuation: the seed
+/// planned at 0.2, then warm starts at 0.25 and 0.3. Each stage is what `library build` plans
+/// through files, so the result is F1's shipped v0.30 (planned 0.20 → 0.25 → 0.30) to the byte,
+/// but for the record of the stages.
+#[test]
+fn a_speed_away_from_the_seed_is_planned_by_continuation() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("v0.30.json");
+    let o = gaitlab(&[
+        "plan",
+        "--speed",
+        "0.3",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+    for stage in [
+        "stage at 0.2 m/s from the seed",
+        "stage at 0.25 m/s warm-started from 0.2 m/s",
+        "stage at 0.3 m/s warm-started from 0.25 m/s",
+        "3 stages in",
+    ] {
+        assert!(stdout.contains(stage), "{stdout}");
+    }
+    let mut gait = Gait::from_file(&out).unwrap();
+    let record = gait.planner.as_mut().unwrap();
+    assert_eq!(record.status, "converged");
+    assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
+    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.30.json");
+    assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
 }
 
 /// Margins go into the planner's record.

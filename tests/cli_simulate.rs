@@ -191,6 +191,7 @@ fn a_gait_file_round_trips() {
         torque_margin: 0.0,
         joint_margin: 0.05,
         knee_margin: 0.05,
+        continuation: vec![0.2, 0.25],
     });
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
     // A zero margin is left out of the file, so gaits planned without margins keep their bytes.
@@ -213,6 +214,10 @@ fn a_gait_file_round_trips() {
         "{err}"
     );
     g.planner.as_mut().unwrap().knee_margin = 0.05;
+    g.planner.as_mut().unwrap().continuation = vec![0.2, f64::NAN];
+    let err = g.validate().unwrap_err().to_string();
+    assert!(err.contains("planner.continuation"), "{err}");
+    g.planner.as_mut().unwrap().continuation = vec![0.2, 0.25];
     g.planner.as_mut().unwrap().violation = f64::INFINITY;
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");

@@ -77,6 +77,11 @@ pub struct PlannerRecord {
     /// (as in files written before the option).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub knee_margin: f64,
+    /// The speeds (m/s) of the plans this one was continued through from the automatic seed,
+    /// the seed's first (`gaitlab plan` without `--init` away from `--seed-speed`); absent when
+    /// planned directly from a seed or a given gait.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub continuation: Vec<f64>,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -170,6 +175,17 @@ impl Gait {
                 if !v.is_finite() {
                     return Err(bad(name, v.to_string(), "a finite number"));
                 }
+            }
+            if let Some(v) = r
+                .continuation
+                .iter()
+                .find(|v| !(v.is_finite() && **v > 0.0))
+            {
+                return Err(bad(
+                    "planner.continuation",
+                    v.to_string(),
+                    "finite speeds > 0 (m/s)",
+                ));
             }
             for (name, v) in [
                 ("planner.friction_margin", r.friction_margin),

@@ -7,7 +7,7 @@ use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
 use gaitlab_sim::RobotModel;
 use rayon::prelude::*;
 
-use super::plan::{check, plan_gait, PlanRequest};
+use super::plan::{check, plan_from_seed, plan_gait, PlanRequest, SeedContinuation};
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
@@ -132,7 +132,10 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     // member warm-started from its neighbour toward the anchor (the same results as one chain).
     // Verification and stability reports need no neighbour: they run afterwards, all members
     // in parallel, so a core whose chain finished early is not idle.
-    let first = nearest(&speeds, init.as_ref().map_or(speeds[0], |g| g.speed));
+    let start = init
+        .as_ref()
+        .map_or(SeedContinuation::default().seed_speed, |g| g.speed);
+    let first = nearest(&speeds, start);
     let anchor_name = if init.is_some() { "init" } else { "seed" };
     let anchor = ctx.plan(
         first,
@@ -253,10 +256,7 @@ impl Context<'_> {
             Some((g, name)) => {
                 continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?
             }
-            None => (
-                plan_gait(self.model.clone(), &req, None)?.gait,
-                vec!["seed".to_string()],
-            ),
+            None => from_seed(self.model, &req)?,
         };
         Ok(Planned {
             index: i,
@@ -344,10 +344,7 @@ fn continue_to(
     let req = request(speed);
     let label = format!("warm start from {from_name}");
     let direct = match plan_gait(model.clone(), &req, Some((from, &label))) {
-        Err(CliError::BadInput(_)) => (
-            plan_gait(model.clone(), &req, None)?.gait,
-            vec!["seed".to_string()],
-        ),
+        Err(CliError::BadInput(_)) => from_seed(model, &req)?,
         other => (other?.gait, vec![from_name.to_string()]),
     };
     if depth == 0 || verifies(&direct.0) {
@@ -365,6 +362,25 @@ fn continue_to(
             direct
         },
     )
+}
+
+/// The gait at `req.speed` from the automatic seed ([`plan_from_seed`]) and its chain: `seed`
+/// when planned directly, else the continuation's kept stages, e.g. `seed v0.20`, `v0.25`.
+fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>), CliError> {
+    let mut stages = plan_from_seed(model, req, SeedContinuation::default())?;
+    let last = stages.pop().expect("a continuation has a stage");
+    let mut chain: Vec<String> = stages
+        .iter()
+        .filter(|s| s.kept)
+        .map(|s| match s.from {
+            None => format!("seed {}", member_name(s.speed)),
+            Some(_) => member_name(s.speed),
+        })
+        .collect();
+    if chain.is_empty() {
+        chain.push("seed".into());
+    }
+    Ok((last.planned.gait, chain))
 }
 
 /// (verified, first failing condition, ρ, Poincaré spectral radius) of a member.
