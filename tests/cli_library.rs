@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::Output;
 
 mod common;
-use common::{gaitlab, p1};
+use common::{gaitlab, heavy_robot, p1};
 
 /// `gaitlab library build` of `speeds` from the shipped P1, without the stability analysis,
 /// into `out`.
@@ -157,4 +157,36 @@ fn without_init_the_member_nearest_the_seed_speed_anchors_the_family() {
     for m in 0..2 {
         assert_eq!(index["members"][m]["verified"], true, "{text}");
     }
+}
+
+/// An --init gait of another robot at the anchor's speed is a warm start, not the member itself:
+/// the member is planned for the given robot.
+#[test]
+fn an_init_of_another_robot_is_planned_not_copied() {
+    let dir = tempfile::tempdir().unwrap();
+    let (robot, robot_file) = heavy_robot(dir.path());
+    let out = dir.path().join("lib");
+    let o = gaitlab(&[
+        "--robot",
+        robot_file.to_str().unwrap(),
+        "library",
+        "build",
+        "--speeds",
+        "0.2:0.2:0.05",
+        "--init",
+        &p1(),
+        "--no-stability",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["members"][0]["planned_from"], "init");
+    let member = out.join("planar7-heavy-v0.20.json");
+    assert_eq!(
+        gaitlab::sim::gait::Gait::from_file(&member).unwrap().robot,
+        robot
+    );
 }

@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 use gaitlab::sim::gait::Gait;
 
 mod common;
-use common::gaitlab;
+use common::{gaitlab, heavy_robot, p1};
 
 /// `gaitlab plan` of the coarse problem (2 intervals per domain, 2 iterations) with `extra`
 /// options and environment variables, writing `out`; it must stop at the iteration limit
@@ -198,6 +198,35 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
     let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.30.json");
     assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
+}
+
+/// A gait of another robot warm-starts the plan: P1 (planar7's) for the heavier robot.
+#[test]
+fn a_gait_of_another_robot_warm_starts_the_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let (robot, robot_file) = heavy_robot(dir.path());
+    let out = dir.path().join("heavy-v0.20.json");
+    let o = gaitlab(&[
+        "--robot",
+        robot_file.to_str().unwrap(),
+        "plan",
+        "--quiet",
+        "--init",
+        &p1(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+    assert!(
+        stdout.contains("was planned for another robot (planar7)"),
+        "{stdout}"
+    );
+    let gait = Gait::from_file(&out).unwrap();
+    assert_eq!(gait.robot, robot);
+    let record = gait.planner.unwrap();
+    assert_eq!(record.status, "converged");
+    assert!(record.violation <= 1e-6, "{}", record.violation);
 }
 
 /// Margins go into the planner's record.

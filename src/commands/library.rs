@@ -222,8 +222,8 @@ struct Described {
 
 impl Context<'_> {
     /// Plans member `i` from `warm` (a gait and its name; the seed when absent). With `anchor`,
-    /// a warm gait at the member's own speed, x_0, transcription and margins is taken as the
-    /// member itself.
+    /// a warm gait of the same robot at the member's own speed, x_0, transcription and margins
+    /// is taken as the member itself.
     fn plan(
         &self,
         i: usize,
@@ -233,6 +233,7 @@ impl Context<'_> {
         let req = (self.request)(self.speeds[i]);
         let same = |g: &Gait| {
             anchor
+                && g.robot == *self.model
                 && (g.speed - req.speed).abs() < 1e-9
                 && (g.x0 - req.x0).abs() < 1e-12
                 && g.planner.as_ref().is_some_and(|r| {

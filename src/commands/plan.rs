@@ -96,6 +96,12 @@ pub struct Planned {
 
 /// The initial guess: the `init` gait walked and resampled (`label` names it in errors), else
 /// the simulated seed, else (when the seed's gait cannot walk a step) the kinematic seed.
+///
+/// A gait planned for another robot (other parameters of the same 7-link topology) is walked on
+/// its own robot and resampled as it is: its motion, not its dynamics, is the warm start, which
+/// the SQP then makes the plan's robot's. Measured (README, "The planner"): torso 30 % heavier,
+/// whose own seed fails, converged from P1 in 15 iterations; legs 15 % longer or shorter in 18
+/// and 19, at 46 % and 43 % of the cost their own seeds reach.
 fn initial_guess(
     problem: &GaitProblem,
     req: &PlanRequest,
@@ -103,16 +109,9 @@ fn initial_guess(
 ) -> Result<Vec<f64>, CliError> {
     let shape = SeedShape::for_speed(req.speed, req.x0);
     match init {
-        Some((gait, label)) => {
-            if gait.robot != problem.model {
-                return Err(CliError::BadInput(format!(
-                    "{label}: the gait was planned for another robot than the one given"
-                )));
-            }
-            from_gait(problem, gait).map_err(|e| {
-                CliError::BadInput(format!("{label}: the gait does not walk one step ({e})"))
-            })
-        }
+        Some((gait, label)) => from_gait(problem, gait).map_err(|e| {
+            CliError::BadInput(format!("{label}: the gait does not walk one step ({e})"))
+        }),
         None => Ok(simulated_seed(problem, &shape).unwrap_or_else(|_| seed(problem, &shape))),
     }
 }
@@ -384,6 +383,12 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         solver: args.solver,
     };
     check(&model, &req)?;
+    if let Some(gait) = init.as_ref().filter(|g| g.robot != model) {
+        println!(
+            "{label} was planned for another robot ({}): its walk is resampled as the warm start",
+            gait.robot.name
+        );
+    }
     let continuation = SeedContinuation {
         seed_speed: args.seed_speed,
         step: args.continuation_step,

@@ -15,3 +15,14 @@ pub fn gaitlab(args: &[&str]) -> Output {
 pub fn p1() -> String {
     format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
 }
+
+/// planar7 with a torso 30 % heavier, written to `dir/heavy.json`: a robot whose own seed does
+/// not converge (a numerical failure after 188 iterations, measured), while P1 warm-starts it.
+pub fn heavy_robot(dir: &std::path::Path) -> (gaitlab::sim::RobotModel, std::path::PathBuf) {
+    let mut robot = gaitlab::sim::RobotModel::planar7();
+    robot.name = "planar7-heavy".into();
+    robot.torso.mass *= 1.3;
+    let path = dir.join("heavy.json");
+    std::fs::write(&path, robot.to_json()).unwrap();
+    (robot, path)
+}
