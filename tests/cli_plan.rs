@@ -200,7 +200,8 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
 }
 
-/// A gait of another robot warm-starts the plan: P1 (planar7's) for the heavier robot.
+/// A gait of another robot warm-starts the plan: P1 (planar7's) for the heavier robot. Without
+/// it, a failed seed says so.
 #[test]
 fn a_gait_of_another_robot_warm_starts_the_plan() {
     let dir = tempfile::tempdir().unwrap();
@@ -227,6 +228,25 @@ fn a_gait_of_another_robot_warm_starts_the_plan() {
     let record = gait.planner.unwrap();
     assert_eq!(record.status, "converged");
     assert!(record.violation <= 1e-6, "{}", record.violation);
+    // Without --init, a failed seed of a robot other than planar7 points to --init.
+    let o = gaitlab(&[
+        "--robot",
+        robot_file.to_str().unwrap(),
+        "plan",
+        "--quiet",
+        "--intervals",
+        "2",
+        "--max-iterations",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{stdout}");
+    assert!(
+        stdout.contains("did not converge for this robot"),
+        "{stdout}"
+    );
 }
 
 /// Margins go into the planner's record.

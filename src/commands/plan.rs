@@ -428,6 +428,13 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
             stages[0].speed
         );
     }
+    let seed_failed = stages[0].from.is_none() && stages[0].planned.status != SqpStatus::Converged;
+    if seed_failed && stages[0].planned.gait.robot != RobotModel::planar7() {
+        println!(
+            "the automatic seed did not converge for this robot; a gait of a similar robot, e.g. \
+             the shipped P1, may as --init (README, \"The planner\")"
+        );
+    }
     Ok(if planned.status == SqpStatus::Converged {
         0
     } else {
