@@ -1,6 +1,7 @@
 //! Planner speed (reduced-space SQP, `gaitlab plan`'s settings): P1 from its automatic seed, and
-//! a warm start at 0.25 m/s from F1's v0.20 member. Both must converge; the seed and the warm
-//! start's resampling are outside the timed part.
+//! a warm start at 0.25 m/s from F1's v0.20 member, with the default proximal term and with
+//! `--proximal 0.1`. All must converge; the seed and the warm start's resampling are outside the
+//! timed part.
 
 use std::hint::black_box;
 
@@ -9,7 +10,7 @@ use gaitlab::sim::gait::Gait;
 use gaitlab::sim::RobotModel;
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, simulated_seed, SeedShape};
-use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
+use gaitlab_planner::sqp::{solve, SqpSettings, SqpStatus, StepSpace};
 
 fn bench_plan(c: &mut Criterion) {
     gaitlab::allocator::retain_freed_memory();
@@ -21,11 +22,21 @@ fn bench_plan(c: &mut Criterion) {
     let neighbour = Gait::from_file(&neighbour).expect("F1's v0.20");
     let p025 = GaitProblem::new(RobotModel::planar7(), 0.25, -0.14, 10, 5);
     let warm = from_gait(&p025, &neighbour).expect("the warm start walks");
-    for (name, problem, x0) in [
-        ("P1 from the seed", &p1, &seed),
-        ("0.25 m/s warm-started", &p025, &warm),
+    let proximal = SqpSettings {
+        proximal: 0.1,
+        ..settings.clone()
+    };
+    for (name, problem, x0, settings) in [
+        ("P1 from the seed", &p1, &seed, &settings),
+        ("0.25 m/s warm-started", &p025, &warm, &settings),
+        (
+            "0.25 m/s warm-started, proximal 0.1",
+            &p025,
+            &warm,
+            &proximal,
+        ),
     ] {
-        let r = solve(problem, x0, &settings);
+        let r = solve(problem, x0, settings);
         assert_eq!(r.status, SqpStatus::Converged, "{name}");
         eprintln!(
             "{name}: {} iterations, cost {:.1}",
@@ -40,6 +51,9 @@ fn bench_plan(c: &mut Criterion) {
     });
     group.bench_function("0.25 m/s warm-started from v0.20", |b| {
         b.iter(|| solve(black_box(&p025), &warm, &settings))
+    });
+    group.bench_function("0.25 m/s warm-started from v0.20, proximal 0.1", |b| {
+        b.iter(|| solve(black_box(&p025), &warm, &proximal))
     });
     group.finish();
 }

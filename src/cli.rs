@@ -286,6 +286,12 @@ pub struct SolverArgs {
     /// P1 with 3 ends at 44 % of the default's cost in 4.5 times the iterations (README).
     #[arg(long, default_value_t = 1)]
     pub nonmonotone: usize,
+    /// The proximal term p·I added to the first reduced Hessian (reduced space; default 1e-3)
+    /// or to every full-space Hessian (default 1e-2). Larger keeps a warm start on its
+    /// neighbour's branch of optima: with 0.1 the 0.25 m/s warm start from P1 converges in 8
+    /// iterations instead of 15, to a gait 12 % costlier (README, "The planner").
+    #[arg(long)]
+    pub proximal: Option<f64>,
     /// How the reduced space's dense QP is solved: the dual active-set method, or clarabel's
     /// interior-point method on screened rows.
     #[arg(long, value_enum, default_value_t = ReducedQpArg::ActiveSet)]

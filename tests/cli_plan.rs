@@ -137,6 +137,8 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--knee-margin=-0.01"], "--knee-margin -0.01"),
         (vec!["--knee-margin", "0.75"], "--knee-margin 0.75"),
         (vec!["--nonmonotone", "0"], "--nonmonotone 0"),
+        (vec!["--proximal=-1"], "--proximal -1"),
+        (vec!["--proximal", "NaN"], "--proximal NaN"),
         (vec!["--seed-speed=-0.2"], "--seed-speed -0.2"),
         (vec!["--seed-speed", "inf"], "--seed-speed inf"),
         (vec!["--continuation-step", "0"], "--continuation-step 0"),
@@ -198,6 +200,46 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
     let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.30.json");
     assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
+}
+
+/// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s stays on P1's branch:
+/// fewer iterations (measured 8 against the default's 15) to another gait, which verifies; the
+/// term goes into the record.
+#[test]
+fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("v0.25.json");
+    let init = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.20.json");
+    let o = gaitlab(&[
+        "plan",
+        "--speed",
+        "0.25",
+        "--init",
+        init,
+        "--proximal",
+        "0.1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+    let gait = Gait::from_file(&out).unwrap();
+    let record = gait.planner.as_ref().unwrap();
+    assert_eq!(record.proximal, Some(0.1));
+    assert!(record.iterations <= 10, "{} iterations", record.iterations);
+    let default = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.25.json");
+    assert_ne!(
+        gait,
+        Gait::from_file(std::path::Path::new(default)).unwrap()
+    );
+    let o = gaitlab(&["verify", out.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 /// A gait of another robot warm-starts the plan: P1 (planar7's) for the heavier robot. Without

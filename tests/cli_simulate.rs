@@ -191,6 +191,7 @@ fn a_gait_file_round_trips() {
         torque_margin: 0.0,
         joint_margin: 0.05,
         knee_margin: 0.05,
+        proximal: Some(0.1),
         continuation: vec![0.2, 0.25],
     });
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
@@ -214,6 +215,10 @@ fn a_gait_file_round_trips() {
         "{err}"
     );
     g.planner.as_mut().unwrap().knee_margin = 0.05;
+    g.planner.as_mut().unwrap().proximal = Some(-1.0);
+    let err = g.validate().unwrap_err().to_string();
+    assert!(err.contains("planner.proximal"), "{err}");
+    g.planner.as_mut().unwrap().proximal = Some(0.1);
     g.planner.as_mut().unwrap().continuation = vec![0.2, f64::NAN];
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.continuation"), "{err}");

@@ -77,6 +77,9 @@ pub struct PlannerRecord {
     /// (as in files written before the option).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub knee_margin: f64,
+    /// The proximal term the SQP was given (`gaitlab plan --proximal`); absent for the default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub proximal: Option<f64>,
     /// The speeds (m/s) of the plans this one was continued through from the automatic seed,
     /// the seed's first (`gaitlab plan` without `--init` away from `--seed-speed`); absent when
     /// planned directly from a seed or a given gait.
@@ -175,6 +178,13 @@ impl Gait {
                 if !v.is_finite() {
                     return Err(bad(name, v.to_string(), "a finite number"));
                 }
+            }
+            if let Some(p) = r.proximal.filter(|p| !(p.is_finite() && *p >= 0.0)) {
+                return Err(bad(
+                    "planner.proximal",
+                    p.to_string(),
+                    "a finite number ≥ 0",
+                ));
             }
             if let Some(v) = r
                 .continuation

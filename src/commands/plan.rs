@@ -42,6 +42,13 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     if args.solver.nonmonotone == 0 {
         return bad("nonmonotone", "0".into(), "at least 1 (1: monotone)");
     }
+    if let Some(p) = args
+        .solver
+        .proximal
+        .filter(|p| !(p.is_finite() && *p >= 0.0))
+    {
+        return bad("proximal", p.to_string(), "a finite number ≥ 0");
+    }
     for (name, v) in [
         ("friction-margin", args.solver.friction_margin),
         ("torque-margin", args.solver.torque_margin),
@@ -142,6 +149,7 @@ pub fn plan_gait(
             None => defaults.globalization,
         },
         nonmonotone: req.solver.nonmonotone,
+        proximal: req.solver.proximal.unwrap_or(defaults.proximal),
         reduced_qp: match req.solver.reduced_qp {
             ReducedQpArg::ActiveSet => ReducedQpMethod::ActiveSet,
             ReducedQpArg::InteriorPoint => ReducedQpMethod::InteriorPoint,
@@ -164,6 +172,7 @@ pub fn plan_gait(
         torque_margin: req.solver.torque_margin,
         joint_margin: req.solver.joint_margin,
         knee_margin: req.solver.knee_margin,
+        proximal: req.solver.proximal,
         continuation: Vec::new(),
     });
     gait.validate().map_err(|e| {
