@@ -25,6 +25,14 @@ fn build_from_p1(out: &Path, speeds: &str, max_iterations: &str) -> Output {
     ])
 }
 
+/// The index of a build that must have succeeded (exit 0), and the build's table.
+fn built_index(o: &Output, out: &Path) -> (serde_json::Value, String) {
+    let text = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(o.status.code(), Some(0), "{text}");
+    let index = std::fs::read_to_string(out.join("index.json")).unwrap();
+    (serde_json::from_str(&index).unwrap(), text)
+}
+
 #[test]
 fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
     let dir = tempfile::tempdir().unwrap();
@@ -120,10 +128,7 @@ fn a_warm_started_neighbour_verifies_within_twenty_iterations() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("lib");
     let o = build_from_p1(&out, "0.20:0.25:0.05", "20");
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(o.status.code(), Some(0), "{text}");
-    let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    let (index, text) = built_index(&o, &out);
     let v025 = &index["members"][1];
     assert_eq!(v025["member"], "v0.25");
     assert_eq!(v025["verified"], true, "{text}");
@@ -148,10 +153,7 @@ fn without_init_the_member_nearest_the_seed_speed_anchors_the_family() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(o.status.code(), Some(0), "{text}");
-    let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    let (index, text) = built_index(&o, &out);
     assert_eq!(index["members"][0]["planned_from"], "seed v0.20");
     assert_eq!(index["members"][1]["planned_from"], "v0.25");
     for m in 0..2 {
@@ -179,10 +181,7 @@ fn an_init_of_another_robot_is_planned_not_copied() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(o.status.code(), Some(0), "{text}");
-    let index: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("index.json")).unwrap()).unwrap();
+    let (index, _) = built_index(&o, &out);
     assert_eq!(index["members"][0]["planned_from"], "init");
     let member = out.join("planar7-heavy-v0.20.json");
     assert_eq!(
