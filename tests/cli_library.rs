@@ -62,6 +62,15 @@ fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
             .expect("each member file reads");
         assert!((gait.speed - m["speed"].as_f64().unwrap()).abs() < 1e-12);
         assert_eq!(gait.planner.unwrap().status, m["status"].as_str().unwrap());
+        // The file records the index's verdict, the first failed condition among its list.
+        let verification = gait
+            .verification
+            .expect("each member records its verification");
+        assert_eq!(verification.verified, m["verified"].as_bool().unwrap());
+        assert_eq!(
+            verification.failed.first().map(String::as_str),
+            m["failed_condition"].as_str()
+        );
     }
     // `library plot` draws the family: a marker per member in the cost, step-length and three
     // duration series (ρ was not computed with --no-stability).

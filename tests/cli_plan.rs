@@ -43,6 +43,13 @@ fn an_unconverged_plan_writes_its_best_iterate_with_the_record_and_exits_1() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("iteration_limit"), "{stdout}");
     let gait = Gait::from_file(&out).expect("a valid gait file");
+    // SPEC §8's verification result: the 2-iteration iterate is no periodic gait.
+    let verification = gait.verification.expect("the verification result");
+    assert!(!verification.verified);
+    assert!(verification
+        .failed
+        .iter()
+        .any(|c| c.starts_with("periodicity")));
     let record = gait.planner.expect("the planner's record");
     assert_eq!(record.status, "iteration_limit");
     assert_eq!(record.iterations, 2);

@@ -76,6 +76,7 @@ fn posed_gait(joints: [f64; 6]) -> Gait {
             dq: vec![0.0; 9],
         },
         planner: None,
+        verification: None,
     }
 }
 
@@ -226,4 +227,14 @@ fn a_gait_file_round_trips() {
     g.planner.as_mut().unwrap().violation = f64::INFINITY;
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");
+    g.planner.as_mut().unwrap().violation = 2e-3;
+    g.verification = Some(gaitlab::sim::gait::VerificationRecord {
+        verified: false,
+        failed: vec!["joint limits (rad)".into()],
+    });
+    assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
+    // A verdict that contradicts its list of failed conditions is named.
+    g.verification.as_mut().unwrap().verified = true;
+    let err = g.validate().unwrap_err().to_string();
+    assert!(err.contains("verification.verified"), "{err}");
 }

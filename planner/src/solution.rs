@@ -48,5 +48,6 @@ pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
             dq: x[f.points[0] + 9..f.points[0] + 18].to_vec(),
         },
         planner: None,
+        verification: None,
     }
 }

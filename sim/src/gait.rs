@@ -113,6 +113,19 @@ pub struct Gait {
     /// The planner's record; absent for gaits made otherwise (e.g. the planner's seed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planner: Option<PlannerRecord>,
+    /// SPEC §8's verification result, from when the file was written (`gaitlab plan` and
+    /// `library build`); absent for gaits made otherwise. `gaitlab verify` checks anew.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub verification: Option<VerificationRecord>,
+}
+
+/// `gaitlab verify`'s verdict with its default options and tolerances (SPEC §3–6's conditions,
+/// `crate::verify`): whether every condition holds, and the names of those that fail.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VerificationRecord {
+    pub verified: bool,
+    pub failed: Vec<String>,
 }
 
 impl Gait {
@@ -168,6 +181,19 @@ impl Gait {
                 ));
             }
             stored.outputs.validate(d, &key)?;
+        }
+        if let Some(v) = &self.verification {
+            if v.verified != v.failed.is_empty() {
+                return Err(bad(
+                    "verification.verified",
+                    v.verified.to_string(),
+                    &format!(
+                        "{} (verification.failed lists {} conditions)",
+                        v.failed.is_empty(),
+                        v.failed.len()
+                    ),
+                ));
+            }
         }
         if let Some(r) = &self.planner {
             for (name, v) in [

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::controller::TorqueSolver;
 use crate::domain::Domain;
-use crate::gait::Gait;
+use crate::gait::{Gait, VerificationRecord};
 use crate::simulate::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
 
 /// Tolerances of the conditions.
@@ -57,6 +57,19 @@ pub struct VerifyReport {
 impl VerifyReport {
     pub fn holds(&self) -> bool {
         self.conditions.iter().all(|c| c.holds)
+    }
+
+    /// The verdict as a gait file records it.
+    pub fn record(&self) -> VerificationRecord {
+        VerificationRecord {
+            verified: self.holds(),
+            failed: self
+                .conditions
+                .iter()
+                .filter(|c| !c.holds)
+                .map(|c| c.name.clone())
+                .collect(),
+        }
     }
 }
 

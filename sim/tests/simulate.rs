@@ -93,6 +93,7 @@ fn gait_with(
             dq: vec![0.0; 9],
         },
         planner: None,
+        verification: None,
     }
 }
 

@@ -1,6 +1,6 @@
 //! `gaitlab library build`: a gait family by continuation over speed, each member verified.
 
-use gaitlab_sim::gait::Gait;
+use gaitlab_sim::gait::{Gait, VerificationRecord};
 use gaitlab_sim::simulate::SimOptions;
 use gaitlab_sim::stability::{lyapunov_ratio, poincare, RatioOptions};
 use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
@@ -270,9 +270,15 @@ impl Context<'_> {
     /// index entry and table line.
     fn describe(&self, planned: &Planned) -> Result<Described, CliError> {
         let (speeds, args) = (self.speeds, self.args);
-        let (i, gait) = (planned.index, &planned.gait);
+        let i = planned.index;
         let from_name = planned.chain.last().expect("a chain has a start");
-        let (verified, failed, rho, radius) = describe(gait, args.no_stability);
+        let (verification, rho, radius) = describe(&planned.gait, args.no_stability);
+        let (verified, failed) = (verification.verified, verification.failed.first().cloned());
+        // The anchor may be a copy of a gait written before files recorded their verification.
+        let gait = &Gait {
+            verification: Some(verification),
+            ..planned.gait.clone()
+        };
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
         write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
@@ -384,17 +390,12 @@ fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>
     Ok((last.planned.gait, chain))
 }
 
-/// (verified, first failing condition, ρ, Poincaré spectral radius) of a member.
-fn describe(gait: &Gait, no_stability: bool) -> (bool, Option<String>, Option<f64>, Option<f64>) {
+/// The verification, ρ and Poincaré spectral radius of a member.
+fn describe(gait: &Gait, no_stability: bool) -> (VerificationRecord, Option<f64>, Option<f64>) {
     let base = SimOptions::default();
-    let report = verify(gait, &base, &VerifyTolerances::default());
-    let failed = report
-        .conditions
-        .iter()
-        .find(|c| !c.holds)
-        .map(|c| c.name.clone());
+    let verification = verify(gait, &base, &VerifyTolerances::default()).record();
     if no_stability {
-        return (failed.is_none(), failed, None, None);
+        return (verification, None, None);
     }
     let rho = lyapunov_ratio(gait, &base, &RatioOptions::default())
         .ok()
@@ -402,5 +403,5 @@ fn describe(gait: &Gait, no_stability: bool) -> (bool, Option<String>, Option<f6
     let radius = poincare(gait, &walk_options(&base), 1e-6)
         .ok()
         .map(|p| p.spectral_radius);
-    (failed.is_none(), failed, rho, radius)
+    (verification, rho, radius)
 }

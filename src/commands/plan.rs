@@ -7,6 +7,8 @@ use gaitlab_planner::sqp::{
     solve, Globalization, IterationLog, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
 };
 use gaitlab_sim::gait::{Gait, PlannerRecord};
+use gaitlab_sim::simulate::SimOptions;
+use gaitlab_sim::verify::{verify, VerifyTolerances};
 use gaitlab_sim::RobotModel;
 
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
@@ -123,7 +125,7 @@ fn initial_guess(
     }
 }
 
-/// Plans one gait (SPEC §7) from `init` or the seed.
+/// Plans one gait (SPEC §7) from `init` or the seed, and records its verification (SPEC §8).
 pub fn plan_gait(
     model: RobotModel,
     req: &PlanRequest,
@@ -180,6 +182,8 @@ pub fn plan_gait(
             "the planner's last iterate is not a valid gait ({e}); nothing written"
         ))
     })?;
+    gait.verification =
+        Some(verify(&gait, &SimOptions::default(), &VerifyTolerances::default()).record());
     Ok(Planned {
         gait,
         log: result.log,
