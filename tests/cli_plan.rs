@@ -6,7 +6,7 @@ use std::process::{Command, Output};
 use gaitlab::sim::gait::Gait;
 
 mod common;
-use common::{gaitlab, heavy_robot, p1};
+use common::{f1, gaitlab, heavy_robot, p1};
 
 /// `gaitlab plan` of the coarse problem (2 intervals per domain, 2 iterations) with `extra`
 /// options and environment variables, writing `out`; it must stop at the iteration limit
@@ -205,7 +205,7 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let record = gait.planner.as_mut().unwrap();
     assert_eq!(record.status, "converged");
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
-    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.30.json");
+    let shipped = f1("v0.30");
     assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
 }
 
@@ -216,13 +216,13 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
 fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("v0.25.json");
-    let init = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.20.json");
+    let init = f1("v0.20");
     let o = gaitlab(&[
         "plan",
         "--speed",
         "0.25",
         "--init",
-        init,
+        &init,
         "--proximal",
         "0.1",
         "--quiet",
@@ -235,10 +235,10 @@ fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
     let record = gait.planner.as_ref().unwrap();
     assert_eq!(record.proximal, Some(0.1));
     assert!(record.iterations <= 10, "{} iterations", record.iterations);
-    let default = concat!(env!("CARGO_MANIFEST_DIR"), "/gaits/f1/planar7-v0.25.json");
+    let default = f1("v0.25");
     assert_ne!(
         gait,
-        Gait::from_file(std::path::Path::new(default)).unwrap()
+        Gait::from_file(std::path::Path::new(&default)).unwrap()
     );
     let o = gaitlab(&["verify", out.to_str().unwrap()]);
     assert_eq!(

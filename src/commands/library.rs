@@ -253,7 +253,14 @@ impl Context<'_> {
                 })
         };
         let (gait, chain) = match warm {
-            Some((g, _)) if same(g) => (g.clone(), vec!["copy".to_string()]),
+            // A file's recorded verdict is not taken on trust: the copy is verified here.
+            Some((g, _)) if same(g) => (
+                Gait {
+                    verification: Some(fresh_verification(g)),
+                    ..g.clone()
+                },
+                vec!["copy".to_string()],
+            ),
             Some((g, name)) => {
                 continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?
             }
@@ -272,13 +279,9 @@ impl Context<'_> {
         let (speeds, args) = (self.speeds, self.args);
         let i = planned.index;
         let from_name = planned.chain.last().expect("a chain has a start");
-        let (verification, rho, radius) = describe(&planned.gait, args.no_stability);
+        let gait = &planned.gait;
+        let (verification, rho, radius) = describe(gait, args.no_stability);
         let (verified, failed) = (verification.verified, verification.failed.first().cloned());
-        // The anchor may be a copy of a gait written before files recorded their verification.
-        let gait = &Gait {
-            verification: Some(verification),
-            ..planned.gait.clone()
-        };
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
         write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
@@ -329,11 +332,21 @@ impl Context<'_> {
 /// does not verify is retried through the midpoint speed).
 const REFINEMENTS: usize = 2;
 
+/// `gaitlab verify`'s verdict with its defaults, computed now.
+fn fresh_verification(gait: &Gait) -> VerificationRecord {
+    verify(gait, &SimOptions::default(), &VerifyTolerances::default()).record()
+}
+
+/// A planned gait's verdict: the one `plan_gait` recorded (every member's gait comes from it or
+/// is verified on copying), else computed now.
+fn verification_of(gait: &Gait) -> VerificationRecord {
+    gait.verification
+        .clone()
+        .unwrap_or_else(|| fresh_verification(gait))
+}
+
 fn verifies(gait: &Gait) -> bool {
-    verify(gait, &SimOptions::default(), &VerifyTolerances::default())
-        .conditions
-        .iter()
-        .all(|c| c.holds)
+    verification_of(gait).verified
 }
 
 /// The gait at `speed` planned by continuation from `from` (named `from_name`), and the chain of
@@ -393,7 +406,7 @@ fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>
 /// The verification, ρ and Poincaré spectral radius of a member.
 fn describe(gait: &Gait, no_stability: bool) -> (VerificationRecord, Option<f64>, Option<f64>) {
     let base = SimOptions::default();
-    let verification = verify(gait, &base, &VerifyTolerances::default()).record();
+    let verification = verification_of(gait);
     if no_stability {
         return (verification, None, None);
     }

@@ -419,14 +419,14 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         }
     };
     let many = stages.len() > 1;
-    for stage in &stages {
+    for (k, stage) in stages.iter().enumerate() {
         if many {
             print_stage_header(stage);
         }
         if !args.quiet {
             print_log(&stage.planned.log);
         }
-        if many && !std::ptr::eq(stage, stages.last().expect("a stage")) {
+        if k + 1 < stages.len() {
             println!("  {}", summary(&stage.planned));
         }
     }

@@ -11,6 +11,14 @@ pub fn gaitlab(args: &[&str]) -> Output {
         .expect("the gaitlab binary runs")
 }
 
+/// The shipped F1 member `name` (e.g. `v0.30`).
+pub fn f1(name: &str) -> String {
+    format!(
+        "{}/gaits/f1/planar7-{name}.json",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
 /// The shipped P1 gait file.
 pub fn p1() -> String {
     format!("{}/gaits/p1-planar7-v0.20.json", env!("CARGO_MANIFEST_DIR"))
