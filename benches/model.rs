@@ -4,13 +4,14 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab::sim::derivatives::{
+use gaitlab::sim::model::derivatives;
+use gaitlab::sim::model::derivatives::{
     contact_derivatives, point, point_residual_hvp, point_residual_jacobian, PointResiduals,
     PointVariables, VelocityKinematics,
 };
-use gaitlab::sim::dynamics::{constrained_dynamics, mass_matrix_and_bias};
-use gaitlab::sim::reset::{reset_map, Impact};
-use gaitlab::sim::{derivatives, ContactPoint, Domain, Kinematics, RobotModel, VectorQ, VectorU};
+use gaitlab::sim::model::dynamics::{constrained_dynamics, mass_matrix_and_bias};
+use gaitlab::sim::model::reset::{reset_map, Impact};
+use gaitlab::sim::{ContactPoint, Domain, Kinematics, RobotModel, VectorQ, VectorU};
 
 fn state() -> (VectorQ, VectorQ, VectorU) {
     let q = VectorQ::from_column_slice(&[0.05, 0.84, 0.04, -0.35, 0.25, 0.1, 0.3, 0.45, -0.2]);
@@ -97,8 +98,8 @@ fn bench_derivatives(c: &mut Criterion) {
 criterion_group!(benches, bench_model, bench_derivatives);
 
 fn bench_controller(c: &mut Criterion) {
-    use gaitlab::sim::controller::{closed_loop_acceleration, control, Gains};
-    use gaitlab::sim::outputs::{
+    use gaitlab::sim::control::controller::{closed_loop_acceleration, control, Gains};
+    use gaitlab::sim::control::outputs::{
         evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
         DomainOutputs,
     };

@@ -6,7 +6,7 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab::sim::gait::Gait;
+use gaitlab::sim::files::gait::Gait;
 use gaitlab::sim::RobotModel;
 use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, simulated_seed, SeedShape};

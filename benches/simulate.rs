@@ -4,8 +4,8 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab::sim::gait::Gait;
-use gaitlab::sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab::sim::files::gait::Gait;
+use gaitlab::sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 fn bench_simulate(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/p1-planar7-v0.20.json");

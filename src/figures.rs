@@ -6,8 +6,9 @@
 
 use std::fmt::Write;
 
-use gaitlab_sim::kinematics::{Body, ContactPoint, Kinematics, Leg};
-use gaitlab_sim::simulate::TraceRow;
+use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::topology::{Body, ContactPoint, Leg};
 use gaitlab_sim::{Domain, RobotModel};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::CoordTranslate;

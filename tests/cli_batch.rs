@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use gaitlab::batch::{plant, Scenario};
-use gaitlab::sim::gait::Gait;
+use gaitlab::sim::files::gait::Gait;
 
 mod common;
 use common::{gaitlab, p1};

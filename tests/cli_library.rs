@@ -58,8 +58,9 @@ fn a_small_library_is_planned_by_continuation_indexed_and_batched() {
     let chain = members[1]["planned_from"].as_str().unwrap();
     assert!(chain.starts_with("v0.20"), "{chain}");
     for m in members {
-        let gait = gaitlab::sim::gait::Gait::from_file(&out.join(m["file"].as_str().unwrap()))
-            .expect("each member file reads");
+        let gait =
+            gaitlab::sim::files::gait::Gait::from_file(&out.join(m["file"].as_str().unwrap()))
+                .expect("each member file reads");
         assert!((gait.speed - m["speed"].as_f64().unwrap()).abs() < 1e-12);
         assert_eq!(gait.planner.unwrap().status, m["status"].as_str().unwrap());
         // The file records the index's verdict, the first failed condition among its list.
@@ -194,7 +195,9 @@ fn an_init_of_another_robot_is_planned_not_copied() {
     assert_eq!(index["members"][0]["planned_from"], "init");
     let member = out.join("planar7-heavy-v0.20.json");
     assert_eq!(
-        gaitlab::sim::gait::Gait::from_file(&member).unwrap().robot,
+        gaitlab::sim::files::gait::Gait::from_file(&member)
+            .unwrap()
+            .robot,
         robot
     );
 }

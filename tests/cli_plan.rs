@@ -3,7 +3,7 @@
 
 use std::process::{Command, Output};
 
-use gaitlab::sim::gait::Gait;
+use gaitlab::sim::files::gait::Gait;
 
 mod common;
 use common::{f1, gaitlab, heavy_robot, p1};

@@ -221,7 +221,7 @@ fn the_animation_plays_in_headless_chromium() {
             .unwrap_or_else(|| panic!("no {name} in the page: {dom}"))
     };
     // Three steps at 30 frames per second: the frames at 0, 1/30, … up to the walk's end.
-    let gait = gaitlab::sim::gait::Gait::from_file(Path::new(&p1())).unwrap();
+    let gait = gaitlab::sim::files::gait::Gait::from_file(Path::new(&p1())).unwrap();
     let frames = (3.0 * gait.period() * 30.0).ceil() as usize + 1;
     assert_eq!(attr("data-frames"), frames);
     let frame = attr("data-frame");

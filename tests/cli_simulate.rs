@@ -1,12 +1,12 @@
 //! End-to-end tests of `gaitlab simulate` that need no planned gait: a gait file holding the
 //! standing pose (constant Bézier outputs) while x_d(t) moves on, which cannot be walked.
 
-use gaitlab::sim::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
-use gaitlab::sim::kinematics::standing_configuration;
-use gaitlab::sim::outputs::{
+use gaitlab::sim::control::outputs::{
     evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
     DomainOutputs,
 };
+use gaitlab::sim::files::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab::sim::model::kinematics::standing_configuration;
 use gaitlab::sim::{Domain, RobotModel, VectorQ};
 
 mod common;
@@ -180,7 +180,7 @@ fn simulate_rejects_bad_input_with_exit_2() {
 fn a_gait_file_round_trips() {
     let mut g = standing_gait();
     assert_eq!(Gait::from_json(&g.to_json()).unwrap(), g);
-    g.planner = Some(gaitlab::sim::gait::PlannerRecord {
+    g.planner = Some(gaitlab::sim::files::gait::PlannerRecord {
         status: "iteration_limit".into(),
         iterations: 7,
         objective: 1.5e3,
@@ -228,7 +228,7 @@ fn a_gait_file_round_trips() {
     let err = g.validate().unwrap_err().to_string();
     assert!(err.contains("planner.violation"), "{err}");
     g.planner.as_mut().unwrap().violation = 2e-3;
-    g.verification = Some(gaitlab::sim::gait::VerificationRecord {
+    g.verification = Some(gaitlab::sim::files::gait::VerificationRecord {
         verified: false,
         failed: vec!["joint limits (rad)".into()],
     });

@@ -2,9 +2,9 @@
 //! steps on its planned orbit in the simulator: switches at the planned moments, outputs on their
 //! virtual constraints, no contact, friction, torque or impact violation.
 
-use gaitlab::sim::controller::TorqueSolver;
-use gaitlab::sim::gait::Gait;
-use gaitlab::sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab::sim::control::controller::TorqueSolver;
+use gaitlab::sim::files::gait::Gait;
+use gaitlab::sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 fn shipped() -> Vec<(String, Gait)> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits");
@@ -102,7 +102,7 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
     assert!(paper.steps[0]
         .violations
         .iter()
-        .any(|v| v.kind == gaitlab::sim::simulate::ViolationKind::FrictionCone));
+        .any(|v| v.kind == gaitlab::sim::hybrid::simulate::ViolationKind::FrictionCone));
 }
 
 /// The shipped family F1 (`gaits/f1`, built by `gaitlab library build`): its index is true to
@@ -111,7 +111,7 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
 #[test]
 fn the_shipped_family_f1_is_what_its_index_says() {
     use gaitlab::library::LibraryIndex;
-    use gaitlab::sim::verify::{verify, VerifyTolerances};
+    use gaitlab::sim::analysis::verify::{verify, VerifyTolerances};
     let index_path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/f1/index.json");
     let index = LibraryIndex::from_file(&index_path).expect("F1 ships with its index");
     let speeds: Vec<f64> = index.members.iter().map(|m| m.speed).collect();

@@ -12,7 +12,8 @@ fn main() {
     let arg = |i: usize| std::env::args().nth(i);
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let x = if let Some(path) = arg(4).as_deref().and_then(|a| a.strip_prefix("init=")) {
-        let gait = gaitlab_sim::gait::Gait::from_file(std::path::Path::new(path)).expect("gait");
+        let gait =
+            gaitlab_sim::files::gait::Gait::from_file(std::path::Path::new(path)).expect("gait");
         gaitlab_planner::seed::from_gait(&p, &gait).expect("warm start")
     } else if arg(4).as_deref() == Some("simulated") {
         gaitlab_planner::seed::simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14))

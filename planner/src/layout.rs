@@ -9,7 +9,7 @@
 //! The toe strike has no impulse variables: impact invariance makes it impulse-free (see
 //! [`crate::problem`]).
 
-use gaitlab_sim::outputs::{output_kinds, tracks_global_position};
+use gaitlab_sim::control::outputs::{output_kinds, tracks_global_position};
 use gaitlab_sim::Domain;
 
 /// Offsets within one point's block.

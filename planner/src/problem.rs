@@ -46,13 +46,14 @@
 //! at the FA → UA guard; clearance rows of points that are on the ground by construction.
 #![allow(non_snake_case)]
 
-use gaitlab_sim::derivatives::{
+use gaitlab_sim::control::outputs::{outputs_at, tracks_global_position, DesiredPosition};
+use gaitlab_sim::model::derivatives::{
     contact_derivatives, point, point_residual_jacobian, point_residuals, ContactVelocity,
     PointVariables, VelocityKinematics,
 };
-use gaitlab_sim::domain::ContactSet;
-use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
-use gaitlab_sim::outputs::{outputs_at, tracks_global_position, DesiredPosition};
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::topology::ContactPoint;
+use gaitlab_sim::topology::ContactSet;
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
 use nalgebra::DMatrix;
 use num_dual::DualSVec64;

@@ -8,13 +8,13 @@
 //! dynamics, α by a least-squares Bézier fit of h_c against the phase, impulses by the reset maps.
 #![allow(non_snake_case)]
 
-use gaitlab_sim::bezier::bernstein_basis;
-use gaitlab_sim::dynamics::{actuation_matrix, held_rows, mass_matrix_and_bias};
-use gaitlab_sim::kinematics::VectorQ;
-use gaitlab_sim::outputs::{
+use gaitlab_sim::control::bezier::bernstein_basis;
+use gaitlab_sim::control::outputs::{
     evaluate_outputs, phase_variable, tracks_global_position, DesiredPosition, DomainOutputs,
 };
-use gaitlab_sim::reset::{reset_map, Impact};
+use gaitlab_sim::model::dynamics::{actuation_matrix, held_rows, mass_matrix_and_bias};
+use gaitlab_sim::model::reset::{reset_map, Impact};
+use gaitlab_sim::topology::VectorQ;
 use gaitlab_sim::{Domain, Kinematics, RobotModel};
 use nalgebra::{DMatrix, DVector, Vector2};
 
@@ -349,9 +349,9 @@ pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f6
 /// The gait may have been planned at another speed, interval count or order.
 pub fn from_gait(
     problem: &GaitProblem,
-    gait: &gaitlab_sim::gait::Gait,
+    gait: &gaitlab_sim::files::gait::Gait,
 ) -> Result<Vec<f64>, String> {
-    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+    use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
     let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
     shape.durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
     let mut x = seed(problem, &shape);
@@ -402,7 +402,7 @@ pub fn from_gait(
             }
             for (r, row) in d.domain.contacts().rows.iter().enumerate() {
                 let c =
-                    2 * row.point as usize + (row.axis == gaitlab_sim::domain::Axis::Z) as usize;
+                    2 * row.point as usize + (row.axis == gaitlab_sim::topology::Axis::Z) as usize;
                 x[o + LAMBDA + r] = lerp(a.lambda[c], b.lambda[c]);
             }
         }

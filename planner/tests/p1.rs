@@ -6,8 +6,8 @@ use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
-use gaitlab_sim::controller::TorqueSolver;
-use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::control::controller::TorqueSolver;
+use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 use gaitlab_sim::RobotModel;
 
 #[test]
@@ -37,7 +37,7 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     // operations in the same order, whatever the compiler made of them.
     let shipped =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gaits/p1-planar7-v0.20.json");
-    let shipped = gaitlab_sim::gait::Gait::from_file(&shipped).expect("the shipped P1");
+    let shipped = gaitlab_sim::files::gait::Gait::from_file(&shipped).expect("the shipped P1");
     assert_eq!(gait.step_length, shipped.step_length);
     assert_eq!(gait.durations, shipped.durations);
     assert_eq!(gait.outputs, shipped.outputs);

@@ -87,7 +87,8 @@ fn only_the_underactuated_domain_carries_collocation_defects() {
 #[test]
 fn the_seed_is_a_kinematically_consistent_walk() {
     use gaitlab_planner::seed::{seed, SeedShape};
-    use gaitlab_sim::kinematics::{ContactPoint, Kinematics};
+    use gaitlab_sim::model::kinematics::Kinematics;
+    use gaitlab_sim::topology::ContactPoint;
     use gaitlab_sim::{Domain, VectorQ};
     let model = RobotModel::planar7();
     let p = GaitProblem::new(model.clone(), 0.2, -0.14, 10, 5);
@@ -136,7 +137,7 @@ fn the_seed_is_a_kinematically_consistent_walk() {
 
 /// Largest dynamics-row residual (rows 0..9 of each point) in `domain`.
 fn dynamics_residual(p: &GaitProblem, x: &[f64], domain: gaitlab_sim::Domain) -> f64 {
-    use gaitlab_sim::derivatives::{point_residuals, PointVariables};
+    use gaitlab_sim::model::derivatives::{point_residuals, PointVariables};
     let d = p.layout.domain(domain);
     (0..d.points.len())
         .map(|k| {

@@ -1,6 +1,6 @@
 //! Errors of the sim crate: bad input is an `Err`, never a panic or a NaN.
 
-use crate::domain::Domain;
+use crate::topology::Domain;
 
 /// Everything that can go wrong in the model layer.
 #[derive(Debug, thiserror::Error)]

@@ -6,34 +6,24 @@
 //! planar bipedal walking* as fixed by `SPEC.md`. The planner and the simulator both use this
 //! crate, so a gait the planner finds is a gait the simulator walks.
 //!
-//! Layout: [`robot`] (immutable [`RobotModel`]), [`kinematics`], [`dynamics`], [`domain`],
-//! [`reset`], [`derivatives`], [`urdf`]. Model code is generic in the scalar ([`Scalar`]) so that
-//! dual numbers give exact derivatives of exactly the code that is simulated.
+//! Layout, by concept: [`topology`] (legs, points, domains, contact sets: a leaf), [`model`]
+//! (robot, kinematics, dynamics, friction cones, resets, derivatives, URDF), [`control`] (Bézier
+//! polynomials, outputs, controller), [`hybrid`] (integrator and the hybrid run), [`analysis`]
+//! (verify, stability) and [`files`] (gait, trace, schema). Model code is generic in the scalar
+//! ([`Scalar`]) so that dual numbers give exact derivatives of exactly the code that is simulated.
 
-pub mod bezier;
-pub mod controller;
-pub mod dense;
-pub mod derivatives;
-pub mod domain;
-pub mod dynamics;
+pub mod analysis;
+pub mod control;
 pub mod error;
-pub mod gait;
-pub mod integrator;
-pub mod kinematics;
-pub mod outputs;
-pub mod reset;
-pub mod robot;
-pub mod schema;
-pub mod simulate;
-pub mod stability;
-pub mod trace;
-pub mod urdf;
-pub mod verify;
+pub mod files;
+pub mod hybrid;
+pub mod model;
+pub mod topology;
 
-pub use domain::Domain;
 pub use error::{Result, SimError};
-pub use kinematics::{ContactPoint, Kinematics, VectorQ, VectorU, NQ, NU};
-pub use robot::RobotModel;
+pub use model::kinematics::Kinematics;
+pub use model::robot::RobotModel;
+pub use topology::{ContactPoint, Domain, VectorQ, VectorU, NQ, NU};
 
 /// The scalar of the model code: `f64`, or a num-dual number for exact derivatives.
 pub trait Scalar: nalgebra::RealField + Copy {}

@@ -10,13 +10,14 @@
 mod common;
 
 use common::{random_q, random_u, random_vector, rng};
-use gaitlab_sim::derivatives::{
+use gaitlab_sim::model::derivatives::{
     contact_derivatives, point, point_residual_hvp, point_residual_jacobian, point_residuals,
     reset_derivatives, PointVariables, VelocityKinematics,
 };
-use gaitlab_sim::domain::Domain;
-use gaitlab_sim::kinematics::{Body, ContactPoint, Kinematics};
-use gaitlab_sim::reset::{reset_map, Impact};
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::model::reset::{reset_map, Impact};
+use gaitlab_sim::topology::Domain;
+use gaitlab_sim::topology::{Body, ContactPoint};
 use gaitlab_sim::{RobotModel, VectorQ};
 use nalgebra::{DMatrix, DVector};
 

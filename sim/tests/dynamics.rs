@@ -5,13 +5,14 @@
 mod common;
 
 use common::{random_q, random_u, random_vector, rng};
-use gaitlab_sim::domain::Domain;
-use gaitlab_sim::dynamics::{
+use gaitlab_sim::model::dynamics::{
     constrained_dynamics, held_rows, kinetic_energy, mass_matrix_and_bias, potential_energy,
     reduced_dynamics, MatrixQ,
 };
-use gaitlab_sim::kinematics::{Body, Kinematics, Leg};
-use gaitlab_sim::reset::{relabel, reset_map, Impact};
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::model::reset::{relabel, reset_map, Impact};
+use gaitlab_sim::topology::Domain;
+use gaitlab_sim::topology::{Body, Leg};
 use gaitlab_sim::{RobotModel, VectorQ};
 
 /// Independent forward kinematics, written out link by link: (x, z, pitch) of every COM.
@@ -50,7 +51,7 @@ fn link_coms(m: &RobotModel, q: &VectorQ) -> Vec<(f64, f64, f64)> {
 }
 
 fn masses(m: &RobotModel) -> Vec<(f64, f64)> {
-    let l = |x: &gaitlab_sim::robot::Link| (x.mass, x.inertia);
+    let l = |x: &gaitlab_sim::model::robot::Link| (x.mass, x.inertia);
     let f = (m.foot.mass, m.foot.inertia);
     vec![
         l(&m.torso),
@@ -218,11 +219,11 @@ fn constrained_dynamics_satisfies_its_equations() {
             let (M, c) = mass_matrix_and_bias(&m, &kin);
             let lambda = out.lambda.as_slice();
             assert_eq!(lambda.len(), domain.n_rows());
-            let mut force = gaitlab_sim::dynamics::actuate(&u) - c - M * out.ddq;
+            let mut force = gaitlab_sim::model::dynamics::actuate(&u) - c - M * out.ddq;
             let acc = contact_accelerations(&m, domain, &kin, &out.ddq);
             for (i, row) in domain.contacts().rows.iter().enumerate() {
                 let pk = kin.contact(&m, row.point);
-                let k = matches!(row.axis, gaitlab_sim::domain::Axis::Z) as usize;
+                let k = matches!(row.axis, gaitlab_sim::topology::Axis::Z) as usize;
                 force += pk.J.row(k).transpose() * lambda[i];
             }
             assert!(force.abs().max() < 1e-9 * (1.0 + u.abs().max()), "{domain}");
@@ -241,7 +242,7 @@ fn contact_accelerations(m: &RobotModel, d: Domain, kin: &Kinematics, ddq: &Vect
         .iter()
         .map(|row| {
             let pk = kin.contact(m, row.point);
-            let k = matches!(row.axis, gaitlab_sim::domain::Axis::Z) as usize;
+            let k = matches!(row.axis, gaitlab_sim::topology::Axis::Z) as usize;
             (pk.J * ddq + pk.Jdot_qdot)[k]
         })
         .collect()
@@ -279,7 +280,7 @@ fn reset_maps_stop_held_points_and_never_add_energy() {
             let M = mass_matrix(&m, &q);
             let mut jt_f = VectorQ::zeros();
             for (i, row) in impact.held().rows.iter().enumerate() {
-                let k = matches!(row.axis, gaitlab_sim::domain::Axis::Z) as usize;
+                let k = matches!(row.axis, gaitlab_sim::topology::Axis::Z) as usize;
                 jt_f += kin.contact(&m, row.point).J.row(k).transpose() * out.impulse.as_slice()[i];
             }
             assert!((M * (out.dq_plus - dq) - jt_f).abs().max() < 1e-9);
@@ -306,7 +307,7 @@ fn reset_map_is_a_projection_with_zero_impulse_on_a_soft_landing() {
 #[test]
 fn a_landing_that_needs_a_pulling_ground_is_inadmissible() {
     let m = RobotModel::planar7();
-    let q = gaitlab_sim::kinematics::standing_configuration(&m);
+    let q = gaitlab_sim::model::kinematics::standing_configuration(&m);
     // The impulses are linear in q̇⁻: reversing a landing flips every impulse's sign.
     let mut dq = VectorQ::zeros();
     dq[1] = -0.3;
@@ -324,7 +325,7 @@ fn a_landing_that_needs_a_pulling_ground_is_inadmissible() {
 #[test]
 fn toe_strike_reports_a_released_toe_driven_into_the_ground() {
     let m = RobotModel::planar7();
-    let q = gaitlab_sim::kinematics::standing_configuration(&m);
+    let q = gaitlab_sim::model::kinematics::standing_configuration(&m);
     // Only the stance ankle moves the stance toe downward; the swing foot is still.
     let mut dq = VectorQ::zeros();
     dq[5] = 1.0;
@@ -333,7 +334,7 @@ fn toe_strike_reports_a_released_toe_driven_into_the_ground() {
     assert!(v < 0.0);
     assert!(out.violations.iter().any(|x| matches!(
         x,
-        gaitlab_sim::reset::ImpactViolation::ReleasedPenetrates { .. }
+        gaitlab_sim::model::reset::ImpactViolation::ReleasedPenetrates { .. }
     )));
 }
 
@@ -370,11 +371,11 @@ fn other(l: Leg) -> Leg {
 /// heel's x kept, by a change of q of the same order.
 #[test]
 fn place_on_ground_puts_the_landing_foot_on_the_ground() {
-    use gaitlab_sim::domain::TOE_STRIKE_CONTACTS;
-    use gaitlab_sim::kinematics::ContactPoint;
-    use gaitlab_sim::reset::place_on_ground;
+    use gaitlab_sim::model::reset::place_on_ground;
+    use gaitlab_sim::topology::ContactPoint;
+    use gaitlab_sim::topology::TOE_STRIKE_CONTACTS;
     let m = RobotModel::planar7();
-    let mut q = gaitlab_sim::kinematics::standing_configuration(&m);
+    let mut q = gaitlab_sim::model::kinematics::standing_configuration(&m);
     q[1] += 1e-4;
     let before = Kinematics::new(&m, &q, &VectorQ::zeros());
     let heel_x = before.contact(&m, ContactPoint::SwHeel).p.x;

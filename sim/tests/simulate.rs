@@ -1,16 +1,17 @@
 //! Closed-loop and hybrid-simulator checks that need no planned gait.
 #![allow(non_snake_case)]
 
-use gaitlab_sim::domain::{Axis, Domain};
-use gaitlab_sim::dynamics::{actuate, mass_matrix_and_bias};
-use gaitlab_sim::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
-use gaitlab_sim::kinematics::{Body, ContactPoint, Kinematics};
-use gaitlab_sim::outputs::{
+use gaitlab_sim::control::outputs::{
     evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
     DomainOutputs,
 };
-use gaitlab_sim::reset::{project_onto_held, reset_map, Impact};
-use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use gaitlab_sim::files::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use gaitlab_sim::model::dynamics::{actuate, mass_matrix_and_bias};
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::model::reset::{project_onto_held, reset_map, Impact};
+use gaitlab_sim::topology::{Axis, Domain};
+use gaitlab_sim::topology::{Body, ContactPoint};
 use gaitlab_sim::{RobotModel, VectorQ};
 
 /// A configuration with the stance toe at the origin, the stance foot at pitch `foot_pitch`.
@@ -97,7 +98,7 @@ fn gait_with(
     }
 }
 
-fn first_domain_rows(r: &SimResult, d: Domain) -> Vec<&gaitlab_sim::simulate::TraceRow> {
+fn first_domain_rows(r: &SimResult, d: Domain) -> Vec<&gaitlab_sim::hybrid::simulate::TraceRow> {
     r.trace
         .iter()
         .take_while(|row| row.domain == d && row.step == 0)
@@ -210,7 +211,7 @@ fn rigid_points(m: &RobotModel, q: &VectorQ) -> (Vec<LinkPoints>, (f64, f64)) {
         .iter()
         .map(|&b| {
             let p = kin.com(m, b).p;
-            let (mass, inertia) = gaitlab_sim::kinematics::body_inertia(m, b);
+            let (mass, inertia) = gaitlab_sim::model::kinematics::body_inertia(m, b);
             (p.x, p.y, mass, inertia)
         })
         .collect();
@@ -358,9 +359,9 @@ impl OaCase {
     fn control(
         &self,
         m: &RobotModel,
-        solver: gaitlab_sim::controller::TorqueSolver,
-    ) -> gaitlab_sim::Result<gaitlab_sim::controller::ControlOutput> {
-        use gaitlab_sim::controller::{control_with, Gains};
+        solver: gaitlab_sim::control::controller::TorqueSolver,
+    ) -> gaitlab_sim::Result<gaitlab_sim::control::controller::ControlOutput> {
+        use gaitlab_sim::control::controller::{control_with, Gains};
         let dq = VectorQ::zeros();
         control_with(
             m,
@@ -400,7 +401,7 @@ fn oa_case(m: &RobotModel) -> OaCase {
 
 #[test]
 fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
-    use gaitlab_sim::controller::TorqueSolver;
+    use gaitlab_sim::control::controller::TorqueSolver;
     let m = RobotModel::planar7();
     let case = oa_case(&m);
     let mn = case.control(&m, TorqueSolver::MinimumNorm).unwrap();
@@ -411,7 +412,7 @@ fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
         "no limit binds: {:?}",
         mn.u
     );
-    let margin = gaitlab_sim::domain::cone_margin(
+    let margin = gaitlab_sim::model::domain::cone_margin(
         Domain::OA.contacts(),
         mn.dynamics.lambda.as_slice(),
         m.friction_coefficient,
@@ -423,7 +424,7 @@ fn torque_qp_equals_the_minimum_norm_solution_when_no_limit_binds() {
 
 #[test]
 fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
-    use gaitlab_sim::controller::TorqueSolver;
+    use gaitlab_sim::control::controller::TorqueSolver;
     let case = oa_case(&RobotModel::planar7());
     let base = case
         .control(&RobotModel::planar7(), TorqueSolver::MinimumNorm)
@@ -433,7 +434,7 @@ fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
     for shrink in [0.99, 0.97, 0.95, 0.9, 0.8] {
         let mut m = RobotModel::planar7();
         let l = shrink * peak;
-        m.torque_limits = gaitlab_sim::robot::PerJoint {
+        m.torque_limits = gaitlab_sim::model::robot::PerJoint {
             hip: l,
             knee: l,
             ankle: l,
@@ -468,7 +469,7 @@ fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
 
 #[test]
 fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
-    use gaitlab_sim::simulate::Push;
+    use gaitlab_sim::hybrid::simulate::Push;
     let m = RobotModel::planar7();
     let q0 = configuration(&m, 0.05, [-0.25, 0.3], 0.0, [0.35, 0.5, -0.3]);
     let gait = gait_with(
@@ -537,7 +538,7 @@ fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
 #[test]
 fn a_ground_offset_is_where_the_feet_land() {
     const LEVEL: f64 = -0.0002;
-    use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions};
+    use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions};
     let gait = shipped_p1();
     let m = &gait.robot;
     let opts = SimOptions {
@@ -547,7 +548,7 @@ fn a_ground_offset_is_where_the_feet_land() {
     };
     let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
     assert_eq!(run.steps_completed(), 3, "{:?}", run.termination);
-    let height = |row: &gaitlab_sim::simulate::TraceRow, c: ContactPoint| {
+    let height = |row: &gaitlab_sim::hybrid::simulate::TraceRow, c: ContactPoint| {
         Kinematics::new(m, &row.q, &row.dq).contact(m, c).p.y
     };
     // In step 0's OA the swing heel is held where it struck: on the raised ground.
@@ -579,7 +580,7 @@ fn a_ground_offset_is_where_the_feet_land() {
 /// A written trace reads back to the same samples, bit for bit.
 #[test]
 fn a_trace_round_trips_through_its_csv() {
-    use gaitlab_sim::trace::{parse_trace_csv, trace_csv};
+    use gaitlab_sim::files::trace::{parse_trace_csv, trace_csv};
     let gait = shipped_p1();
     let opts = SimOptions {
         steps: 1,
@@ -599,7 +600,9 @@ fn a_trace_round_trips_through_its_csv() {
 
 #[test]
 fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
-    use gaitlab_sim::controller::{closed_loop_acceleration, control_with, Gains, TorqueSolver};
+    use gaitlab_sim::control::controller::{
+        closed_loop_acceleration, control_with, Gains, TorqueSolver,
+    };
     let m = RobotModel::planar7();
     let gains = Gains::default();
     // Both are solutions of well-conditioned systems in double precision (κ ≲ 1e4, so they
@@ -669,8 +672,8 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
 /// (x and ẋ those of x_d, ẍ with the blend's 6e/half² jump still in it), beyond that x_d itself.
 #[test]
 fn the_blend_ends_at_sigma_one_up_to_rounding() {
-    use gaitlab_sim::outputs::DesiredPosition;
-    use gaitlab_sim::simulate::ModifiedPosition;
+    use gaitlab_sim::control::outputs::DesiredPosition;
+    use gaitlab_sim::hybrid::simulate::ModifiedPosition;
     let m = ModifiedPosition {
         t0: 0.3,
         e0: 0.01,

@@ -3,9 +3,9 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
-use gaitlab_sim::controller::TorqueSolver;
-use gaitlab_sim::simulate::{Push, SimOptions};
-use gaitlab_sim::stability::RatioOptions;
+use gaitlab_sim::analysis::stability::RatioOptions;
+use gaitlab_sim::control::controller::TorqueSolver;
+use gaitlab_sim::hybrid::simulate::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::simulate::parse_push;

@@ -1,9 +1,9 @@
 //! `gaitlab library build`: a gait family by continuation over speed, each member verified.
 
-use gaitlab_sim::gait::{Gait, VerificationRecord};
-use gaitlab_sim::simulate::SimOptions;
-use gaitlab_sim::stability::{lyapunov_ratio, poincare, RatioOptions};
-use gaitlab_sim::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::analysis::stability::{lyapunov_ratio, poincare, RatioOptions};
+use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::files::gait::{Gait, VerificationRecord};
+use gaitlab_sim::hybrid::simulate::SimOptions;
 use gaitlab_sim::RobotModel;
 use rayon::prelude::*;
 

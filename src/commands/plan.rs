@@ -6,9 +6,9 @@ use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{
     solve, Globalization, IterationLog, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
 };
-use gaitlab_sim::gait::{Gait, PlannerRecord};
-use gaitlab_sim::simulate::SimOptions;
-use gaitlab_sim::verify::{verify, VerifyTolerances};
+use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
+use gaitlab_sim::files::gait::{Gait, PlannerRecord};
+use gaitlab_sim::hybrid::simulate::SimOptions;
 use gaitlab_sim::RobotModel;
 
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};

@@ -2,10 +2,10 @@
 //! P1 gait, walk it 40 steps from an initial global-position error under K_p = 225, K_d = 15
 //! with the modified x̄_d in OA, and print the tracking and stability report.
 
-use gaitlab_sim::controller::TorqueSolver;
-use gaitlab_sim::gait::Gait;
-use gaitlab_sim::simulate::{simulate, InitialCondition, SimOptions, Termination};
-use gaitlab_sim::verify::{verify, VerifyTolerances};
+use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
+use gaitlab_sim::control::controller::TorqueSolver;
+use gaitlab_sim::files::gait::Gait;
+use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
 use super::simulate::report_text;
 use super::verify::{print_conditions, stability_report};

@@ -2,10 +2,11 @@
 
 use std::path::Path;
 
-use gaitlab_sim::domain::Axis;
-use gaitlab_sim::dynamics::{constrained_dynamics, mass_matrix_and_bias};
-use gaitlab_sim::kinematics::standing_configuration;
-use gaitlab_sim::{urdf, ContactPoint, Kinematics, RobotModel, VectorQ, VectorU};
+use gaitlab_sim::model::dynamics::{constrained_dynamics, mass_matrix_and_bias};
+use gaitlab_sim::model::kinematics::standing_configuration;
+use gaitlab_sim::model::urdf;
+use gaitlab_sim::topology::Axis;
+use gaitlab_sim::{ContactPoint, Kinematics, RobotModel, VectorQ, VectorU};
 use serde_json::{json, Map, Value};
 
 use super::parse_vector;

@@ -1,14 +1,14 @@
 //! `gaitlab verify GAIT.json`: the gait's conditions on its reconstructed orbit, and with
 //! `--stability` the eigenvalues of its step-to-step map.
 
-use gaitlab_sim::controller::Gains;
-use gaitlab_sim::gait::{Gait, PerDomain};
-use gaitlab_sim::outputs::output_kinds;
-use gaitlab_sim::simulate::SimOptions;
-use gaitlab_sim::stability::{
+use gaitlab_sim::analysis::stability::{
     lyapunov_constants, lyapunov_ratio, measured_contraction, poincare, RatioOptions, RatioReport,
 };
-use gaitlab_sim::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
+use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
+use gaitlab_sim::control::controller::Gains;
+use gaitlab_sim::control::outputs::output_kinds;
+use gaitlab_sim::files::gait::{Gait, PerDomain};
+use gaitlab_sim::hybrid::simulate::SimOptions;
 use gaitlab_sim::Domain;
 use serde_json::json;
 

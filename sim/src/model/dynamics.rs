@@ -9,13 +9,13 @@
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector, Vector2};
 
-use crate::domain::{ContactSet, Domain, MAX_ROWS};
 use crate::error::{Result, SimError};
-use crate::kinematics::{
-    body_com, body_inertia, cst, perp, pitch_selector, Body, Kinematics, PointKinematics, VectorQ,
-    VectorU, NQ, NU,
+use crate::model::kinematics::{
+    body_com, body_inertia, cst, perp, pitch_selector, Kinematics, PointKinematics,
 };
-use crate::robot::RobotModel;
+use crate::model::robot::RobotModel;
+use crate::topology::{Body, VectorQ, VectorU, NQ, NU};
+use crate::topology::{ContactSet, Domain, MAX_ROWS};
 use crate::Scalar;
 
 /// NQ×NQ matrix.
@@ -46,7 +46,7 @@ fn com_points<T: Scalar>(model: &RobotModel, kin: &Kinematics<T>) -> [PointKinem
 
 /// M(q) (NQ×NQ, symmetric positive definite) and c(q, q̇) (dim NQ): Eq. (2). A body's COM
 /// Jacobian has at most six non-zero columns: (1, 0) for x_b, (0, 1) for z_b and perp(W_d) for
-/// each angle of its chain (see [`crate::kinematics::Chain`]), so the sums run over those only.
+/// each angle of its chain (see [`crate::model::kinematics::Chain`]), so the sums run over those only.
 pub fn mass_matrix_and_bias<T: Scalar>(
     model: &RobotModel,
     kin: &Kinematics<T>,
@@ -153,8 +153,8 @@ pub fn held_rows<T: Scalar, const NH: usize>(
             point = Some(r.point);
         }
         let k = match r.axis {
-            crate::domain::Axis::X => 0,
-            crate::domain::Axis::Z => 1,
+            crate::topology::Axis::X => 0,
+            crate::topology::Axis::Z => 1,
         };
         J.set_row(i, &pk.J.row(k));
         b[i] = pk.Jdot_qdot[k];
@@ -318,7 +318,7 @@ pub fn reduced_dynamics(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kinematics::standing_configuration;
+    use crate::model::kinematics::standing_configuration;
 
     #[test]
     fn standing_weight_is_carried_by_the_flat_foot() {

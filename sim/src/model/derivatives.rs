@@ -11,14 +11,13 @@ use nalgebra::Vector2;
 use nalgebra::{Const, SMatrix, SVector, U1};
 use num_dual::{Dual64, DualSVec64};
 
-use crate::domain::{Axis, ContactSet};
-use crate::dynamics::{actuate, held_rows, inverse_dynamics, mass_matrix_and_bias, MatrixQ};
 use crate::error::{Result, SimError};
-use crate::kinematics::{
-    body_com, body_inertia, cst, perp, Body, Chain, ContactPoint, Kinematics, VectorQ, VectorU, NQ,
-};
-use crate::reset::{reset_velocity, Impact};
-use crate::robot::RobotModel;
+use crate::model::dynamics::{actuate, held_rows, inverse_dynamics, mass_matrix_and_bias, MatrixQ};
+use crate::model::kinematics::{body_com, body_inertia, cst, perp, Chain, Kinematics};
+use crate::model::reset::{reset_velocity, Impact};
+use crate::model::robot::RobotModel;
+use crate::topology::{Axis, ContactSet};
+use crate::topology::{Body, ContactPoint, VectorQ, VectorU, NQ};
 use crate::Scalar;
 
 /// Index layout of one collocation point's variables and residuals.

@@ -1,8 +1,107 @@
-//! Contact domains FA, UA, OA, their held contact rows and friction cones (SPEC §3).
+//! The robot's topology: legs, bodies, contact points, domains and the contact rows each domain
+//! holds (SPEC §1, §3). A leaf module: it depends on no other module of the crate, so the model,
+//! the controller, the errors and the files can all name a domain or a contact point without a
+//! module cycle.
 
+use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::kinematics::ContactPoint;
+/// Number of generalized coordinates, `q = [x_b, z_b, θ_b, st hip, st knee, st ankle, sw hip,
+/// sw knee, sw ankle]`.
+pub const NQ: usize = 9;
+/// Number of actuated joints.
+pub const NU: usize = 6;
+
+/// Configuration or velocity vector (dim NQ).
+pub type VectorQ<T = f64> = SVector<T, NQ>;
+/// Torque vector (dim NU).
+pub type VectorU<T = f64> = SVector<T, NU>;
+/// A 2×NQ planar point Jacobian (rows x, z).
+pub type PointJacobian<T = f64> = SMatrix<T, 2, NQ>;
+
+/// Which leg, in the current stance/swing labelling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Leg {
+    Stance,
+    Swing,
+}
+
+impl Leg {
+    /// Index in `q` of the leg's hip joint (its knee and ankle follow).
+    pub fn first_joint(self) -> usize {
+        match self {
+            Leg::Stance => 3,
+            Leg::Swing => 6,
+        }
+    }
+}
+
+/// A rigid body of the robot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Body {
+    Torso,
+    Thigh(Leg),
+    Shank(Leg),
+    Foot(Leg),
+}
+
+impl Body {
+    /// All seven bodies.
+    pub const ALL: [Body; 7] = [
+        Body::Torso,
+        Body::Thigh(Leg::Stance),
+        Body::Shank(Leg::Stance),
+        Body::Foot(Leg::Stance),
+        Body::Thigh(Leg::Swing),
+        Body::Shank(Leg::Swing),
+        Body::Foot(Leg::Swing),
+    ];
+
+    /// Leg and depth below the hip (thigh 1, shank 2, foot 3); the torso has none.
+    pub(crate) fn chain(self) -> Option<(Leg, usize)> {
+        match self {
+            Body::Torso => None,
+            Body::Thigh(l) => Some((l, 1)),
+            Body::Shank(l) => Some((l, 2)),
+            Body::Foot(l) => Some((l, 3)),
+        }
+    }
+}
+
+/// The four foot contact points, in the current labelling.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ContactPoint {
+    StHeel,
+    StToe,
+    SwHeel,
+    SwToe,
+}
+
+impl ContactPoint {
+    pub const ALL: [ContactPoint; 4] = [
+        ContactPoint::StHeel,
+        ContactPoint::StToe,
+        ContactPoint::SwHeel,
+        ContactPoint::SwToe,
+    ];
+
+    /// Name used in files and the CLI (`st_heel`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            ContactPoint::StHeel => "st_heel",
+            ContactPoint::StToe => "st_toe",
+            ContactPoint::SwHeel => "sw_heel",
+            ContactPoint::SwToe => "sw_toe",
+        }
+    }
+
+    pub fn leg(self) -> Leg {
+        match self {
+            ContactPoint::StHeel | ContactPoint::StToe => Leg::Stance,
+            ContactPoint::SwHeel | ContactPoint::SwToe => Leg::Swing,
+        }
+    }
+}
 
 /// Direction of one contact row.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -141,51 +240,5 @@ impl std::str::FromStr for Domain {
             "OA" | "oa" => Ok(Domain::OA),
             _ => Err(format!("unknown domain `{s}`: expected FA, UA or OA")),
         }
-    }
-}
-
-/// How far a force vector of a contact set is from leaving its cones: the smallest of every
-/// normal force and every cone margin `μ Σλ_z − |λ_x|` (N). Non-negative means admissible.
-pub fn cone_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
-    let mut margin = f64::INFINITY;
-    for cone in set.cones {
-        match *cone {
-            Cone::Point { x, z } => {
-                margin = margin.min(forces[z]).min(mu * forces[z] - forces[x].abs());
-            }
-            Cone::FlatFoot { x, heel_z, toe_z } => {
-                let normal = forces[heel_z] + forces[toe_z];
-                margin = margin
-                    .min(forces[heel_z])
-                    .min(forces[toe_z])
-                    .min(mu * normal - forces[x].abs());
-            }
-        }
-    }
-    margin
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn row_counts_match_spec() {
-        assert_eq!(Domain::FA.n_rows(), 3);
-        assert_eq!(Domain::UA.n_rows(), 2);
-        assert_eq!(Domain::OA.n_rows(), 4);
-        assert_eq!(TOE_STRIKE_CONTACTS.rows.len(), 3);
-        assert!(Domain::ALL.iter().all(|d| d.n_rows() <= MAX_ROWS));
-    }
-
-    #[test]
-    fn flat_foot_cone_uses_both_normals() {
-        let mu = 0.6;
-        // Heel unloaded, toe carries the weight: the whole-foot cone still has room.
-        assert!(cone_margin(&FA_CONTACTS, &[10.0, 0.0, 100.0], mu) >= 0.0);
-        assert!(cone_margin(&FA_CONTACTS, &[70.0, 0.0, 100.0], mu) < 0.0);
-        assert!(cone_margin(&FA_CONTACTS, &[0.0, -1.0, 100.0], mu) < 0.0);
-        assert!(cone_margin(&UA_CONTACTS, &[-59.0, 100.0], mu) > 0.0);
-        assert!(cone_margin(&UA_CONTACTS, &[-61.0, 100.0], mu) < 0.0);
     }
 }

@@ -147,14 +147,15 @@ impl RobotModel {
 
     /// Parses and validates a robot file. Errors name the offending field.
     pub fn from_json(text: &str) -> Result<Self> {
-        let model: RobotModel = crate::schema::parse_versioned(text, ROBOT_SCHEMA, "robot file")?;
+        let model: RobotModel =
+            crate::files::schema::parse_versioned(text, ROBOT_SCHEMA, "robot file")?;
         model.validate()?;
         Ok(model)
     }
 
     /// Reads and validates a robot file from disk.
     pub fn from_file(path: &std::path::Path) -> Result<Self> {
-        Self::from_json(&crate::schema::read_text(path)?)
+        Self::from_json(&crate::files::schema::read_text(path)?)
     }
 
     /// The robot file text (pretty JSON).

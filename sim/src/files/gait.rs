@@ -2,11 +2,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::domain::Domain;
+use crate::control::outputs::{
+    output_names, tracks_global_position, DesiredPosition, DomainOutputs,
+};
 use crate::error::{Result, SimError};
-use crate::kinematics::VectorQ;
-use crate::outputs::{output_names, tracks_global_position, DesiredPosition, DomainOutputs};
-use crate::robot::RobotModel;
+use crate::model::robot::RobotModel;
+use crate::topology::Domain;
+use crate::topology::VectorQ;
 
 /// Schema tag of a gait file.
 pub const GAIT_SCHEMA: &str = "gaitlab.gait/1";
@@ -120,7 +122,7 @@ pub struct Gait {
 }
 
 /// `gaitlab verify`'s verdict with its default options and tolerances (SPEC §3–6's conditions,
-/// `crate::verify`): whether every condition holds, and the names of those that fail.
+/// `crate::analysis::verify`): whether every condition holds, and the names of those that fail.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VerificationRecord {
@@ -131,14 +133,14 @@ pub struct VerificationRecord {
 impl Gait {
     /// Parses and validates a gait file; errors name the field.
     pub fn from_json(text: &str) -> Result<Gait> {
-        let gait: Gait = crate::schema::parse_versioned(text, GAIT_SCHEMA, "gait file")?;
+        let gait: Gait = crate::files::schema::parse_versioned(text, GAIT_SCHEMA, "gait file")?;
         gait.validate()?;
         Ok(gait)
     }
 
     /// Reads and validates a gait file from disk.
     pub fn from_file(path: &std::path::Path) -> Result<Gait> {
-        Gait::from_json(&crate::schema::read_text(path)?)
+        Gait::from_json(&crate::files::schema::read_text(path)?)
     }
 
     /// The gait file text (pretty JSON).

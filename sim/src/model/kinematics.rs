@@ -10,107 +10,14 @@
 //! - J̇ q̇ = −Σ_k φ̇_k² w_k.
 #![allow(non_snake_case)]
 
-use nalgebra::{SMatrix, SVector, Vector2};
+use nalgebra::Vector2;
 
-use crate::robot::RobotModel;
+use crate::model::robot::RobotModel;
+use crate::topology::ContactPoint;
+use crate::topology::{Body, Leg, PointJacobian, VectorQ, NQ};
 use crate::Scalar;
 
-/// Number of generalized coordinates, `q = [x_b, z_b, θ_b, st hip, st knee, st ankle, sw hip,
-/// sw knee, sw ankle]`.
-pub const NQ: usize = 9;
-/// Number of actuated joints.
-pub const NU: usize = 6;
-
-/// Configuration or velocity vector (dim NQ).
-pub type VectorQ<T = f64> = SVector<T, NQ>;
-/// Torque vector (dim NU).
-pub type VectorU<T = f64> = SVector<T, NU>;
-/// A 2×NQ planar point Jacobian (rows x, z).
-pub type PointJacobian<T = f64> = SMatrix<T, 2, NQ>;
-
-/// Which leg, in the current stance/swing labelling.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Leg {
-    Stance,
-    Swing,
-}
-
-impl Leg {
-    /// Index in `q` of the leg's hip joint (its knee and ankle follow).
-    pub fn first_joint(self) -> usize {
-        match self {
-            Leg::Stance => 3,
-            Leg::Swing => 6,
-        }
-    }
-}
-
-/// A rigid body of the robot.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Body {
-    Torso,
-    Thigh(Leg),
-    Shank(Leg),
-    Foot(Leg),
-}
-
-impl Body {
-    /// All seven bodies.
-    pub const ALL: [Body; 7] = [
-        Body::Torso,
-        Body::Thigh(Leg::Stance),
-        Body::Shank(Leg::Stance),
-        Body::Foot(Leg::Stance),
-        Body::Thigh(Leg::Swing),
-        Body::Shank(Leg::Swing),
-        Body::Foot(Leg::Swing),
-    ];
-
-    /// Leg and depth below the hip (thigh 1, shank 2, foot 3); the torso has none.
-    fn chain(self) -> Option<(Leg, usize)> {
-        match self {
-            Body::Torso => None,
-            Body::Thigh(l) => Some((l, 1)),
-            Body::Shank(l) => Some((l, 2)),
-            Body::Foot(l) => Some((l, 3)),
-        }
-    }
-}
-
-/// The four foot contact points, in the current labelling.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum ContactPoint {
-    StHeel,
-    StToe,
-    SwHeel,
-    SwToe,
-}
-
 impl ContactPoint {
-    pub const ALL: [ContactPoint; 4] = [
-        ContactPoint::StHeel,
-        ContactPoint::StToe,
-        ContactPoint::SwHeel,
-        ContactPoint::SwToe,
-    ];
-
-    /// Name used in files and the CLI (`st_heel`, …).
-    pub fn name(self) -> &'static str {
-        match self {
-            ContactPoint::StHeel => "st_heel",
-            ContactPoint::StToe => "st_toe",
-            ContactPoint::SwHeel => "sw_heel",
-            ContactPoint::SwToe => "sw_toe",
-        }
-    }
-
-    pub fn leg(self) -> Leg {
-        match self {
-            ContactPoint::StHeel | ContactPoint::StToe => Leg::Stance,
-            ContactPoint::SwHeel | ContactPoint::SwToe => Leg::Swing,
-        }
-    }
-
     /// Position of the point in the foot frame.
     pub fn local(self, model: &RobotModel) -> [f64; 2] {
         match self {

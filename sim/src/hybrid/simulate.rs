@@ -4,18 +4,20 @@
 
 use serde::Serialize;
 
-use crate::controller::{
+use crate::control::controller::{
     closed_loop_acceleration, control_and_acceleration, control_with, ControlOutput, Gains,
     TorqueSolver,
 };
-use crate::domain::{cone_margin, Domain};
+use crate::control::outputs::DesiredPosition;
 use crate::error::SimError;
-use crate::gait::{Gait, PerDomain};
-use crate::integrator::{dop853_step, next_step_size, State};
-use crate::kinematics::{ContactPoint, Kinematics, Leg, VectorQ};
-use crate::outputs::DesiredPosition;
-use crate::reset::switch_state;
-use crate::robot::RobotModel;
+use crate::files::gait::{Gait, PerDomain};
+use crate::hybrid::integrator::{dop853_step, next_step_size, State};
+use crate::model::domain::cone_margin;
+use crate::model::kinematics::Kinematics;
+use crate::model::reset::switch_state;
+use crate::model::robot::RobotModel;
+use crate::topology::Domain;
+use crate::topology::{ContactPoint, Leg, VectorQ};
 
 /// Largest difference between the integrated closed-loop q̈ (from [`closed_loop_acceleration`])
 /// and the controller's at a sample, relative to 1 + |q̈|∞. The two solve the same equations two
@@ -886,14 +888,14 @@ impl Run<'_> {
     fn apply_push(&self, domain: Domain, x: &State, p: &Push) -> Result<State, SimError> {
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
-        let (m, _) = crate::dynamics::mass_matrix_and_bias(self.model, &kin);
-        let chol = crate::dynamics::cholesky(&m, domain)?;
+        let (m, _) = crate::model::dynamics::mass_matrix_and_bias(self.model, &kin);
+        let chol = crate::model::dynamics::cholesky(&m, domain)?;
         let mut f = VectorQ::zeros();
         f[0] = p.impulse[0];
         f[1] = p.impulse[1];
         let free = dq + chol.solve(&f);
-        let projected = crate::reset::project_onto_held(self.model, domain, &q, &free)
-            .ok_or_else(|| crate::dynamics::dependent_rows(domain))?;
+        let projected = crate::model::reset::project_onto_held(self.model, domain, &q, &free)
+            .ok_or_else(|| crate::model::dynamics::dependent_rows(domain))?;
         Ok(join(&q, &projected))
     }
 
@@ -940,7 +942,7 @@ impl Run<'_> {
             let mut lambda = [0.0; 8];
             for (i, row) in domain.contacts().rows.iter().enumerate() {
                 let p = row.point as usize;
-                let a = matches!(row.axis, crate::domain::Axis::Z) as usize;
+                let a = matches!(row.axis, crate::topology::Axis::Z) as usize;
                 lambda[2 * p + a] = ctrl.dynamics.lambda.as_slice()[i];
             }
             if !self.opts.keep_trace {
@@ -1007,7 +1009,7 @@ impl Run<'_> {
         for (i, row) in set.rows.iter().enumerate() {
             // FA's heel normal force reaching 0 is its guard, not a violation.
             let is_guard = domain == Domain::FA && i == 1;
-            if matches!(row.axis, crate::domain::Axis::Z)
+            if matches!(row.axis, crate::topology::Axis::Z)
                 && !is_guard
                 && lambda[i] < -opts.force_tolerance
             {

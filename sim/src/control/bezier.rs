@@ -1,6 +1,6 @@
 //! Bézier polynomials of any order, Eq. (8): φ(s) = Σ_k α_k C(M, k) s^k (1 − s)^(M−k).
 
-use crate::kinematics::cst;
+use crate::model::kinematics::cst;
 use crate::Scalar;
 
 /// Value, first and second derivative in s of the Bézier polynomial with coefficients `alpha`

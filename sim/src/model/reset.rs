@@ -4,11 +4,13 @@
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector};
 
-use crate::domain::{cone_margin, ContactSet, Domain, OA_CONTACTS, TOE_STRIKE_CONTACTS};
-use crate::dynamics::{held_rows, mass_matrix_and_bias, MatrixQ, RowValues};
 use crate::error::{Result, SimError};
-use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
-use crate::robot::RobotModel;
+use crate::model::domain::cone_margin;
+use crate::model::dynamics::{held_rows, mass_matrix_and_bias, MatrixQ, RowValues};
+use crate::model::kinematics::Kinematics;
+use crate::model::robot::RobotModel;
+use crate::topology::{ContactPoint, VectorQ};
+use crate::topology::{ContactSet, Domain, OA_CONTACTS, TOE_STRIKE_CONTACTS};
 use crate::Scalar;
 
 /// The two impacts of a step.
@@ -176,7 +178,7 @@ pub fn relabel(v: &VectorQ) -> VectorQ {
 }
 
 /// Relabels a torque vector (u0..u2 ↔ u3..u5).
-pub fn relabel_torques(u: &crate::kinematics::VectorU) -> crate::kinematics::VectorU {
+pub fn relabel_torques(u: &crate::topology::VectorU) -> crate::topology::VectorU {
     let mut out = *u;
     for i in 0..3 {
         out[i] = u[3 + i];
@@ -228,7 +230,7 @@ pub fn place_on_ground(
     q: &VectorQ,
     ground: f64,
 ) -> Option<VectorQ> {
-    use crate::domain::Axis;
+    use crate::topology::Axis;
     let coordinate = |q: &VectorQ| -> nalgebra::Vector3<f64> {
         let kin = Kinematics::new(model, q, &VectorQ::zeros());
         nalgebra::Vector3::from_fn(|r, _| {

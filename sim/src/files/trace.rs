@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use crate::simulate::TraceRow;
+use crate::hybrid::simulate::TraceRow;
 
 /// The header row of a trace file.
 pub fn trace_header() -> String {
@@ -53,8 +53,8 @@ pub fn trace_csv(rows: &[TraceRow]) -> String {
 
 /// Reads a trace written by [`trace_csv`] (SPEC §8). Errors name the line and the column.
 pub fn parse_trace_csv(text: &str) -> Result<Vec<TraceRow>, String> {
-    use crate::domain::Domain;
-    use crate::kinematics::VectorQ;
+    use crate::topology::Domain;
+    use crate::topology::VectorQ;
     let mut lines = text.lines();
     let header = lines.next().ok_or("the trace is empty")?;
     if header.trim() != trace_header() {

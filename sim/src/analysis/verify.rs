@@ -10,10 +10,10 @@
 
 use serde::Serialize;
 
-use crate::controller::TorqueSolver;
-use crate::domain::Domain;
-use crate::gait::{Gait, VerificationRecord};
-use crate::simulate::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
+use crate::control::controller::TorqueSolver;
+use crate::files::gait::{Gait, VerificationRecord};
+use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
+use crate::topology::Domain;
 
 /// Tolerances of the conditions.
 #[derive(Clone, Copy, Debug)]

@@ -23,13 +23,14 @@ use nalgebra::{DMatrix, DVector, SMatrix};
 use serde::Serialize;
 
 use super::StabilityError;
-use crate::domain::Domain;
-use crate::dynamics::held_rows;
-use crate::gait::Gait;
-use crate::kinematics::{pitch_selector, Body, ContactPoint, Kinematics, Leg, VectorQ};
-use crate::outputs::evaluate_outputs;
-use crate::reset::{project_onto_held, switch_state};
-use crate::simulate::{ModifiedPosition, TraceRow};
+use crate::control::outputs::evaluate_outputs;
+use crate::files::gait::Gait;
+use crate::hybrid::simulate::{ModifiedPosition, TraceRow};
+use crate::model::dynamics::held_rows;
+use crate::model::kinematics::{pitch_selector, Kinematics};
+use crate::model::reset::{project_onto_held, switch_state};
+use crate::topology::Domain;
+use crate::topology::{Body, ContactPoint, Leg, VectorQ};
 
 /// An orthonormal basis (9 × (9 − rows)) of the null space of `domain`'s held-row Jacobian at q:
 /// the tangent space of its contact manifold.

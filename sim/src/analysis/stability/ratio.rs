@@ -40,12 +40,13 @@ use super::lyapunov::{lyapunov_constants, LyapunovConstants};
 use super::poincare::start;
 use super::switching::{error_coordinates, tangent_basis, ErrorFrame, SwitchLinearization};
 use super::StabilityError;
-use crate::domain::Domain;
-use crate::gait::Gait;
-use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
-use crate::outputs::output_kinds;
-use crate::reset::switch_state;
-use crate::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use crate::control::outputs::output_kinds;
+use crate::files::gait::Gait;
+use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use crate::model::kinematics::Kinematics;
+use crate::model::reset::switch_state;
+use crate::topology::Domain;
+use crate::topology::{ContactPoint, VectorQ};
 
 /// How the perturbed walks are drawn.
 #[derive(Clone, Debug, PartialEq, Serialize)]

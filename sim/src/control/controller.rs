@@ -7,15 +7,16 @@
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::dense::solve_in_place;
-use crate::domain::Domain;
-use crate::dynamics::{held_rows, mass_matrix_and_bias, ConstrainedDynamics, HeldDynamics};
-use crate::error::{Result, SimError};
-use crate::kinematics::{Kinematics, VectorQ, VectorU, NQ, NU};
-use crate::outputs::{
+use crate::control::outputs::{
     evaluate_outputs_with, DesiredPosition, DomainOutputs, OutputState, MAX_OUTPUTS,
 };
-use crate::robot::RobotModel;
+use crate::error::{Result, SimError};
+use crate::model::dense::solve_in_place;
+use crate::model::dynamics::{held_rows, mass_matrix_and_bias, ConstrainedDynamics, HeldDynamics};
+use crate::model::kinematics::Kinematics;
+use crate::model::robot::RobotModel;
+use crate::topology::Domain;
+use crate::topology::{VectorQ, VectorU, NQ, NU};
 
 /// Condition number of the decoupling matrix above which it counts as singular.
 pub const MAX_DECOUPLING_CONDITION: f64 = 1e10;
@@ -318,8 +319,12 @@ fn torque_qp<const NH: usize>(
     let set = domain.contacts();
     let Lambda = (held.J * held.MinvJt)
         .try_inverse()
-        .ok_or_else(|| crate::dynamics::dependent_rows(domain))?;
-    let G = -(Lambda * held.J * held.chol.solve(&crate::dynamics::actuation_matrix::<f64>()));
+        .ok_or_else(|| crate::model::dynamics::dependent_rows(domain))?;
+    let G = -(Lambda
+        * held.J
+        * held
+            .chol
+            .solve(&crate::model::dynamics::actuation_matrix::<f64>()));
     let lambda0 = Lambda * (held.J * held.chol.solve(&held.c) - held.jdq);
     // Rows of "row · u ≤ bound": torque limits, then −(cone expressions) ≤ their value at u = 0.
     let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
@@ -333,8 +338,8 @@ fn torque_qp<const NH: usize>(
     let g = |k: usize| DVector::from_iterator(NU, G.row(k).iter().copied());
     for cone in set.cones {
         let (x, normals): (usize, Vec<usize>) = match *cone {
-            crate::domain::Cone::Point { x, z } => (x, vec![z]),
-            crate::domain::Cone::FlatFoot { x, heel_z, toe_z } => (x, vec![heel_z, toe_z]),
+            crate::topology::Cone::Point { x, z } => (x, vec![z]),
+            crate::topology::Cone::FlatFoot { x, heel_z, toe_z } => (x, vec![heel_z, toe_z]),
         };
         for &z in &normals {
             rows.push((-g(z), lambda0[z]));

@@ -12,7 +12,7 @@
 
 use std::fmt::Write;
 
-use crate::robot::RobotModel;
+use crate::model::robot::RobotModel;
 
 /// Mass given to the two massless slider links (kg).
 pub const SLIDER_LINK_MASS: f64 = 1e-6;
@@ -25,7 +25,7 @@ pub fn to_urdf(model: &RobotModel) -> String {
     let _ = writeln!(
         s,
         "<!-- Exported by gaitlab from robot file {ROBOT}: planar in x-z, angles about +y. -->",
-        ROBOT = crate::robot::ROBOT_SCHEMA
+        ROBOT = crate::model::robot::ROBOT_SCHEMA
     );
     let _ = writeln!(s, "<robot name=\"{name}\">");
     let _ = writeln!(s, "  <link name=\"world\"/>");

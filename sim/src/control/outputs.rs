@@ -10,13 +10,12 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::bezier::BezierBasis;
-use crate::domain::Domain;
+use crate::control::bezier::BezierBasis;
 use crate::error::{Result, SimError};
-use crate::kinematics::{
-    cst, pitch_selector, Body, ContactPoint, Kinematics, Leg, PointKinematics, VectorQ, NQ,
-};
-use crate::robot::RobotModel;
+use crate::model::kinematics::{cst, pitch_selector, Kinematics, PointKinematics};
+use crate::model::robot::RobotModel;
+use crate::topology::Domain;
+use crate::topology::{Body, ContactPoint, Leg, VectorQ, NQ};
 use crate::Scalar;
 
 /// Most outputs of any domain.

@@ -24,11 +24,12 @@ use serde::Serialize;
 
 use super::switching::tangent_basis;
 use super::StabilityError;
-use crate::domain::Domain;
-use crate::gait::Gait;
-use crate::kinematics::{ContactPoint, Kinematics, VectorQ};
-use crate::reset::project_onto_held;
-use crate::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use crate::files::gait::Gait;
+use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use crate::model::kinematics::Kinematics;
+use crate::model::reset::project_onto_held;
+use crate::topology::Domain;
+use crate::topology::{ContactPoint, VectorQ};
 
 /// Size of the section's coordinates: 6 + 6 tangent components and the time.
 pub const SECTION_DIM: usize = 13;
