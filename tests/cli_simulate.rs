@@ -5,8 +5,9 @@ use gaitlab::sim::control::outputs::{
     evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
     DomainOutputs,
 };
-use gaitlab::sim::files::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab::sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab::sim::model::kinematics::standing_configuration;
+use gaitlab::sim::topology::PerDomain;
 use gaitlab::sim::{Domain, RobotModel, VectorQ};
 
 mod common;

@@ -1,7 +1,8 @@
 //! From a decision vector to a gait file (SPEC §8).
 
 use gaitlab_sim::control::outputs::{output_names, tracks_global_position, DomainOutputs};
-use gaitlab_sim::files::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 
 use crate::problem::GaitProblem;

@@ -242,3 +242,63 @@ impl std::str::FromStr for Domain {
         }
     }
 }
+
+/// One value per domain of a step, indexed by [`Domain`] (`per[Domain::UA]`). Serialized as
+/// `{"fa": …, "ua": …, "oa": …}` (SPEC §8).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PerDomain<T> {
+    pub fa: T,
+    pub ua: T,
+    pub oa: T,
+}
+
+impl<T> PerDomain<T> {
+    /// The value of each domain from a function of the domain.
+    pub fn from_fn(mut f: impl FnMut(Domain) -> T) -> Self {
+        PerDomain {
+            fa: f(Domain::FA),
+            ua: f(Domain::UA),
+            oa: f(Domain::OA),
+        }
+    }
+
+    pub fn get(&self, d: Domain) -> &T {
+        match d {
+            Domain::FA => &self.fa,
+            Domain::UA => &self.ua,
+            Domain::OA => &self.oa,
+        }
+    }
+
+    pub fn get_mut(&mut self, d: Domain) -> &mut T {
+        match d {
+            Domain::FA => &mut self.fa,
+            Domain::UA => &mut self.ua,
+            Domain::OA => &mut self.oa,
+        }
+    }
+
+    /// The values mapped domain by domain.
+    pub fn map<U>(&self, mut f: impl FnMut(Domain, &T) -> U) -> PerDomain<U> {
+        PerDomain::from_fn(|d| f(d, self.get(d)))
+    }
+
+    /// `(domain, value)` in step order FA, UA, OA.
+    pub fn iter(&self) -> impl Iterator<Item = (Domain, &T)> {
+        Domain::ALL.into_iter().map(move |d| (d, self.get(d)))
+    }
+}
+
+impl<T> std::ops::Index<Domain> for PerDomain<T> {
+    type Output = T;
+    fn index(&self, d: Domain) -> &T {
+        self.get(d)
+    }
+}
+
+impl<T> std::ops::IndexMut<Domain> for PerDomain<T> {
+    fn index_mut(&mut self, d: Domain) -> &mut T {
+        self.get_mut(d)
+    }
+}

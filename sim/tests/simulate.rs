@@ -5,11 +5,12 @@ use gaitlab_sim::control::outputs::{
     evaluate_outputs, output_names, phase_variable, tracks_global_position, DesiredPosition,
     DomainOutputs,
 };
-use gaitlab_sim::files::gait::{Gait, PerDomain, StoredOutputs, StoredState, GAIT_SCHEMA};
+use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, SimResult};
 use gaitlab_sim::model::dynamics::{actuate, mass_matrix_and_bias};
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::model::reset::{project_onto_held, reset_map, Impact};
+use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::topology::{Axis, Domain};
 use gaitlab_sim::topology::{Body, ContactPoint};
 use gaitlab_sim::{RobotModel, VectorQ};

@@ -7,30 +7,11 @@ use crate::control::outputs::{
 };
 use crate::error::{Result, SimError};
 use crate::model::robot::RobotModel;
-use crate::topology::Domain;
 use crate::topology::VectorQ;
+use crate::topology::{Domain, PerDomain};
 
 /// Schema tag of a gait file.
 pub const GAIT_SCHEMA: &str = "gaitlab.gait/1";
-
-/// One value per domain of a step.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PerDomain<T> {
-    pub fa: T,
-    pub ua: T,
-    pub oa: T,
-}
-
-impl<T> PerDomain<T> {
-    pub fn get(&self, d: Domain) -> &T {
-        match d {
-            Domain::FA => &self.fa,
-            Domain::UA => &self.ua,
-            Domain::OA => &self.oa,
-        }
-    }
-}
 
 /// Desired outputs of one domain as stored: the names of the Bézier rows beside the coefficients.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

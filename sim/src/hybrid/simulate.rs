@@ -10,13 +10,14 @@ use crate::control::controller::{
 };
 use crate::control::outputs::DesiredPosition;
 use crate::error::SimError;
-use crate::files::gait::{Gait, PerDomain};
+use crate::files::gait::Gait;
 use crate::hybrid::integrator::{dop853_step, next_step_size, State};
 use crate::model::domain::cone_margin;
 use crate::model::kinematics::Kinematics;
 use crate::model::reset::switch_state;
 use crate::model::robot::RobotModel;
 use crate::topology::Domain;
+use crate::topology::PerDomain;
 use crate::topology::{ContactPoint, Leg, VectorQ};
 
 /// Largest difference between the integrated closed-loop q̈ (from [`closed_loop_acceleration`])
