@@ -121,7 +121,7 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             "\nstability of the gait under this controller (SPEC §6; --no-stability skips it):"
         );
         let base = SimOptions {
-            gains: opts.gains.clone(),
+            gains: opts.gains,
             modified_xd: opts.modified_xd,
             ..SimOptions::default()
         };
