@@ -1,54 +1,97 @@
 use clap::Parser;
 
-use gaitlab::cli::{Cli, Command, RobotCommand};
+use gaitlab::cli::{BatchCommand, Cli, Command, LibraryCommand, RobotCommand};
 use gaitlab::commands::{
     batch, library, load_robot, plan, plot, reproduce, robot, simulate, verify,
 };
 use gaitlab::error::CliError;
+use gaitlab_sim::RobotModel;
 
 fn run(cli: Cli) -> Result<i32, CliError> {
-    if let Command::Simulate(a) = &cli.command {
-        return simulate::run(cli.robot.as_deref(), a);
-    }
-    if let Command::Verify(a) = &cli.command {
-        return verify::run(a);
-    }
-    if let Command::Reproduce(a) = &cli.command {
-        return reproduce::run(a);
-    }
-    if let Command::Batch(a) = &cli.command {
-        return batch::run_command(a);
-    }
-    let model = load_robot(cli.robot.as_deref())?;
-    if let Command::Plan(a) = &cli.command {
-        return plan::run(model, a);
-    }
-    if let Command::Library(c) = &cli.command {
-        return library::run(model, c);
-    }
-    if let Command::Plot(a) = &cli.command {
-        return plot::run(model, a);
-    }
-    match cli.command {
-        Command::Robot(RobotCommand::Show(a)) => robot::show(&model, a.out.as_deref()),
-        Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model, a.out.as_deref()),
-        Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model, &a),
-        Command::Simulate(_)
-        | Command::Plan(_)
-        | Command::Verify(_)
-        | Command::Reproduce(_)
-        | Command::Batch(_)
-        | Command::Library(_)
-        | Command::Plot(_) => {
-            unreachable!("handled above")
+    // A robot file named on the command line is read first, whatever the command, so that a
+    // missing or invalid one is exit 2 naming it even where the command would not use it.
+    let robot = match &cli.robot {
+        Some(path) => {
+            Some(load_robot(path).map_err(|e| CliError::BadInput(format!("--robot: {e}")))?)
         }
+        None => None,
+    };
+    if let (Some(path), Some(command)) = (&cli.robot, reads_gait(&cli.command)) {
+        return Err(CliError::BadInput(format!(
+            "--robot {}: `{command}` walks the robot stored in the gait file; --robot applies to \
+             robot, plan, library build and plot without --gait{}",
+            path.display(),
+            if command == "simulate" {
+                " (simulate --model-mismatch walks the gait on another robot deliberately)"
+            } else {
+                ""
+            }
+        )));
     }
+    let model = || robot.clone().unwrap_or_else(RobotModel::planar7);
+    match cli.command {
+        Command::Simulate(a) => simulate::run(robot.as_ref(), &a),
+        Command::Verify(a) => verify::run(&a),
+        Command::Reproduce(a) => reproduce::run(&a),
+        Command::Batch(mut a) => {
+            a.run.quiet = cli.quiet;
+            batch::run_command(&a)
+        }
+        Command::Plan(mut a) => {
+            a.quiet = cli.quiet;
+            plan::run(model(), &a)
+        }
+        Command::Library(c) => library::run(model(), &c),
+        Command::Plot(a) => plot::run(model(), &a),
+        Command::Robot(RobotCommand::Show(a)) => robot::show(&model(), a.out.as_deref()),
+        Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model(), a.out.as_deref()),
+        Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model(), &a),
+    }
+}
+
+/// The name of a command that reads its robot from a gait file (so `--robot` beside it is
+/// refused, unless `simulate --model-mismatch` asks for a walk on another robot).
+fn reads_gait(command: &Command) -> Option<&'static str> {
+    match command {
+        Command::Simulate(a) if !a.model_mismatch => Some("simulate"),
+        Command::Verify(_) => Some("verify"),
+        Command::Reproduce(_) => Some("reproduce"),
+        Command::Batch(a) => Some(match a.command {
+            Some(BatchCommand::Merge(_)) => "batch merge",
+            None => "batch",
+        }),
+        Command::Plot(a) if a.gait.is_some() => Some("plot --gait"),
+        Command::Library(LibraryCommand::Plot(_)) => Some("library plot"),
+        _ => None,
+    }
+}
+
+/// Diagnostics go to stderr through `tracing`: by default warnings and gaitlab's own info
+/// events (the planner's iteration log, target `gaitlab::sqp`); `-v` adds debug, `-vv` trace,
+/// `-q` leaves errors only; a set `RUST_LOG` chooses instead.
+fn init_tracing(verbose: u8, quiet: bool) {
+    let default = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn,gaitlab=info",
+        (false, 1) => "warn,gaitlab=debug",
+        (false, _) => "warn,gaitlab=trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .without_time()
+        .with_target(verbose > 0)
+        .init();
 }
 
 fn main() {
     gaitlab::allocator::retain_freed_memory();
     restore_sigpipe();
-    let code = match run(Cli::parse()) {
+    let cli = Cli::parse();
+    init_tracing(cli.verbose, cli.quiet);
+    let code = match run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("gaitlab: error: {e}");

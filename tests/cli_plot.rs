@@ -174,20 +174,16 @@ fn bad_plot_input_is_exit_2() {
 }
 
 /// The animation page plays in a browser: headless Chromium loads it, the script runs, and after
-/// two seconds of virtual time it shows a later frame. Without a Chromium the test says so and
-/// passes, unless GAITLAB_REQUIRE_BROWSER is set (CI installs Chromium and sets it).
+/// two seconds of virtual time it shows a later frame. Ignored by `cargo test` (it needs a
+/// browser); `.ci/run` runs it with `--ignored`, and without a Chromium it fails.
 #[test]
+#[ignore = "needs headless Chromium (GAITLAB_CHROMIUM, default `chromium`); .ci/run runs it"]
 fn the_animation_plays_in_headless_chromium() {
     let browser = std::env::var("GAITLAB_CHROMIUM").unwrap_or_else(|_| "chromium".into());
-    let required = std::env::var_os("GAITLAB_REQUIRE_BROWSER").is_some();
-    if Command::new(&browser).arg("--version").output().is_err() {
-        assert!(
-            !required,
-            "GAITLAB_REQUIRE_BROWSER is set but `{browser}` does not run"
-        );
-        eprintln!("SKIPPED: no `{browser}` to open the animation in (set GAITLAB_CHROMIUM)");
-        return;
-    }
+    assert!(
+        Command::new(&browser).arg("--version").output().is_ok(),
+        "no `{browser}` to open the animation in (install Chromium or set GAITLAB_CHROMIUM)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let figs = dir.path().join("figs");
     let o = gaitlab(&[

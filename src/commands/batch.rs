@@ -8,7 +8,6 @@ use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::hybrid::simulate::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::simulate::parse_push;
 use crate::batch::{merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid};
 use crate::cli::{BatchArgs, BatchCommand, BatchRunArgs, MergeArgs};
 use crate::error::CliError;
@@ -21,38 +20,6 @@ pub fn run_command(args: &BatchArgs) -> Result<i32, CliError> {
         Some(BatchCommand::Merge(m)) => merge_command(m),
         None => batch(&args.run),
     }
-}
-
-/// A comma-separated list of finite numbers (each `check`ed) for option `name`.
-fn parse_list(
-    name: &str,
-    text: &str,
-    check: fn(f64) -> bool,
-    what: &str,
-) -> Result<Vec<f64>, CliError> {
-    text.split(',')
-        .map(|s| {
-            let s = s.trim();
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && check(*v))
-                .ok_or_else(|| CliError::BadInput(format!("--{name}: `{s}` is not {what}")))
-        })
-        .collect()
-}
-
-fn parse_shard(text: Option<&str>) -> Result<(usize, usize), CliError> {
-    let Some(text) = text else { return Ok((1, 1)) };
-    let bad = || CliError::BadInput(format!("--shard `{text}`: expected K/N with 1 ≤ K ≤ N"));
-    let (k, n) = text.split_once('/').ok_or_else(bad)?;
-    let (k, n): (usize, usize) = (
-        k.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if k == 0 || k > n {
-        return Err(bad());
-    }
-    Ok((k, n))
 }
 
 /// The batch's gaits: the files given, or the members of an index.
@@ -78,38 +45,17 @@ fn members(args: &BatchRunArgs) -> Result<Vec<Member>, CliError> {
         .collect())
 }
 
-fn grid(args: &BatchRunArgs) -> Result<ScenarioGrid, CliError> {
+/// The scenario lists of the command line (clap parsed and range-checked each value).
+fn grid(args: &BatchRunArgs) -> ScenarioGrid {
     let mut pushes: Vec<Option<Push>> = vec![None];
-    for p in &args.push {
-        pushes.push(Some(parse_push(p)?));
-    }
-    Ok(ScenarioGrid {
-        initial_errors: parse_list(
-            "initial-error",
-            &args.initial_error,
-            |_| true,
-            "a finite number",
-        )?,
+    pushes.extend(args.push.iter().map(|p| Some(p.0)));
+    ScenarioGrid {
+        initial_errors: args.initial_error.clone(),
         pushes,
-        mass_scales: parse_list(
-            "mass-scale",
-            &args.mass_scale,
-            |v| v > 0.0,
-            "a finite factor > 0",
-        )?,
-        inertia_scales: parse_list(
-            "inertia-scale",
-            &args.inertia_scale,
-            |v| v > 0.0,
-            "a finite factor > 0",
-        )?,
-        ground_offsets: parse_list(
-            "ground-offset",
-            &args.ground_offset,
-            |_| true,
-            "a finite number",
-        )?,
-    })
+        mass_scales: args.mass_scale.clone(),
+        inertia_scales: args.inertia_scale.clone(),
+        ground_offsets: args.ground_offset.clone(),
+    }
 }
 
 fn write_outputs(prefix: &Path, rows: &[BatchRow]) -> Result<(), CliError> {
@@ -157,18 +103,8 @@ fn print_summary(rows: &[BatchRow]) {
 
 fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
     let members = members(args)?;
-    let grid = grid(args)?;
-    let shard = parse_shard(args.shard.as_deref())?;
-    if args.steps == 0 {
-        return Err(CliError::BadInput(
-            "--steps 0: expected at least one step".into(),
-        ));
-    }
-    if args.threads == Some(0) {
-        return Err(CliError::BadInput(
-            "--threads 0: expected at least one thread".into(),
-        ));
-    }
+    let grid = grid(args);
+    let shard = (args.shard.k, args.shard.n);
     let opts = BatchOptions {
         steps: args.steps,
         sim: SimOptions {
@@ -185,7 +121,7 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
     let scenarios = grid.scenarios().len();
     let tasks = members.len() * scenarios;
     let mine = (0..tasks).filter(|t| t % shard.1 == shard.0 - 1).count() as u64;
-    let bar = if std::io::stderr().is_terminal() {
+    let bar = if std::io::stderr().is_terminal() && !args.quiet {
         let bar = ProgressBar::new(mine);
         bar.set_style(
             ProgressStyle::with_template("{bar:40} {pos}/{len} walks, {per_sec}, ETA {eta}")

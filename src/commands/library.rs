@@ -7,6 +7,7 @@ use gaitlab_sim::hybrid::simulate::SimOptions;
 use gaitlab_sim::RobotModel;
 use rayon::prelude::*;
 
+use super::load_gait;
 use super::plan::{check, plan_from_seed, plan_gait, PlanRequest, SeedContinuation};
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
@@ -28,8 +29,7 @@ fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     let index = LibraryIndex::from_file(&index_path).map_err(CliError::BadInput)?;
     let mut points = Vec::new();
     for (m, (_, path)) in index.members.iter().zip(index.member_paths(&index_path)) {
-        let gait = Gait::from_file(&path)
-            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
+        let gait = load_gait(&path)?;
         points.push(FamilyPoint {
             speed: m.speed,
             objective: m.objective,
@@ -47,35 +47,6 @@ fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     write_atomic(&out, svg.as_bytes())?;
     println!("wrote {}", out.display());
     Ok(0)
-}
-
-/// A:B:STEP → A, A + STEP, …, B (rounded to µm/s so that names are clean).
-pub fn parse_speeds(text: &str) -> Result<Vec<f64>, CliError> {
-    let bad = || {
-        CliError::BadInput(format!(
-            "--speeds `{text}`: expected A:B:STEP with 0 < A ≤ B and STEP > 0 (m/s)"
-        ))
-    };
-    let v: Vec<f64> = text
-        .split(':')
-        .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<_>>()
-        .ok_or_else(bad)?;
-    let [a, b, step] = v[..] else {
-        return Err(bad());
-    };
-    if !(a > 0.0 && b >= a && step > 0.0) {
-        return Err(bad());
-    }
-    let n = ((b - a) / step + 1e-9).floor() as usize + 1;
-    if n > 1000 {
-        return Err(CliError::BadInput(format!(
-            "--speeds `{text}`: {n} members, at most 1000"
-        )));
-    }
-    Ok((0..n)
-        .map(|k| ((a + k as f64 * step) * 1e6).round() / 1e6)
-        .collect())
 }
 
 /// A member's name: `v0.20`, or `v0.175` when the speed needs a third decimal.
@@ -100,7 +71,7 @@ fn nearest(speeds: &[f64], start: f64) -> usize {
 }
 
 fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
-    let speeds = parse_speeds(&args.speeds)?;
+    let speeds = &args.speeds.0;
     let request = |speed: f64| PlanRequest {
         speed,
         x0: args.x0,
@@ -111,10 +82,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     };
     check(&model, &request(speeds[0]))?;
     let init = match &args.init {
-        Some(p) => Some(
-            Gait::from_file(p)
-                .map_err(|e| CliError::BadInput(format!("--init {}: {e}", p.display())))?,
-        ),
+        Some(p) => Some(load_gait(p).map_err(|e| CliError::BadInput(format!("--init: {e}")))?),
         None => None,
     };
     std::fs::create_dir_all(&args.out).map_err(|e| CliError::Write {
@@ -124,43 +92,38 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     let clock = std::time::Instant::now();
     let ctx = Context {
         model: &model,
-        speeds: &speeds,
+        speeds,
         request: &request,
         args,
     };
-    // The anchor first; then the faster and the slower members as two chains in parallel, each
-    // member warm-started from its neighbour toward the anchor (the same results as one chain).
-    // Verification and stability reports need no neighbour: they run afterwards, all members
-    // in parallel, so a core whose chain finished early is not idle.
-    let start = init
-        .as_ref()
-        .map_or(SeedContinuation::default().seed_speed, |g| g.speed);
-    let first = nearest(&speeds, start);
-    let anchor_name = if init.is_some() { "init" } else { "seed" };
-    let anchor = ctx.plan(
-        first,
-        init.as_ref().map(|g| (g, anchor_name.to_string())),
-        true,
-    )?;
-    let chain = |indices: Vec<usize>| -> Result<Vec<Planned>, CliError> {
-        let mut out: Vec<Planned> = Vec::new();
-        for i in indices {
-            let from = out.last().unwrap_or(&anchor);
-            let warm = (&from.gait, member_name(speeds[from.index]));
-            out.push(ctx.plan(i, Some(warm), false)?);
-        }
-        Ok(out)
-    };
-    let up: Vec<usize> = (first + 1..speeds.len()).collect();
-    let down: Vec<usize> = (0..first).rev().collect();
-    let (faster, slower) = rayon::join(|| chain(up), || chain(down));
-    let mut planned = vec![anchor];
-    planned.extend(faster?);
-    planned.extend(slower?);
+    let planned = ctx.plan_all(init.as_ref())?;
     let mut all: Vec<Described> = planned
         .par_iter()
         .map(|p| ctx.describe(p))
         .collect::<Result<_, _>>()?;
+    print_table(&all);
+    all.sort_by_key(|p| p.index);
+    let index = LibraryIndex {
+        schema: LIBRARY_SCHEMA.into(),
+        robot: model.name.clone(),
+        members: all.into_iter().map(|p| p.member).collect(),
+    };
+    let index_path = args.out.join("index.json");
+    let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
+    write_atomic(&index_path, text.as_bytes())?;
+    let failed = index.members.iter().filter(|m| !m.verified).count();
+    println!(
+        "{} members in {:.1} s, {} verified; wrote {}",
+        index.members.len(),
+        clock.elapsed().as_secs_f64(),
+        index.members.len() - failed,
+        index_path.display()
+    );
+    Ok(if failed == 0 { 0 } else { 1 })
+}
+
+/// The members' table, one line each, in the order they were described.
+fn print_table(all: &[Described]) {
     println!(
         "{:<8} {:>8} {:>6} {:>16} {:>12} {:>10} {:>8} {:>9} {:>11} {:>8}  verified",
         "member",
@@ -174,27 +137,9 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         "ρ",
         "|λ|max"
     );
-    for p in &all {
+    for p in all {
         println!("{}", p.line);
     }
-    all.sort_by_key(|p| p.index);
-    let members: Vec<LibraryMember> = all.into_iter().map(|p| p.member).collect();
-    let index = LibraryIndex {
-        schema: LIBRARY_SCHEMA.into(),
-        robot: model.name.clone(),
-        members,
-    };
-    let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
-    write_atomic(&args.out.join("index.json"), text.as_bytes())?;
-    let failed = index.members.iter().filter(|m| !m.verified).count();
-    println!(
-        "{} members in {:.1} s, {} verified; wrote {}",
-        index.members.len(),
-        clock.elapsed().as_secs_f64(),
-        index.members.len() - failed,
-        args.out.join("index.json").display()
-    );
-    Ok(if failed == 0 { 0 } else { 1 })
 }
 
 /// What every member's planning shares.
@@ -221,6 +166,36 @@ struct Described {
 }
 
 impl Context<'_> {
+    /// Plans every member: the anchor first (the member nearest `init`'s speed, or the seed
+    /// speed); then the faster and the slower members as two chains in parallel, each member
+    /// warm-started from its neighbour toward the anchor (the same results as one chain).
+    /// Verification and stability reports need no neighbour: they run afterwards, all members in
+    /// parallel, so a core whose chain finished early is not idle.
+    fn plan_all(&self, init: Option<&Gait>) -> Result<Vec<Planned>, CliError> {
+        let speeds = self.speeds;
+        let start = init.map_or(SeedContinuation::default().seed_speed, |g| g.speed);
+        let first = nearest(speeds, start);
+        let anchor_name = if init.is_some() { "init" } else { "seed" };
+        let anchor = self.plan(first, init.map(|g| (g, anchor_name.to_string())), true)?;
+        let chain = |indices: Vec<usize>| -> Result<Vec<Planned>, CliError> {
+            let mut out: Vec<Planned> = Vec::new();
+            for i in indices {
+                let from = out.last().unwrap_or(&anchor);
+                let warm = (&from.gait, member_name(speeds[from.index]));
+                out.push(self.plan(i, Some(warm), false)?);
+            }
+            Ok(out)
+        };
+        let up: Vec<usize> = (first + 1..speeds.len()).collect();
+        let down: Vec<usize> = (0..first).rev().collect();
+        let (faster, slower) = rayon::join(|| chain(up), || chain(down));
+        let (faster, slower) = (faster?, slower?);
+        let mut planned = vec![anchor];
+        planned.extend(faster);
+        planned.extend(slower);
+        Ok(planned)
+    }
+
     /// Plans member `i` from `warm` (a gait and its name; the seed when absent). With `anchor`,
     /// a warm gait of the same robot at the member's own speed, x_0, transcription and margins
     /// is taken as the member itself.

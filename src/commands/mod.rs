@@ -11,38 +11,39 @@ pub mod verify;
 
 use std::path::Path;
 
+use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::RobotModel;
 
 use crate::error::CliError;
 
-/// The robot of `--robot FILE`, or the built-in planar7.
-pub fn load_robot(path: Option<&Path>) -> Result<RobotModel, CliError> {
-    match path {
-        Some(p) => RobotModel::from_file(p)
-            .map_err(|e| CliError::BadInput(format!("{}: {e}", p.display()))),
-        None => Ok(RobotModel::planar7()),
+/// The robot of `--robot FILE`. The model's errors name the file; a message that does not
+/// (an I/O error) gets it in front.
+pub fn load_robot(path: &Path) -> Result<RobotModel, CliError> {
+    RobotModel::from_file(path).map_err(|e| CliError::BadInput(with_path(path, e.to_string())))
+}
+
+/// `message` with `path` in front, unless it names the path already.
+pub fn with_path(path: &Path, message: String) -> String {
+    let shown = path.display().to_string();
+    if message.contains(&shown) {
+        message
+    } else {
+        format!("{shown}: {message}")
     }
 }
 
-/// Parses a comma-separated list of exactly `n` finite numbers for the option `name`.
-pub fn parse_vector(name: &str, text: &str, n: usize) -> Result<Vec<f64>, CliError> {
-    let values = text
-        .split(',')
-        .map(|s| {
-            let s = s.trim();
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| {
-                    CliError::BadInput(format!("--{name}: `{s}` is not a finite number"))
-                })
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+/// Checks that the option `name` got exactly `n` values (clap parsed each as a finite number).
+pub fn exactly(name: &str, values: &[f64], n: usize) -> Result<Vec<f64>, CliError> {
     if values.len() != n {
         return Err(CliError::BadInput(format!(
             "--{name}: expected {n} comma-separated values, got {}",
             values.len()
         )));
     }
-    Ok(values)
+    Ok(values.to_vec())
+}
+
+/// The gait file at `path`; its errors name the file once.
+pub fn load_gait(path: &Path) -> Result<Gait, CliError> {
+    Gait::from_file(path).map_err(|e| CliError::BadInput(with_path(path, e.to_string())))
 }

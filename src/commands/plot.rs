@@ -2,11 +2,11 @@
 
 use std::path::Path;
 
-use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::parse_trace_csv;
 use gaitlab_sim::hybrid::simulate::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
 
+use super::{load_gait, with_path};
 use crate::cli::PlotArgs;
 use crate::error::CliError;
 use crate::figures::{all_figures, Walk};
@@ -62,13 +62,12 @@ fn fit_desired(rows: &[TraceRow]) -> Option<(f64, f64)> {
 
 /// `gaitlab plot`.
 pub fn run(model: RobotModel, args: &PlotArgs) -> Result<i32, CliError> {
-    let bad = |m: String| CliError::BadInput(format!("{}: {m}", args.trace.display()));
+    let bad = |m: String| CliError::BadInput(with_path(&args.trace, m));
     let text = std::fs::read_to_string(&args.trace).map_err(|e| bad(e.to_string()))?;
     let rows = parse_trace_csv(&text).map_err(bad)?;
     let (model, speed, x0) = match &args.gait {
         Some(p) => {
-            let g = Gait::from_file(p)
-                .map_err(|e| CliError::BadInput(format!("--gait {}: {e}", p.display())))?;
+            let g = load_gait(p)?;
             (g.robot.clone(), g.speed, g.x0)
         }
         None => {

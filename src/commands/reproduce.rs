@@ -7,6 +7,7 @@ use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 
+use super::load_gait;
 use super::simulate::report_text;
 use super::verify::{print_conditions, stability_report};
 use crate::cli::ReproduceArgs;
@@ -23,18 +24,11 @@ const CONVERGED: f64 = 1e-3;
 /// limit violations on the way are reported, not hidden, and do not change the exit code.
 pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
     let gait = match &args.gait {
-        Some(path) => Gait::from_file(path)
-            .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?,
+        Some(path) => load_gait(path)?,
         None => Gait::from_json(SHIPPED_P1)
             .map_err(|e| CliError::BadInput(format!("the built-in P1 gait: {e}")))?,
     };
-    if !args.initial_error.is_finite() || args.steps == 0 {
-        return Err(CliError::BadInput(format!(
-            "--initial-error {} --steps {}: expected a finite error and at least one step",
-            args.initial_error, args.steps
-        )));
-    }
-    let ratio_options = args.sampling.ratio_options()?;
+    let ratio_options = args.sampling.ratio_options();
     let base = SimOptions::default();
     println!(
         "== 1. verify the gait (v = {} m/s, x0 = {} m, L = {:.4} m, T = {:.4} s)",
@@ -79,7 +73,7 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
         &InitialCondition::from_gait(&gait, args.initial_error),
         &opts,
     );
-    print!("{}", report_text(&gait, &walk));
+    print!("{}", report_text(&gait, &walk, args.steps));
     println!("\n== 3. stability (SPEC §6)");
     stability_report(&gait, &base, &ratio_options)?;
     let walked = walk.termination == Termination::Completed;

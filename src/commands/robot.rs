@@ -9,10 +9,13 @@ use gaitlab_sim::topology::Axis;
 use gaitlab_sim::{ContactPoint, Kinematics, RobotModel, VectorQ, VectorU};
 use serde_json::{json, Map, Value};
 
-use super::parse_vector;
+use super::exactly;
 use crate::cli::EvalArgs;
 use crate::error::CliError;
 use crate::files::emit;
+
+/// Schema tag of `robot eval`'s output.
+pub const EVAL_SCHEMA: &str = "gaitlab.robot-eval/1";
 
 /// Prints (or writes) the robot file.
 pub fn show(model: &RobotModel, out: Option<&Path>) -> Result<i32, CliError> {
@@ -37,11 +40,11 @@ fn rows<const R: usize, const C: usize>(m: &nalgebra::SMatrix<f64, R, C>) -> Val
 /// The model at one state as one JSON object.
 pub fn evaluate(model: &RobotModel, args: &EvalArgs) -> Result<Value, CliError> {
     let q = match &args.q {
-        Some(t) => VectorQ::from_vec(parse_vector("q", t, 9)?),
+        Some(v) => VectorQ::from_vec(exactly("q", v, 9)?),
         None => standing_configuration(model),
     };
     let dq = match &args.dq {
-        Some(t) => VectorQ::from_vec(parse_vector("dq", t, 9)?),
+        Some(v) => VectorQ::from_vec(exactly("dq", v, 9)?),
         None => VectorQ::zeros(),
     };
     let kin = Kinematics::new(model, &q, &dq);
@@ -55,6 +58,7 @@ pub fn evaluate(model: &RobotModel, args: &EvalArgs) -> Result<Value, CliError> 
         );
     }
     let mut out = json!({
+        "schema": EVAL_SCHEMA,
         "robot": model.name,
         "q": q.as_slice(),
         "dq": dq.as_slice(),
@@ -64,7 +68,7 @@ pub fn evaluate(model: &RobotModel, args: &EvalArgs) -> Result<Value, CliError> 
     });
     if let Some(domain) = args.domain {
         let u = match &args.u {
-            Some(t) => VectorU::from_vec(parse_vector("u", t, 6)?),
+            Some(v) => VectorU::from_vec(exactly("u", v, 6)?),
             None => VectorU::zeros(),
         };
         let sol = constrained_dynamics(model, domain, &q, &dq, &u)?;

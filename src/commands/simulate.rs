@@ -1,95 +1,86 @@
 //! `gaitlab simulate GAIT.json`: walk a gait and report.
 
+use std::fmt::Write;
 use std::path::Path;
 
 use gaitlab_sim::control::controller::{Gains, TorqueSolver};
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::trace_csv;
 use gaitlab_sim::hybrid::simulate::{
-    simulate, InitialCondition, Push, SimOptions, SimResult, Termination,
+    simulate, InitialCondition, SimOptions, SimResult, StepRecord, Termination,
 };
 use gaitlab_sim::topology::PerDomain;
-use gaitlab_sim::VectorQ;
+use gaitlab_sim::{RobotModel, VectorQ};
+use serde::Deserialize;
 use serde_json::json;
 
-use super::{load_robot, parse_vector};
+use super::{exactly, load_gait, with_path};
 use crate::cli::SimulateArgs;
 use crate::error::CliError;
 use crate::files::write_atomic;
 
-pub fn parse_push(text: &str) -> Result<Push, CliError> {
-    let v = text
-        .split(':')
-        .map(|s| s.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<Vec<_>>>()
-        .filter(|v| v.len() == 3 && v[0] >= 0.0)
-        .ok_or_else(|| {
-            CliError::BadInput(format!(
-                "--push `{text}`: expected TIME:PX:PZ, three finite numbers, TIME ≥ 0"
-            ))
-        })?;
-    Ok(Push {
-        time: v[0],
-        impulse: [v[1], v[2]],
-    })
+/// Schema tag of `simulate --json`.
+pub const SIMULATE_SCHEMA: &str = "gaitlab.simulate/1";
+
+/// Violations listed one per line in the text report; the rest are counted.
+const LISTED_VIOLATIONS: usize = 20;
+
+/// The `--state-offset` file: offsets added to the nominal initial q and q̇ (9 values each).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StateOffset {
+    #[serde(default)]
+    q: Option<Vec<f64>>,
+    #[serde(default)]
+    dq: Option<Vec<f64>>,
 }
 
 fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
-    let bad = |m: String| CliError::BadInput(format!("{}: {m}", path.display()));
+    let bad = |m: String| CliError::BadInput(with_path(path, m));
     let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    let mut out = [VectorQ::zeros(), VectorQ::zeros()];
-    for (i, key) in ["q", "dq"].iter().enumerate() {
-        if let Some(x) = v.get(*key) {
-            let list = x
-                .as_array()
-                .and_then(|a| a.iter().map(|e| e.as_f64()).collect::<Option<Vec<_>>>())
-                .ok_or_else(|| bad(format!("field `{key}`: expected an array of 9 numbers")))?;
-            out[i] = VectorQ::from_vec(parse_vector(
-                key,
-                &list
-                    .iter()
-                    .map(|x| x.to_string())
-                    .collect::<Vec<_>>()
-                    .join(","),
-                9,
-            )?);
+    let offset: StateOffset = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let vector = |key: &str, v: Option<Vec<f64>>| -> Result<VectorQ, CliError> {
+        match v {
+            None => Ok(VectorQ::zeros()),
+            Some(v) => Ok(VectorQ::from_vec(
+                exactly(key, &v, 9).map_err(|e| bad(e.to_string()))?,
+            )),
         }
-    }
-    Ok((out[0], out[1]))
+    };
+    Ok((vector("q", offset.q)?, vector("dq", offset.dq)?))
 }
 
-/// `gaitlab simulate`.
-pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
-    let mut gait = Gait::from_file(&args.gait)
-        .map_err(|e| CliError::BadInput(format!("{}: {e}", args.gait.display())))?;
-    if robot.is_some() {
-        // The simulated plant may differ from the robot the gait was planned for.
-        gait.robot = load_robot(robot)?;
-    }
-    for (name, v) in [
-        ("--kp", args.kp),
-        ("--kd", args.kd),
-        ("--initial-error", args.initial_error),
-    ] {
-        if !v.is_finite() || (name != "--initial-error" && v <= 0.0) {
-            return Err(CliError::BadInput(format!(
-                "{name}: {v} is not a valid value"
-            )));
+/// The walk's gait: the file's, on the `--model-mismatch` robot when one is given.
+struct Walked {
+    gait: Gait,
+    /// The robot the gait was planned for, when it is walked on another one.
+    planned_for: Option<String>,
+}
+
+fn walked_gait(robot: Option<&RobotModel>, args: &SimulateArgs) -> Result<Walked, CliError> {
+    let mut gait = load_gait(&args.gait)?;
+    let planned_for = match robot {
+        Some(plant) if args.model_mismatch => {
+            let name = std::mem::replace(&mut gait.robot, plant.clone()).name;
+            Some(name)
         }
-    }
-    let ratio_options = args.sampling.ratio_options()?;
-    let mut init = InitialCondition::from_gait(&gait, args.initial_error);
-    if let Some(p) = &args.state_offset {
-        let (dq, ddq) = state_offset(p)?;
-        init.q += dq;
-        init.dq += ddq;
-    }
+        None if args.model_mismatch => {
+            return Err(CliError::BadInput(
+                "--model-mismatch: give the robot to walk the gait on with --robot FILE".into(),
+            ))
+        }
+        _ => None,
+    };
+    Ok(Walked { gait, planned_for })
+}
+
+/// The controller and simulator settings of the command line.
+fn sim_options(args: &SimulateArgs) -> SimOptions {
     let gains = Gains {
         kp: args.kp,
         kd: args.kd,
     };
-    let opts = SimOptions {
+    SimOptions {
         steps: args.steps,
         gains: PerDomain {
             fa: gains,
@@ -103,38 +94,61 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
         } else {
             TorqueSolver::MinimumNorm
         },
-        pushes: args
-            .push
-            .iter()
-            .map(|p| parse_push(p))
-            .collect::<Result<_, _>>()?,
+        pushes: args.push.iter().map(|p| p.0).collect(),
+        ..SimOptions::default()
+    }
+}
+
+/// `gaitlab simulate`.
+pub fn run(robot: Option<&RobotModel>, args: &SimulateArgs) -> Result<i32, CliError> {
+    let Walked { gait, planned_for } = walked_gait(robot, args)?;
+    let mut init = InitialCondition::from_gait(&gait, args.initial_error);
+    if let Some(p) = &args.state_offset {
+        let (dq, ddq) = state_offset(p)?;
+        init.q += dq;
+        init.dq += ddq;
+    }
+    let opts = sim_options(args);
+    if let Some(name) = &planned_for {
+        println!(
+            "model mismatch: the gait planned for robot `{name}` walks on robot `{}` (--robot)",
+            gait.robot.name
+        );
+    }
+    let result = simulate(&gait, &init, &opts);
+    print!("{}", report_text(&gait, &result, args.steps));
+    let stability = (!args.no_stability).then(|| stability(&gait, &opts, args));
+    write_outputs(args, &gait, &result, planned_for.as_deref(), stability)?;
+    let ok = result.termination == Termination::Completed && result.violations().next().is_none();
+    Ok(if ok { 0 } else { 1 })
+}
+
+/// The stability report of the gait under this controller (SPEC §6), which ends every run; a
+/// report that cannot be computed is said so, and the run's own outcome stands.
+fn stability(gait: &Gait, opts: &SimOptions, args: &SimulateArgs) -> serde_json::Value {
+    println!("\nstability of the gait under this controller (SPEC §6; --no-stability skips it):");
+    let base = SimOptions {
+        gains: opts.gains,
+        modified_xd: opts.modified_xd,
         ..SimOptions::default()
     };
-    let result = simulate(&gait, &init, &opts);
-    print!("{}", report_text(&gait, &result));
-    // The stability report of the gait under this controller ends every run (SPEC §6); a
-    // report that cannot be computed is said so, and the run's own outcome stands.
-    let stability = if args.no_stability {
-        None
-    } else {
-        println!(
-            "\nstability of the gait under this controller (SPEC §6; --no-stability skips it):"
-        );
-        let base = SimOptions {
-            gains: opts.gains,
-            modified_xd: opts.modified_xd,
-            ..SimOptions::default()
-        };
-        Some(
-            match super::verify::stability_report(&gait, &base, &ratio_options) {
-                Ok(v) => v,
-                Err(e) => {
-                    println!("stability report not computed: {e}");
-                    json!({ "error": e.to_string() })
-                }
-            },
-        )
-    };
+    match super::verify::stability_report(gait, &base, &args.sampling.ratio_options()) {
+        Ok(v) => v,
+        Err(e) => {
+            println!("stability report not computed: {e}");
+            json!({ "error": e.to_string() })
+        }
+    }
+}
+
+/// The trace, the figures and the JSON report that the options ask for.
+fn write_outputs(
+    args: &SimulateArgs,
+    gait: &Gait,
+    result: &SimResult,
+    planned_for: Option<&str>,
+    stability: Option<serde_json::Value>,
+) -> Result<(), CliError> {
     if let Some(path) = &args.trace {
         write_atomic(path, trace_csv(&result.trace).as_bytes())?;
     }
@@ -146,20 +160,60 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
         }
     }
     if let Some(path) = &args.json {
-        let mut report = report_json(&result);
+        let mut report = report_json(result, args.steps);
+        report["robot"] = json!(gait.robot.name);
+        if let Some(name) = planned_for {
+            report["model_mismatch"] = json!({ "planned_for": name, "walked_on": gait.robot.name });
+        }
         if let Some(st) = stability {
             report["stability"] = st;
         }
         let text = serde_json::to_string_pretty(&report).expect("a report serializes");
         write_atomic(path, (text + "\n").as_bytes())?;
     }
-    let ok = result.termination == Termination::Completed && result.violations().next().is_none();
-    Ok(if ok { 0 } else { 1 })
+    Ok(())
 }
 
-/// The per-step table and summary.
-pub fn report_text(gait: &Gait, r: &SimResult) -> String {
-    use std::fmt::Write;
+/// The per-step table and the summary of a walk of `steps` steps asked for.
+pub fn report_text(gait: &Gait, r: &SimResult, steps: usize) -> String {
+    let mut s = step_table(&r.steps);
+    let peak = |f: fn(&StepRecord) -> f64| r.steps.iter().map(f).fold(0.0, f64::max);
+    let max_e = peak(|s| s.peak_position_error);
+    let max_me = peak(|s| s.peak_modified_position_error);
+    let _ = writeln!(
+        s,
+        "\ngait: v = {} m/s, x0 = {} m, L = {} m, T = {:.4} s",
+        gait.speed,
+        gait.x0,
+        gait.step_length,
+        gait.period()
+    );
+    let _ = writeln!(s, "steps completed: {} of {steps}", r.steps_completed());
+    let _ = writeln!(s, "termination: {}", r.termination);
+    let _ = writeln!(
+        s,
+        "global position error vs x_d:  max {max_e:.3e} m, final {:.3e} m",
+        r.final_position_error
+    );
+    let _ = writeln!(
+        s,
+        "global position error vs x̄_d: max {max_me:.3e} m, final {:.3e} m",
+        r.final_modified_position_error
+    );
+    let violations: Vec<_> = r.violations().collect();
+    let _ = writeln!(s, "violations: {}", violations.len());
+    for v in violations.iter().take(LISTED_VIOLATIONS) {
+        let _ = writeln!(s, "  {v}");
+    }
+    if violations.len() > LISTED_VIOLATIONS {
+        let _ = writeln!(s, "  … and {} more", violations.len() - LISTED_VIOLATIONS);
+    }
+    s
+}
+
+/// One line per step: each domain's actual and nominal duration, its peak output error, the
+/// peak global-position errors and the count of violations.
+fn step_table(steps: &[StepRecord]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -175,17 +229,14 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
         "|x−x̄_d|",
         "viol"
     );
-    for st in &r.steps {
+    for st in steps {
         let mut start = st.t_start;
         let mut cols = Vec::new();
-        for (i, end) in st.switch_times.iter().enumerate() {
-            let nominal = st.desired_switch_times[i] - start;
-            cols.push(format!("{:.4}/{:.4}", end - start, nominal));
+        for (end, desired) in st.switch_times.iter().zip(&st.desired_switch_times) {
+            cols.push(format!("{:.4}/{:.4}", end - start, desired - start));
             start = *end;
         }
-        while cols.len() < 3 {
-            cols.push("—".into());
-        }
+        cols.resize(3, "—".into());
         let peaks: Vec<String> = (0..3)
             .map(|i| {
                 st.peak_error
@@ -208,53 +259,15 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
             st.violations.len()
         );
     }
-    let max_e = r
-        .steps
-        .iter()
-        .map(|s| s.peak_position_error)
-        .fold(0.0, f64::max);
-    let max_me = r
-        .steps
-        .iter()
-        .map(|s| s.peak_modified_position_error)
-        .fold(0.0, f64::max);
-    let _ = writeln!(
-        s,
-        "\ngait: v = {} m/s, x0 = {} m, L = {} m, T = {:.4} s",
-        gait.speed,
-        gait.x0,
-        gait.step_length,
-        gait.period()
-    );
-    let _ = writeln!(
-        s,
-        "steps completed: {} of {}",
-        r.steps_completed(),
-        r.steps.len().max(1)
-    );
-    let _ = writeln!(s, "termination: {}", r.termination);
-    let _ = writeln!(
-        s,
-        "global position error vs x_d:  max {max_e:.3e} m, final {:.3e} m",
-        r.final_position_error
-    );
-    let _ = writeln!(
-        s,
-        "global position error vs x̄_d: max {max_me:.3e} m, final {:.3e} m",
-        r.final_modified_position_error
-    );
-    let violations: Vec<_> = r.violations().collect();
-    let _ = writeln!(s, "violations: {}", violations.len());
-    for v in violations.iter().take(20) {
-        let _ = writeln!(s, "  {v}");
-    }
     s
 }
 
-/// The report as JSON.
-pub fn report_json(r: &SimResult) -> serde_json::Value {
+/// The report as JSON (`gaitlab.simulate/1`).
+pub fn report_json(r: &SimResult, steps: usize) -> serde_json::Value {
     json!({
+        "schema": SIMULATE_SCHEMA,
         "termination": r.termination,
+        "steps_asked": steps,
         "steps_completed": r.steps_completed(),
         "final_position_error": r.final_position_error,
         "final_modified_position_error": r.final_modified_position_error,

@@ -3,6 +3,7 @@
 
 use gaitlab_sim::analysis::stability::{
     lyapunov_constants, lyapunov_ratio, measured_contraction, poincare, RatioOptions, RatioReport,
+    StabilityError,
 };
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::control::controller::Gains;
@@ -13,9 +14,13 @@ use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 use serde_json::json;
 
+use super::load_gait;
 use crate::cli::{StabilityArgs, VerifyArgs};
 use crate::error::CliError;
 use crate::files::write_atomic;
+
+/// Schema tag of `verify --json`.
+pub const VERIFY_SCHEMA: &str = "gaitlab.verify/1";
 
 /// Perturbation of the Poincaré map's central differences: large against the integrator's
 /// error (rtol 1e-9), small against the map's curvature.
@@ -29,15 +34,7 @@ const CONTRACTION_FLOOR: f64 = 1e-9;
 
 /// `gaitlab verify`.
 pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
-    let gait = Gait::from_file(&args.gait)
-        .map_err(|e| CliError::BadInput(format!("{}: {e}", args.gait.display())))?;
-    for (name, v) in [("--kp", args.kp), ("--kd", args.kd)] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(CliError::BadInput(format!(
-                "{name} {v}: expected a finite gain > 0"
-            )));
-        }
-    }
+    let gait = load_gait(&args.gait)?;
     let gains = Gains {
         kp: args.kp,
         kd: args.kd,
@@ -50,7 +47,7 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         },
         ..SimOptions::default()
     };
-    let ratio_options = args.sampling.ratio_options()?;
+    let ratio_options = args.sampling.ratio_options();
     let report = verify(&gait, &base, &VerifyTolerances::default());
     print_conditions(&report);
     let stability = if args.stability {
@@ -70,13 +67,15 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         println!("NOT verified: {}", failed.join("; "));
     }
     if let Some(path) = &args.json {
-        let v = json!({ "report": report, "stability": stability, "verified": failed.is_empty() });
-        write_atomic(
-            path,
-            serde_json::to_string_pretty(&v)
-                .expect("serializable")
-                .as_bytes(),
-        )?;
+        let v = json!({
+            "schema": VERIFY_SCHEMA,
+            "robot": gait.robot.name,
+            "report": report,
+            "stability": stability,
+            "verified": failed.is_empty(),
+        });
+        let text = serde_json::to_string_pretty(&v).expect("a report serializes") + "\n";
+        write_atomic(path, text.as_bytes())?;
     }
     Ok(if failed.is_empty() { 0 } else { 1 })
 }
@@ -108,13 +107,13 @@ pub fn stability_report(
             serde_json::to_value(&r).expect("a report serializes")
         }
         Err(e) => {
-            println!("Lyapunov ratio: not estimated: {}", e.0);
-            json!({ "error": e.0 })
+            println!("Lyapunov ratio: not estimated: {}", message(&e));
+            json!({ "error": message(&e) })
         }
     };
     let walk = walk_options(base);
     let p = poincare(gait, &walk, POINCARE_STEP)
-        .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
+        .map_err(|e| CliError::Failed(format!("step-to-step map: {}", message(&e))))?;
     println!(
         "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
         p.perturbation,
@@ -131,7 +130,7 @@ pub fn stability_report(
     }
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
-        .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
+        .map_err(|e| CliError::Failed(format!("measured contraction: {}", message(&e))))?;
     let ratios: Vec<f64> = contraction
         .deviations
         .windows(2)
@@ -180,21 +179,21 @@ pub fn print_conditions(report: &VerifyReport) {
     }
 }
 
+/// Why a stability quantity was not computed, as a sentence.
+fn message(e: &StabilityError) -> String {
+    e.0.clone()
+}
+
 impl StabilityArgs {
-    /// The checked options of the Lyapunov-ratio sampling.
-    pub fn ratio_options(&self) -> Result<RatioOptions, CliError> {
-        if self.samples == 0 || !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(CliError::BadInput(format!(
-                "--samples {} --radius {}: expected at least one sample and a finite radius > 0",
-                self.samples, self.radius
-            )));
-        }
-        Ok(RatioOptions {
+    /// The options of the Lyapunov-ratio sampling (clap checked the ranges: samples ≥ 1,
+    /// radius finite > 0).
+    pub fn ratio_options(&self) -> RatioOptions {
+        RatioOptions {
             samples: self.samples,
             radius: self.radius,
             seed: self.seed,
             ..RatioOptions::default()
-        })
+        }
     }
 }
 
