@@ -213,3 +213,180 @@ fn out_writes_atomically_and_a_failed_write_leaves_nothing() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!Path::new(&missing).exists());
 }
+
+/// `--robot` names the robot of the commands that build a model; beside a gait (which carries
+/// its own robot) it is refused, exit 2, unless `simulate --model-mismatch` asks for a walk on
+/// another robot, and then the report names both.
+#[test]
+fn robot_beside_a_gait_is_refused_unless_a_model_mismatch_is_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut heavy = RobotModel::planar7();
+    heavy.name = "heavy7".into();
+    heavy.torso.mass *= 1.1;
+    let file = dir.path().join("heavy.json");
+    std::fs::write(&file, heavy.to_json()).unwrap();
+    let robot = file.to_str().unwrap();
+    let p1 = common::p1();
+    let trace = dir.path().join("t.csv");
+    let index = dir.path().join("index.json");
+    for args in [
+        vec!["simulate", &p1, "--steps", "1"],
+        vec!["verify", &p1],
+        vec!["reproduce", "--steps", "1"],
+        vec!["batch", &p1, "--steps", "1"],
+        vec!["batch", "merge", "x.jsonl", "--out", "m"],
+        vec![
+            "plot",
+            trace.to_str().unwrap(),
+            "--gait",
+            &p1,
+            "--out",
+            "figs",
+        ],
+        vec!["library", "plot", dir.path().to_str().unwrap()],
+    ] {
+        let mut all = vec!["--robot", robot];
+        all.extend(&args);
+        let o = gaitlab(&all);
+        assert_eq!(o.status.code(), Some(2), "{all:?}");
+        let err = stderr(&o);
+        assert!(
+            err.contains("--robot") && err.contains("heavy.json"),
+            "{err}"
+        );
+        assert!(
+            err.contains("walks the robot stored in the gait file"),
+            "{err}"
+        );
+        assert!(stdout(&o).is_empty(), "{all:?} ran: {}", stdout(&o));
+    }
+    assert!(!index.exists());
+    let json = dir.path().join("run.json");
+    let o = gaitlab(&[
+        "--robot",
+        robot,
+        "simulate",
+        &p1,
+        "--model-mismatch",
+        "--steps",
+        "1",
+        "--no-stability",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.code().is_some_and(|c| c < 2), "{}", stderr(&o));
+    assert!(
+        stdout(&o).contains("planned for robot `planar7` walks on robot `heavy7`"),
+        "{}",
+        stdout(&o)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(v["schema"], "gaitlab.simulate/1");
+    assert_eq!(v["model_mismatch"]["planned_for"], "planar7");
+    assert_eq!(v["model_mismatch"]["walked_on"], "heavy7");
+    // --model-mismatch alone has no robot to walk on.
+    let o = gaitlab(&["simulate", &p1, "--model-mismatch", "--steps", "1"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--model-mismatch"), "{}", stderr(&o));
+}
+
+/// A robot file that cannot be read is exit 2 naming it (once), whatever the command.
+#[test]
+fn a_missing_robot_file_is_exit_2_for_every_command() {
+    let p1 = common::p1();
+    for args in [
+        vec!["robot", "show"],
+        vec!["verify", &p1],
+        vec!["simulate", &p1, "--model-mismatch"],
+        vec!["reproduce"],
+        vec!["batch", &p1],
+        vec!["batch", "merge", "x.jsonl", "--out", "m"],
+        vec!["plan", "--out", "/nonexistent/out.json"],
+        vec![
+            "library",
+            "build",
+            "--speeds",
+            "0.2:0.2:0.05",
+            "--out",
+            "/nonexistent/lib",
+        ],
+        vec!["library", "plot", "/nonexistent"],
+        vec!["plot", "/nonexistent.csv", "--out", "/nonexistent/figs"],
+    ] {
+        let mut all = vec!["--robot", "/nonexistent/robot.json"];
+        all.extend(&args);
+        let o = gaitlab(&all);
+        assert_eq!(o.status.code(), Some(2), "{all:?}");
+        let err = stderr(&o);
+        assert_eq!(err.matches("/nonexistent/robot.json").count(), 1, "{err}");
+        assert!(err.contains("--robot"), "{err}");
+    }
+}
+
+/// Parse errors come from clap naming the option; negative and out-of-range whole numbers say
+/// so; every one is exit 2.
+#[test]
+fn out_of_range_numbers_are_usage_errors_naming_the_option() {
+    let p1 = common::p1();
+    for (args, option) in [
+        (vec!["simulate", &p1, "--steps", "-1"], "--steps <N>"),
+        (vec!["simulate", &p1, "--steps", "0"], "--steps <N>"),
+        (vec!["verify", &p1, "--seed", "-1"], "--seed <N>"),
+        (
+            vec!["plan", "--intervals", "-1", "--out", "x.json"],
+            "--intervals <N>",
+        ),
+        (vec!["batch", &p1, "--threads", "-1"], "--threads <N>"),
+        (vec!["batch", &p1, "--threads", "257"], "--threads <N>"),
+        (
+            vec!["plot", "t.csv", "--step", "-1", "--out", "f"],
+            "--step <K>",
+        ),
+        (
+            vec!["verify", &p1, "--samples", "99999999999"],
+            "--samples <N>",
+        ),
+    ] {
+        let o = gaitlab(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = stderr(&o);
+        assert!(
+            err.contains(&format!("for '{option}'")) && err.contains("out of range"),
+            "{args:?}: {err}"
+        );
+    }
+    for (args, option) in [
+        (vec!["batch", &p1, "--shard", "a/b"], "--shard <K/N>"),
+        (vec!["simulate", &p1, "--push", "0.1:5"], "--push <T:PX:PZ>"),
+        (vec!["robot", "eval", "--q", "0,x"], "--q <Q0,..,Q8>"),
+        (
+            vec!["batch", &p1, "--mass-scale", "1,-1"],
+            "--mass-scale <S1,S2,..>",
+        ),
+        (
+            vec![
+                "library",
+                "build",
+                "--speeds",
+                "0.1:0.5:1e-300",
+                "--out",
+                "l",
+            ],
+            "--speeds <A:B:STEP>",
+        ),
+    ] {
+        let o = gaitlab(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = stderr(&o);
+        assert!(err.contains(&format!("for '{option}'")), "{args:?}: {err}");
+    }
+}
+
+/// `robot eval` prints JSON with its schema tag.
+#[test]
+fn robot_eval_carries_its_schema() {
+    let o = gaitlab(&["robot", "eval"]);
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["schema"], "gaitlab.robot-eval/1");
+}

@@ -128,6 +128,8 @@ fn simulate_reports_a_failed_walk_with_exit_1_and_writes_the_trace() {
         out.contains("termination:") && out.contains("global position error vs x_d"),
         "{out}"
     );
+    // The count is of the steps asked for, also when the first step fails.
+    assert!(out.contains(" of 2\n"), "{out}");
     let text = std::fs::read_to_string(&trace).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();

@@ -274,3 +274,53 @@ pub fn report_json(r: &SimResult, steps: usize) -> serde_json::Value {
         "steps": r.steps,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitlab_sim::hybrid::simulate::{Violation, ViolationKind};
+    use gaitlab_sim::Domain;
+
+    /// A run that fell in its first step of 40, with 23 violations.
+    fn fallen() -> SimResult {
+        let v = Violation {
+            kind: ViolationKind::TorqueLimit,
+            step: 0,
+            domain: Domain::FA,
+            t: 0.1,
+            value: 2.0,
+            limit: 1.0,
+            detail: "stance knee".into(),
+        };
+        SimResult {
+            steps: vec![StepRecord {
+                step: 0,
+                t_start: 0.0,
+                switch_times: vec![0.5],
+                desired_switch_times: vec![0.6],
+                peak_error: vec![1e-3],
+                peak_position_error: 1e-2,
+                peak_modified_position_error: 1e-2,
+                violations: vec![v; LISTED_VIOLATIONS + 3],
+            }],
+            trace: Vec::new(),
+            termination: Termination::Fell {
+                step: 0,
+                t: 0.5,
+                reason: "the torso touched the ground".into(),
+            },
+            final_position_error: 1e-2,
+            final_modified_position_error: 1e-2,
+        }
+    }
+
+    #[test]
+    fn the_report_counts_the_steps_asked_for_and_the_violations_not_listed() {
+        let gait = Gait::from_json(include_str!("../../gaits/p1-planar7-v0.20.json")).unwrap();
+        let text = report_text(&gait, &fallen(), 40);
+        assert!(text.contains("steps completed: 0 of 40\n"), "{text}");
+        assert!(text.contains("violations: 23\n"), "{text}");
+        assert!(text.contains("  … and 3 more\n"), "{text}");
+        assert_eq!(text.matches("stance knee").count(), LISTED_VIOLATIONS);
+    }
+}
