@@ -183,6 +183,7 @@ pub struct BatchArgs {
 #[derive(Subcommand, Debug)]
 pub enum BatchCommand {
     /// Combine the JSON-lines outputs of shards into the rows of the unsharded run.
+    #[command(after_help = "Example:\n  gaitlab batch merge runs-1.jsonl runs-2.jsonl --out runs")]
     Merge(MergeArgs),
 }
 

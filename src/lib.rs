@@ -16,3 +16,4 @@ pub mod error;
 pub mod figures;
 pub mod files;
 pub mod library;
+pub mod logging;

@@ -28,6 +28,9 @@ fn run(cli: Cli) -> Result<i32, CliError> {
             }
         )));
     }
+    if let Some(r) = &robot {
+        tracing::debug!(target: "gaitlab::cli", "robot `{}` from --robot", r.name);
+    }
     let model = || robot.clone().unwrap_or_else(RobotModel::planar7);
     match cli.command {
         Command::Simulate(a) => simulate::run(robot.as_ref(), &a),
@@ -66,31 +69,11 @@ fn reads_gait(command: &Command) -> Option<&'static str> {
     }
 }
 
-/// Diagnostics go to stderr through `tracing`: by default warnings and gaitlab's own info
-/// events (the planner's iteration log, target `gaitlab::sqp`); `-v` adds debug, `-vv` trace,
-/// `-q` leaves errors only; a set `RUST_LOG` chooses instead.
-fn init_tracing(verbose: u8, quiet: bool) {
-    let default = match (quiet, verbose) {
-        (true, _) => "error",
-        (false, 0) => "warn,gaitlab=info",
-        (false, 1) => "warn,gaitlab=debug",
-        (false, _) => "warn,gaitlab=trace",
-    };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .without_time()
-        .with_target(verbose > 0)
-        .init();
-}
-
 fn main() {
     gaitlab::allocator::retain_freed_memory();
     restore_sigpipe();
     let cli = Cli::parse();
-    init_tracing(cli.verbose, cli.quiet);
+    gaitlab::logging::init(cli.verbose, cli.quiet);
     let code = match run(cli) {
         Ok(code) => code,
         Err(e) => {

@@ -390,3 +390,25 @@ fn robot_eval_carries_its_schema() {
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
     assert_eq!(v["schema"], "gaitlab.robot-eval/1");
 }
+
+/// Diagnostics go to stderr under -v (and RUST_LOG), never to stdout, and not by default.
+#[test]
+fn verbose_and_rust_log_show_debug_events_on_stderr() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("r.json");
+    std::fs::write(&file, RobotModel::planar7().to_json()).unwrap();
+    let robot = file.to_str().unwrap();
+    let quiet = gaitlab(&["--robot", robot, "robot", "show"]);
+    assert!(!stderr(&quiet).contains("DEBUG"), "{}", stderr(&quiet));
+    let loud = gaitlab(&["-v", "--robot", robot, "robot", "show"]);
+    assert!(stderr(&loud).contains("DEBUG"), "{}", stderr(&loud));
+    assert_eq!(stdout(&loud), stdout(&quiet));
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(["--robot", robot, "robot", "show"])
+        .env("RUST_LOG", "gaitlab=debug")
+        .output()
+        .unwrap();
+    assert!(stderr(&o).contains("DEBUG"), "{}", stderr(&o));
+    let o = gaitlab(&["-q", "-v", "robot", "show"]);
+    assert_eq!(o.status.code(), Some(2), "-q and -v conflict");
+}
