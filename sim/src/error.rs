@@ -54,12 +54,24 @@ pub enum SimError {
     /// A domain needed more integration steps than allowed (stiff or nearly singular dynamics).
     #[error("more than {limit} integration steps in one domain by t = {t} s (stiff or nearly singular dynamics)")]
     StepLimit { t: f64, limit: usize },
-    #[error("I/O error on {path}: {source}")]
+    /// A file could not be read; the caller names `path` in its message (it knows the path's
+    /// role), so the message itself does not.
+    #[error("I/O error: {source}")]
     Io {
         path: String,
         #[source]
         source: std::io::Error,
     },
+    /// An input names something other than a regular file (files::schema: reading a FIFO or a
+    /// device would block or never end).
+    #[error("not a regular file but a {kind}: refused as an input (it could block or never end)")]
+    NotRegularFile { kind: &'static str },
+    /// An input file is larger than the documented limit (files::schema::MAX_INPUT_BYTES).
+    #[error("larger than the input limit of {limit} bytes")]
+    FileTooLarge { limit: u64 },
+    /// A JSON object holds one key twice; `path` is the duplicate key's JSON path.
+    #[error("cannot read {what}: duplicate key `{path}` (each key may appear once)")]
+    DuplicateKey { what: String, path: String },
 }
 
 pub type Result<T> = std::result::Result<T, SimError>;

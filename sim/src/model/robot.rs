@@ -6,6 +6,21 @@
 //! and the foot frame at the ankle; thigh and shank hang along their frame's −z axis, so the knee
 //! is at (0, −thigh.length) in the thigh frame and the ankle at (0, −shank.length) in the shank
 //! frame. Points (COM, heel, toe) are `[x, z]` in their link frame.
+//!
+//! Physical ranges checked by [`RobotModel::validate`] (generous for any real walking robot, from
+//! a toy to a large humanoid, and narrow enough that the dynamics, the planner's SVDs and the
+//! torque QP stay well scaled in f64):
+//!
+//! | quantity | range |
+//! |---|---|
+//! | link lengths | [1e-3, 1e2] m |
+//! | masses | [1e-3, 1e4] kg |
+//! | pitch inertias | [1e-8, 1e4] kg·m² |
+//! | point coordinates (COM, heel, toe) | [-1e2, 1e2] m |
+//! | gravity | (0, 100] m/s² |
+//! | friction coefficient μ | (0, 10] |
+//! | joint position limits | [-2π, 2π] rad |
+//! | torque limits | [1e-3, 1e5] N·m |
 
 use serde::{Deserialize, Serialize};
 
@@ -178,21 +193,21 @@ impl RobotModel {
         if self.schema != ROBOT_SCHEMA {
             return Err(invalid("schema", &self.schema, ROBOT_SCHEMA));
         }
-        positive("gravity", self.gravity)?;
-        positive("friction_coefficient", self.friction_coefficient)?;
+        in_range("gravity", self.gravity, GRAVITY)?;
+        in_range("friction_coefficient", self.friction_coefficient, FRICTION)?;
         for (name, link) in [
             ("torso", &self.torso),
             ("thigh", &self.thigh),
             ("shank", &self.shank),
         ] {
-            positive(&format!("{name}.mass"), link.mass)?;
-            positive(&format!("{name}.length"), link.length)?;
-            positive(&format!("{name}.inertia"), link.inertia)?;
+            in_range(&format!("{name}.mass"), link.mass, MASS)?;
+            in_range(&format!("{name}.length"), link.length, LENGTH)?;
+            in_range(&format!("{name}.inertia"), link.inertia, INERTIA)?;
             finite_point(&format!("{name}.com"), link.com)?;
         }
         let foot = &self.foot;
-        positive("foot.mass", foot.mass)?;
-        positive("foot.inertia", foot.inertia)?;
+        in_range("foot.mass", foot.mass, MASS)?;
+        in_range("foot.inertia", foot.inertia, INERTIA)?;
         finite_point("foot.com", foot.com)?;
         finite_point("foot.heel", foot.heel)?;
         finite_point("foot.toe", foot.toe)?;
@@ -222,8 +237,8 @@ impl RobotModel {
             ("knee", self.joint_limits.knee),
             ("ankle", self.joint_limits.ankle),
         ] {
-            finite(&format!("joint_limits.{name}[0]"), lo)?;
-            finite(&format!("joint_limits.{name}[1]"), hi)?;
+            in_range(&format!("joint_limits.{name}[0]"), lo, JOINT)?;
+            in_range(&format!("joint_limits.{name}[1]"), hi, JOINT)?;
             if lo >= hi {
                 return Err(invalid(
                     &format!("joint_limits.{name}"),
@@ -232,9 +247,9 @@ impl RobotModel {
                 ));
             }
         }
-        positive("torque_limits.hip", self.torque_limits.hip)?;
-        positive("torque_limits.knee", self.torque_limits.knee)?;
-        positive("torque_limits.ankle", self.torque_limits.ankle)?;
+        in_range("torque_limits.hip", self.torque_limits.hip, TORQUE)?;
+        in_range("torque_limits.knee", self.torque_limits.knee, TORQUE)?;
+        in_range("torque_limits.ankle", self.torque_limits.ankle, TORQUE)?;
         Ok(())
     }
 
@@ -267,25 +282,64 @@ fn invalid(field: &str, value: impl std::fmt::Display, expected: &str) -> SimErr
     }
 }
 
-fn finite(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "a finite number"))
+/// A closed or half-open interval of accepted values (see the module doc's table).
+struct Range {
+    lo: f64,
+    hi: f64,
+    /// Whether `lo` itself is excluded (gravity and μ must be > 0).
+    open_lo: bool,
+    unit: &'static str,
+}
+
+const fn closed(lo: f64, hi: f64, unit: &'static str) -> Range {
+    Range {
+        lo,
+        hi,
+        open_lo: false,
+        unit,
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(invalid(field, v, "a finite number > 0"))
+const LENGTH: Range = closed(1e-3, 1e2, "m");
+const MASS: Range = closed(1e-3, 1e4, "kg");
+const INERTIA: Range = closed(1e-8, 1e4, "kg·m²");
+const COORDINATE: Range = closed(-1e2, 1e2, "m");
+const JOINT: Range = closed(-std::f64::consts::TAU, std::f64::consts::TAU, "rad");
+const TORQUE: Range = closed(1e-3, 1e5, "N·m");
+const GRAVITY: Range = Range {
+    lo: 0.0,
+    hi: 100.0,
+    open_lo: true,
+    unit: "m/s²",
+};
+const FRICTION: Range = Range {
+    lo: 0.0,
+    hi: 10.0,
+    open_lo: true,
+    unit: "",
+};
+
+fn in_range(field: &str, v: f64, r: Range) -> Result<()> {
+    let above_lo = if r.open_lo { v > r.lo } else { v >= r.lo };
+    if v.is_finite() && above_lo && v <= r.hi {
+        return Ok(());
     }
+    let unit = if r.unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {}", r.unit)
+    };
+    let bracket = if r.open_lo { "(" } else { "[" };
+    Err(invalid(
+        field,
+        v,
+        &format!("a finite number in {bracket}{:e}, {:e}]{unit}", r.lo, r.hi),
+    ))
 }
 
 fn finite_point(field: &str, p: [f64; 2]) -> Result<()> {
-    finite(&format!("{field}[0]"), p[0])?;
-    finite(&format!("{field}[1]"), p[1])
+    in_range(&format!("{field}[0]"), p[0], COORDINATE)?;
+    in_range(&format!("{field}[1]"), p[1], COORDINATE)
 }
 
 #[cfg(test)]
@@ -386,5 +440,43 @@ mod tests {
         assert_eq!(field_of(e), "joint_limits.knee");
         let e = with(|v| v["torque_limits"]["ankle"] = 0.0.into()).unwrap_err();
         assert_eq!(field_of(e), "torque_limits.ankle");
+    }
+
+    #[test]
+    fn finite_but_unphysical_values_are_named() {
+        for (edit, field) in [
+            (("torso", "length", 1e-300), "torso.length"),
+            (("thigh", "length", 1e308), "thigh.length"),
+            (("shank", "mass", 1e5), "shank.mass"),
+            (("foot", "inertia", 1e-300), "foot.inertia"),
+        ] {
+            let ((link, key, x), expected) = (edit, field);
+            let e = with(|v| v[link][key] = x.into()).unwrap_err();
+            assert_eq!(field_of(e), expected);
+        }
+        let e = with(|v| v["gravity"] = 1e308.into()).unwrap_err();
+        assert_eq!(field_of(e), "gravity");
+        let e = with(|v| v["friction_coefficient"] = 11.0.into()).unwrap_err();
+        assert_eq!(field_of(e), "friction_coefficient");
+        let e = with(|v| v["torque_limits"]["hip"] = 1e-300.into()).unwrap_err();
+        assert_eq!(field_of(e), "torque_limits.hip");
+        let e = with(|v| v["joint_limits"]["hip"] = serde_json::json!([-1e9, 1.0])).unwrap_err();
+        assert_eq!(field_of(e), "joint_limits.hip[0]");
+        let e = with(|v| v["foot"]["toe"] = serde_json::json!([1e3, -0.064])).unwrap_err();
+        assert_eq!(field_of(e), "foot.toe[0]");
+    }
+
+    #[test]
+    fn duplicate_key_is_refused() {
+        let text = RobotModel::planar7().to_json().replacen(
+            "\"gravity\": 9.81,",
+            "\"gravity\": 9.81, \"gravity\": 1.0,",
+            1,
+        );
+        let e = RobotModel::from_json(&text).unwrap_err();
+        assert!(
+            matches!(&e, SimError::DuplicateKey { path, .. } if path == "gravity"),
+            "{e}"
+        );
     }
 }
