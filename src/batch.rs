@@ -39,6 +39,19 @@ pub struct ScenarioGrid {
 }
 
 impl ScenarioGrid {
+    /// How many scenarios the product holds, counted without building it (saturating).
+    pub fn count(&self) -> u128 {
+        [
+            self.initial_errors.len(),
+            self.pushes.len(),
+            self.mass_scales.len(),
+            self.inertia_scales.len(),
+            self.ground_offsets.len(),
+        ]
+        .iter()
+        .fold(1u128, |a, &n| a.saturating_mul(n as u128))
+    }
+
     /// Every combination, initial error outermost, ground offset innermost.
     pub fn scenarios(&self) -> Vec<Scenario> {
         let mut out = Vec::new();
@@ -61,6 +74,43 @@ impl ScenarioGrid {
         }
         out
     }
+}
+
+/// Most steps of one walk (simulate, reproduce, batch): a walk keeps its per-step summaries and
+/// its trace in memory, about 40 kB per step for planar7 at the default sampling (measured:
+/// 6.6 MB at 10 steps, 9.9 MB at 100), so 10 000 steps bound a walk to about 0.4 GB (twice that
+/// with `--trace`, whose text is built whole before its atomic write).
+pub const MAX_WALK_STEPS: usize = 10_000;
+
+/// Most walks (gaits × scenarios) of one batch: each keeps a result row of a few hundred bytes,
+/// and 100 000 walks are already hours of work on a laptop.
+pub const MAX_BATCH_WALKS: u128 = 100_000;
+
+/// Most perturbed walks of one Lyapunov-ratio sampling (`--samples`): each is a walk of a few
+/// steps, so 10 000 are already minutes; the directions are allocated up front.
+pub const MAX_STABILITY_SAMPLES: usize = 10_000;
+
+/// Refuses a walk of more than [`MAX_WALK_STEPS`] steps (or none), naming the option.
+pub fn check_steps(option: &str, steps: usize) -> Result<(), String> {
+    if steps == 0 || steps > MAX_WALK_STEPS {
+        return Err(format!(
+            "{option} {steps}: expected 1 to {MAX_WALK_STEPS} steps (a walk's summaries and trace are kept in memory)"
+        ));
+    }
+    Ok(())
+}
+
+/// The number of walks of `gaits` gaits over `grid`, refused above [`MAX_BATCH_WALKS`] with the
+/// count in the message, before anything is built.
+pub fn check_work(gaits: usize, grid: &ScenarioGrid) -> Result<usize, String> {
+    let walks = grid.count().saturating_mul(gaits as u128);
+    if walks > MAX_BATCH_WALKS {
+        return Err(format!(
+            "{gaits} gaits × {} scenarios = {walks} walks: at most {MAX_BATCH_WALKS} in one batch (split it with --shard or fewer values)",
+            grid.count()
+        ));
+    }
+    Ok(walks as usize)
 }
 
 /// A gait of the batch: its name in the output and where it is read from.

@@ -1,7 +1,10 @@
 //! Gait libraries: a folder of gait files planned by continuation and its index
 //! `index.json` (`gaitlab.library/1`).
 
-use std::path::{Path, PathBuf};
+use std::collections::HashSet;
+use std::path::{Component, Path, PathBuf};
+
+use gaitlab_sim::files::schema;
 
 use serde::{Deserialize, Serialize};
 
@@ -50,20 +53,54 @@ pub struct LibraryIndex {
 }
 
 impl LibraryIndex {
-    /// Reads an index; every error names the file and what is wrong.
+    /// Reads an index; every error names the file and what is wrong. Beside the schema, an index
+    /// is refused when a member's `file` is absolute or leaves the index's folder (`..`), or when
+    /// two members share a name or a file: a library's members are distinct files inside it.
     pub fn from_file(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let de = &mut serde_json::Deserializer::from_str(&text);
-        let index: LibraryIndex = serde_path_to_error::deserialize(de)
-            .map_err(|e| format!("{}: field `{}`: {}", path.display(), e.path(), e.inner()))?;
+        let at = |e: String| format!("{}: {e}", path.display());
+        let text = schema::read_text(path).map_err(|e| at(e.to_string()))?;
+        let value = schema::parse_json(&text, "library index").map_err(|e| at(e.to_string()))?;
+        let index: LibraryIndex =
+            schema::deserialize_value(value, "library index").map_err(|e| at(e.to_string()))?;
         if index.schema != LIBRARY_SCHEMA {
-            return Err(format!(
-                "{}: field `schema`: `{}`, expected `{LIBRARY_SCHEMA}`",
-                path.display(),
+            return Err(at(format!(
+                "field `schema`: `{}`, expected `{LIBRARY_SCHEMA}`",
                 index.schema
-            ));
+            )));
         }
+        index.check_members().map_err(at)?;
         Ok(index)
+    }
+
+    /// Member files inside the folder, member names and files distinct.
+    fn check_members(&self) -> Result<(), String> {
+        let mut names = HashSet::new();
+        let mut files = HashSet::new();
+        for (i, m) in self.members.iter().enumerate() {
+            let inside = !m.file.is_empty()
+                && Path::new(&m.file)
+                    .components()
+                    .all(|c| matches!(c, Component::Normal(_)));
+            if !inside {
+                return Err(format!(
+                    "field `members[{i}].file`: `{}`, expected a path inside the index's folder (relative, no `..`)",
+                    m.file
+                ));
+            }
+            if !names.insert(m.member.as_str()) {
+                return Err(format!(
+                    "field `members[{i}].member`: `{}` appears twice",
+                    m.member
+                ));
+            }
+            if !files.insert(m.file.as_str()) {
+                return Err(format!(
+                    "field `members[{i}].file`: `{}` appears twice",
+                    m.file
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The member files' paths, resolved against the index's folder.
@@ -73,5 +110,39 @@ impl LibraryIndex {
             .iter()
             .map(|m| (m.member.clone(), dir.join(&m.file)))
             .collect()
+    }
+}
+
+/// Refuses a name used as a file-name stem (a robot's name in a library's member files) unless
+/// it is made of `A-Z a-z 0-9 . _ -` and is not `.` or `..`: so a member file stays in its folder.
+pub fn check_file_stem(field: &str, name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name != "."
+        && name != ".."
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "field `{field}`: `{name}`, expected a file-name stem of A-Z a-z 0-9 . _ - (not `.` or `..`)"
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_stems_stay_in_their_folder() {
+        for good in ["planar7", "planar7-heavy", "a.b_c"] {
+            assert!(check_file_stem("name", good).is_ok(), "{good}");
+        }
+        for bad in ["", ".", "..", "../x", "a/b", "/abs", "a b", "a\\b"] {
+            let e = check_file_stem("name", bad).unwrap_err();
+            assert!(e.contains("field `name`"), "{e}");
+        }
     }
 }

@@ -5,15 +5,22 @@ use std::path::{Path, PathBuf};
 
 use gaitlab_sim::analysis::stability::RatioOptions;
 use gaitlab_sim::control::controller::TorqueSolver;
+use gaitlab_sim::files::schema;
 use gaitlab_sim::hybrid::simulate::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::simulate::parse_push;
-use crate::batch::{merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid};
+use crate::batch::{
+    check_steps, check_work, merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid,
+};
 use crate::cli::{BatchArgs, BatchCommand, BatchRunArgs, MergeArgs};
 use crate::error::CliError;
-use crate::files::write_atomic;
+use crate::files::{refuse_output_equal_input, write_set};
 use crate::library::LibraryIndex;
+
+/// Most worker threads of one batch: more than any machine's cores only adds stacks (each
+/// thread's 2 MiB) and start-up time.
+const MAX_THREADS: usize = 256;
 
 /// `gaitlab batch …`.
 pub fn run_command(args: &BatchArgs) -> Result<i32, CliError> {
@@ -119,8 +126,21 @@ fn write_outputs(prefix: &Path, rows: &[BatchRow]) -> Result<(), CliError> {
         name.push(ext);
         PathBuf::from(name)
     };
-    write_atomic(&with(".csv"), csv.as_bytes())?;
-    write_atomic(&with(".jsonl"), jsonl.as_bytes())
+    write_set(&[
+        (&with(".csv"), csv.as_bytes()),
+        (&with(".jsonl"), jsonl.as_bytes()),
+    ])
+}
+
+/// Refuses an output prefix whose `.csv` or `.jsonl` is one of the `inputs`.
+fn refuse_prefix_equal_input(prefix: &Path, inputs: &[&Path]) -> Result<(), CliError> {
+    let with = |ext: &str| -> PathBuf {
+        let mut name = prefix.as_os_str().to_owned();
+        name.push(ext);
+        PathBuf::from(name)
+    };
+    let (csv, jsonl) = (with(".csv"), with(".jsonl"));
+    refuse_output_equal_input(&[&csv, &jsonl], inputs)
 }
 
 /// One line per gait: scenarios, how they ended, the largest final error, ρ.
@@ -159,15 +179,20 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
     let members = members(args)?;
     let grid = grid(args)?;
     let shard = parse_shard(args.shard.as_deref())?;
-    if args.steps == 0 {
-        return Err(CliError::BadInput(
-            "--steps 0: expected at least one step".into(),
-        ));
+    check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
+    check_work(members.len(), &grid).map_err(CliError::BadInput)?;
+    if let Some(prefix) = &args.out {
+        let inputs: Vec<&Path> = members
+            .iter()
+            .map(|m| m.path.as_path())
+            .chain(args.index.as_deref())
+            .collect();
+        refuse_prefix_equal_input(prefix, &inputs)?;
     }
-    if args.threads == Some(0) {
-        return Err(CliError::BadInput(
-            "--threads 0: expected at least one thread".into(),
-        ));
+    if let Some(t) = args.threads.filter(|t| !(1..=MAX_THREADS).contains(t)) {
+        return Err(CliError::BadInput(format!(
+            "--threads {t}: expected 1 to {MAX_THREADS} threads"
+        )));
     }
     let opts = BatchOptions {
         steps: args.steps,
@@ -225,18 +250,22 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
 }
 
 fn merge_command(args: &MergeArgs) -> Result<i32, CliError> {
+    let inputs: Vec<&Path> = args.shards.iter().map(|p| p.as_path()).collect();
+    refuse_prefix_equal_input(&args.out, &inputs)?;
     let mut rows = Vec::new();
     for path in &args.shards {
-        let text = std::fs::read_to_string(path)
+        let text = schema::read_text(path)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
         for (i, line) in text
             .lines()
             .enumerate()
             .filter(|(_, l)| !l.trim().is_empty())
         {
-            let row: BatchRow = serde_json::from_str(line).map_err(|e| {
-                CliError::BadInput(format!("{} line {}: {e}", path.display(), i + 1))
-            })?;
+            let row: BatchRow = schema::parse_json(line, "batch row")
+                .and_then(|v| schema::deserialize_value(v, "batch row"))
+                .map_err(|e| {
+                    CliError::BadInput(format!("{} line {}: {e}", path.display(), i + 1))
+                })?;
             rows.push(row);
         }
     }

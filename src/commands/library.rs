@@ -11,8 +11,8 @@ use super::plan::{check, plan_from_seed, plan_gait, PlanRequest, SeedContinuatio
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
-use crate::files::write_atomic;
-use crate::library::{LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
+use crate::files::{refuse_output_equal_input, write_atomic, StagedDir};
+use crate::library::{check_file_stem, LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
 
 /// `gaitlab library …`.
 pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError> {
@@ -26,8 +26,19 @@ pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError>
 fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     let index_path = args.dir.join("index.json");
     let index = LibraryIndex::from_file(&index_path).map_err(CliError::BadInput)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.dir.join("library.svg"));
+    let paths = index.member_paths(&index_path);
+    let inputs: Vec<&std::path::Path> = paths
+        .iter()
+        .map(|(_, p)| p.as_path())
+        .chain([index_path.as_path()])
+        .collect();
+    refuse_output_equal_input(&[&out], &inputs)?;
     let mut points = Vec::new();
-    for (m, (_, path)) in index.members.iter().zip(index.member_paths(&index_path)) {
+    for (m, (_, path)) in index.members.iter().zip(paths.iter()) {
         let gait = Gait::from_file(&path)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
         points.push(FamilyPoint {
@@ -40,10 +51,6 @@ fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     }
     points.sort_by(|a, b| a.speed.total_cmp(&b.speed));
     let svg = family(&points).map_err(CliError::BadInput)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.dir.join("library.svg"));
     write_atomic(&out, svg.as_bytes())?;
     println!("wrote {}", out.display());
     Ok(0)
@@ -67,12 +74,14 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f64>, CliError> {
     if !(a > 0.0 && b >= a && step > 0.0) {
         return Err(bad());
     }
-    let n = ((b - a) / step + 1e-9).floor() as usize + 1;
-    if n > 1000 {
+    // Counted in f64 first: (b − a)/step may exceed every integer (STEP = 1e-300).
+    let count = ((b - a) / step + 1e-9).floor() + 1.0;
+    if count > 1000.0 {
         return Err(CliError::BadInput(format!(
-            "--speeds `{text}`: {n} members, at most 1000"
+            "--speeds `{text}`: {count:e} members, at most 1000"
         )));
     }
+    let n = count as usize;
     Ok((0..n)
         .map(|k| ((a + k as f64 * step) * 1e6).round() / 1e6)
         .collect())
@@ -110,6 +119,8 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         solver: args.solver,
     };
     check(&model, &request(speeds[0]))?;
+    check_file_stem("name", &model.name)
+        .map_err(|e| CliError::BadInput(format!("robot: {e} (it names the member files)")))?;
     let init = match &args.init {
         Some(p) => Some(
             Gait::from_file(p)
@@ -117,16 +128,18 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         ),
         None => None,
     };
-    std::fs::create_dir_all(&args.out).map_err(|e| CliError::Write {
-        path: args.out.display().to_string(),
-        source: e,
-    })?;
+    if let Some(p) = &args.init {
+        refuse_output_equal_input(&[&args.out.join("index.json")], &[p])?;
+    }
+    // Members and index.json are one set: built in a staging folder, swapped in at once.
+    let staged = StagedDir::begin(&args.out)?;
     let clock = std::time::Instant::now();
     let ctx = Context {
         model: &model,
         speeds: &speeds,
         request: &request,
         args,
+        dir: staged.path(),
     };
     // The anchor first; then the faster and the slower members as two chains in parallel, each
     // member warm-started from its neighbour toward the anchor (the same results as one chain).
@@ -185,7 +198,8 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         members,
     };
     let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
-    write_atomic(&args.out.join("index.json"), text.as_bytes())?;
+    write_atomic(&staged.path().join("index.json"), text.as_bytes())?;
+    staged.commit()?;
     let failed = index.members.iter().filter(|m| !m.verified).count();
     println!(
         "{} members in {:.1} s, {} verified; wrote {}",
@@ -203,6 +217,8 @@ struct Context<'a> {
     speeds: &'a [f64],
     request: &'a (dyn Fn(f64) -> PlanRequest + Sync),
     args: &'a LibraryBuildArgs,
+    /// Where the members are written (the staging folder of `args.out`).
+    dir: &'a std::path::Path,
 }
 
 /// A planned member: its index, its gait and its warm-start chain (see
@@ -284,7 +300,7 @@ impl Context<'_> {
         let (verified, failed) = (verification.verified, verification.failed.first().cloned());
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
-        write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
+        write_atomic(&self.dir.join(&file), gait.to_json().as_bytes())?;
         let rec = gait.planner.clone().expect("a planned gait has its record");
         let line = format!(
             "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",

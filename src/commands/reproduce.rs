@@ -34,6 +34,7 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
             args.initial_error, args.steps
         )));
     }
+    crate::batch::check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     let ratio_options = args.sampling.ratio_options()?;
     let base = SimOptions::default();
     println!(

@@ -86,6 +86,7 @@ pub fn evaluate(model: &RobotModel, args: &EvalArgs) -> Result<Value, CliError> 
         out["lambda"] = json!(sol.lambda.as_slice());
         out["lambda_rows"] = json!(names);
     }
+    crate::files::refuse_non_finite(&out)?;
     Ok(out)
 }
 

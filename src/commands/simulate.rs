@@ -15,7 +15,7 @@ use serde_json::json;
 use super::{load_robot, parse_vector};
 use crate::cli::SimulateArgs;
 use crate::error::CliError;
-use crate::files::write_atomic;
+use crate::files::{refuse_output_equal_input, write_set};
 
 pub fn parse_push(text: &str) -> Result<Push, CliError> {
     let v = text
@@ -36,8 +36,11 @@ pub fn parse_push(text: &str) -> Result<Push, CliError> {
 
 fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
     let bad = |m: String| CliError::BadInput(format!("{}: {m}", path.display()));
-    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let text = gaitlab_sim::files::schema::read_text(path).map_err(|e| bad(e.to_string()))?;
+    let v = gaitlab_sim::files::schema::parse_json(&text, "state-offset file")
+        .map_err(|e| bad(e.to_string()))?;
+    gaitlab_sim::files::schema::expect_object(&v, &["q", "dq"], "state-offset file")
+        .map_err(|e| bad(e.to_string()))?;
     let mut out = [VectorQ::zeros(), VectorQ::zeros()];
     for (i, key) in ["q", "dq"].iter().enumerate() {
         if let Some(x) = v.get(*key) {
@@ -61,6 +64,18 @@ fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
 
 /// `gaitlab simulate`.
 pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
+    let outputs: Vec<&Path> = [&args.trace, &args.json]
+        .into_iter()
+        .flatten()
+        .map(|p| p.as_path())
+        .collect();
+    let inputs: Vec<&Path> = [Some(&args.gait), args.state_offset.as_ref()]
+        .into_iter()
+        .flatten()
+        .map(|p| p.as_path())
+        .chain(robot)
+        .collect();
+    refuse_output_equal_input(&outputs, &inputs)?;
     let mut gait = Gait::from_file(&args.gait)
         .map_err(|e| CliError::BadInput(format!("{}: {e}", args.gait.display())))?;
     if robot.is_some() {
@@ -78,6 +93,7 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             )));
         }
     }
+    crate::batch::check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     let ratio_options = args.sampling.ratio_options()?;
     let mut init = InitialCondition::from_gait(&gait, args.initial_error);
     if let Some(p) = &args.state_offset {
@@ -135,23 +151,29 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             },
         )
     };
-    if let Some(path) = &args.trace {
-        write_atomic(path, trace_csv(&result.trace).as_bytes())?;
-    }
+    // The trace and the report are one set: both written and synced before either replaces
+    // what was there (files::write_set).
+    let trace = args.trace.as_ref().map(|p| (p, trace_csv(&result.trace)));
+    let report = args.json.as_ref().map(|p| {
+        let mut report = report_json(&result);
+        if let Some(st) = stability {
+            report["stability"] = st;
+        }
+        let text = serde_json::to_string_pretty(&report).expect("a report serializes");
+        (p, text + "\n")
+    });
+    let set: Vec<(&Path, &[u8])> = trace
+        .iter()
+        .chain(report.iter())
+        .map(|(p, text)| (p.as_path(), text.as_bytes()))
+        .collect();
+    write_set(&set)?;
     if let Some(dir) = &args.plot {
         for path in
             super::plot::write_figures(dir, &result.trace, &gait.robot, gait.speed, gait.x0, 0)?
         {
             println!("wrote {path}");
         }
-    }
-    if let Some(path) = &args.json {
-        let mut report = report_json(&result);
-        if let Some(st) = stability {
-            report["stability"] = st;
-        }
-        let text = serde_json::to_string_pretty(&report).expect("a report serializes");
-        write_atomic(path, (text + "\n").as_bytes())?;
     }
     let ok = result.termination == Termination::Completed && result.violations().next().is_none();
     Ok(if ok { 0 } else { 1 })

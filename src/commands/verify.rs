@@ -183,9 +183,10 @@ pub fn print_conditions(report: &VerifyReport) {
 impl StabilityArgs {
     /// The checked options of the Lyapunov-ratio sampling.
     pub fn ratio_options(&self) -> Result<RatioOptions, CliError> {
-        if self.samples == 0 || !(self.radius.is_finite() && self.radius > 0.0) {
+        let max = crate::batch::MAX_STABILITY_SAMPLES;
+        if !(1..=max).contains(&self.samples) || !(self.radius.is_finite() && self.radius > 0.0) {
             return Err(CliError::BadInput(format!(
-                "--samples {} --radius {}: expected at least one sample and a finite radius > 0",
+                "--samples {} --radius {}: expected 1 to {max} samples and a finite radius > 0",
                 self.samples, self.radius
             )));
         }

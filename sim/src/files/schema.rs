@@ -87,6 +87,28 @@ pub fn parse_json(text: &str, what: &str) -> Result<Value> {
     })
 }
 
+/// The object at the top of a `what` file, whose keys must all be in `allowed`.
+pub fn expect_object<'v>(
+    value: &'v Value,
+    allowed: &[&str],
+    what: &str,
+) -> Result<&'v Map<String, Value>> {
+    let parse = |message: String| SimError::Parse {
+        what: what.into(),
+        path: ".".into(),
+        message,
+    };
+    let map = value
+        .as_object()
+        .ok_or_else(|| parse(format!("expected a JSON object with keys {allowed:?}")))?;
+    match map.keys().find(|k| !allowed.contains(&k.as_str())) {
+        Some(k) => Err(parse(format!(
+            "unknown field `{k}`, expected one of {allowed:?}"
+        ))),
+        None => Ok(map),
+    }
+}
+
 /// Reads a file's text under the rules of the module doc. The error does not name the path.
 pub fn read_text(path: &Path) -> Result<String> {
     let io = |source| SimError::Io {
@@ -263,7 +285,10 @@ mod tests {
         let text = r#"{"a": [1, -2, 3.5, true, null, "x"], "b": {"a": {}}}"#;
         let loose: Value = serde_json::from_str(text).unwrap();
         assert_eq!(parse_json(text, "t").unwrap(), loose);
-        assert!(parse_json(r#"{"c": 1e999}"#, "t").is_err(), "overflowing literal");
+        assert!(
+            parse_json(r#"{"c": 1e999}"#, "t").is_err(),
+            "overflowing literal"
+        );
         assert!(parse_json("{\"a\": 1} x", "t").is_err(), "trailing text");
         assert!(parse_json("{\"a\": ", "t").is_err(), "truncated");
     }
