@@ -39,7 +39,7 @@ fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     refuse_output_equal_input(&[&out], &inputs)?;
     let mut points = Vec::new();
     for (m, (_, path)) in index.members.iter().zip(paths.iter()) {
-        let gait = Gait::from_file(&path)
+        let gait = Gait::from_file(path)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
         points.push(FamilyPoint {
             speed: m.speed,

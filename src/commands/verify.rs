@@ -184,7 +184,7 @@ impl StabilityArgs {
     /// The checked options of the Lyapunov-ratio sampling.
     pub fn ratio_options(&self) -> Result<RatioOptions, CliError> {
         let max = crate::batch::MAX_STABILITY_SAMPLES;
-        if !(1..=max).contains(&self.samples) || !(self.radius.is_finite() && self.radius > 0.0) {
+        if !((1..=max).contains(&self.samples) && self.radius.is_finite() && self.radius > 0.0) {
             return Err(CliError::BadInput(format!(
                 "--samples {} --radius {}: expected 1 to {max} samples and a finite radius > 0",
                 self.samples, self.radius
