@@ -18,7 +18,8 @@
 //! Sets of outputs: [`write_set`] writes and syncs every member before the first rename, so a
 //! failure while writing (a full disk) leaves every old file in place; the renames then follow
 //! back to back. POSIX has no rename of two files at once, so a SIGKILL between those renames is
-//! the one window left for sets of loose files; a set that is a folder (a gait library) is built
+//! the one window left for sets of loose files (concurrent runs are serialised over their
+//! renames by a `flock` on the folder, so two runs leave one run's set); a set that is a folder (a gait library) is built
 //! whole in a temporary sibling folder and swapped in by one `renameat2(RENAME_EXCHANGE)`
 //! ([`StagedDir`]), which has no such window.
 //!
@@ -57,6 +58,13 @@ pub fn write_set(files: &[(&Path, &[u8])]) -> Result<(), CliError> {
         }
         return Err(e);
     }
+    // Two runs writing one set at once: each holds its folders' locks over its renames, so the
+    // set on disk is one run's whole (the later one), never a member of each.
+    let _locks = if staged.len() > 1 {
+        lock_dirs(staged.iter().map(|(_, t, _)| parent_of(t)))
+    } else {
+        Vec::new()
+    };
     for (i, (tmp, target, path)) in staged.iter().enumerate() {
         before_rename();
         if let Err(e) = std::fs::rename(tmp, target) {
@@ -68,6 +76,31 @@ pub fn write_set(files: &[(&Path, &[u8])]) -> Result<(), CliError> {
     }
     Ok(())
 }
+
+/// Exclusive `flock`s on the distinct folders, taken in sorted order (no deadlock between two
+/// sets); released when the returned handles drop. A folder that cannot be locked is skipped:
+/// the lock only orders concurrent gaitlab runs.
+fn lock_dirs<'p>(dirs: impl Iterator<Item = &'p Path>) -> Vec<std::fs::File> {
+    let mut dirs: Vec<PathBuf> = dirs.filter_map(|d| std::fs::canonicalize(d).ok()).collect();
+    dirs.sort();
+    dirs.dedup();
+    dirs.iter()
+        .filter_map(|d| std::fs::File::open(d).ok())
+        .inspect(lock)
+        .collect()
+}
+
+#[cfg(unix)]
+fn lock(f: &std::fs::File) {
+    use std::os::fd::AsRawFd;
+    // SAFETY: a valid open descriptor; flock blocks until the lock is granted.
+    unsafe {
+        libc::flock(f.as_raw_fd(), libc::LOCK_EX);
+    }
+}
+
+#[cfg(not(unix))]
+fn lock(_f: &std::fs::File) {}
 
 /// Prints `text` to stdout, or writes it atomically to `out` when given.
 pub fn emit(text: &str, out: Option<&Path>) -> Result<(), CliError> {

@@ -108,6 +108,17 @@ fn nearest(speeds: &[f64], start: f64) -> usize {
         .expect("at least one speed")
 }
 
+/// The member files stay inside `--out` (the robot's name is their stem) and the index is not
+/// the `--init` gait.
+fn check_outputs(model: &RobotModel, args: &LibraryBuildArgs) -> Result<(), CliError> {
+    check_file_stem("name", &model.name)
+        .map_err(|e| CliError::BadInput(format!("robot: {e} (it names the member files)")))?;
+    match &args.init {
+        Some(p) => refuse_output_equal_input(&[&args.out.join("index.json")], &[p]),
+        None => Ok(()),
+    }
+}
+
 fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     let speeds = parse_speeds(&args.speeds)?;
     let request = |speed: f64| PlanRequest {
@@ -119,8 +130,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         solver: args.solver,
     };
     check(&model, &request(speeds[0]))?;
-    check_file_stem("name", &model.name)
-        .map_err(|e| CliError::BadInput(format!("robot: {e} (it names the member files)")))?;
+    check_outputs(&model, args)?;
     let init = match &args.init {
         Some(p) => Some(
             Gait::from_file(p)
@@ -128,9 +138,6 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         ),
         None => None,
     };
-    if let Some(p) = &args.init {
-        refuse_output_equal_input(&[&args.out.join("index.json")], &[p])?;
-    }
     // Members and index.json are one set: built in a staging folder, swapped in at once.
     let staged = StagedDir::begin(&args.out)?;
     let clock = std::time::Instant::now();

@@ -63,7 +63,8 @@ fn fit_desired(rows: &[TraceRow]) -> Option<(f64, f64)> {
 /// `gaitlab plot`.
 pub fn run(model: RobotModel, args: &PlotArgs) -> Result<i32, CliError> {
     let bad = |m: String| CliError::BadInput(format!("{}: {m}", args.trace.display()));
-    let text = std::fs::read_to_string(&args.trace).map_err(|e| bad(e.to_string()))?;
+    let text =
+        gaitlab_sim::files::schema::read_text(&args.trace).map_err(|e| bad(e.to_string()))?;
     let rows = parse_trace_csv(&text).map_err(bad)?;
     let (model, speed, x0) = match &args.gait {
         Some(p) => {

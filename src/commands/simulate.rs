@@ -62,8 +62,9 @@ fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
     Ok((out[0], out[1]))
 }
 
-/// `gaitlab simulate`.
-pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
+/// Refuses `--trace`/`--json` naming an input (the gait, the state offset, the robot) or each
+/// other.
+fn refuse_inputs_as_outputs(robot: Option<&Path>, args: &SimulateArgs) -> Result<(), CliError> {
     let outputs: Vec<&Path> = [&args.trace, &args.json]
         .into_iter()
         .flatten()
@@ -75,7 +76,37 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
         .map(|p| p.as_path())
         .chain(robot)
         .collect();
-    refuse_output_equal_input(&outputs, &inputs)?;
+    refuse_output_equal_input(&outputs, &inputs)
+}
+
+/// Writes the trace and the JSON report (with the stability report, when computed).
+fn write_outputs(
+    args: &SimulateArgs,
+    result: &SimResult,
+    stability: Option<serde_json::Value>,
+) -> Result<(), CliError> {
+    // The trace and the report are one set: both written and synced before either replaces
+    // what was there (files::write_set).
+    let trace = args.trace.as_ref().map(|p| (p, trace_csv(&result.trace)));
+    let report = args.json.as_ref().map(|p| {
+        let mut report = report_json(result);
+        if let Some(st) = stability {
+            report["stability"] = st;
+        }
+        let text = serde_json::to_string_pretty(&report).expect("a report serializes");
+        (p, text + "\n")
+    });
+    let set: Vec<(&Path, &[u8])> = trace
+        .iter()
+        .chain(report.iter())
+        .map(|(p, text)| (p.as_path(), text.as_bytes()))
+        .collect();
+    write_set(&set)
+}
+
+/// `gaitlab simulate`.
+pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
+    refuse_inputs_as_outputs(robot, args)?;
     let mut gait = Gait::from_file(&args.gait)
         .map_err(|e| CliError::BadInput(format!("{}: {e}", args.gait.display())))?;
     if robot.is_some() {
@@ -151,23 +182,7 @@ pub fn run(robot: Option<&Path>, args: &SimulateArgs) -> Result<i32, CliError> {
             },
         )
     };
-    // The trace and the report are one set: both written and synced before either replaces
-    // what was there (files::write_set).
-    let trace = args.trace.as_ref().map(|p| (p, trace_csv(&result.trace)));
-    let report = args.json.as_ref().map(|p| {
-        let mut report = report_json(&result);
-        if let Some(st) = stability {
-            report["stability"] = st;
-        }
-        let text = serde_json::to_string_pretty(&report).expect("a report serializes");
-        (p, text + "\n")
-    });
-    let set: Vec<(&Path, &[u8])> = trace
-        .iter()
-        .chain(report.iter())
-        .map(|(p, text)| (p.as_path(), text.as_bytes()))
-        .collect();
-    write_set(&set)?;
+    write_outputs(args, &result, stability)?;
     if let Some(dir) = &args.plot {
         for path in
             super::plot::write_figures(dir, &result.trace, &gait.robot, gait.speed, gait.x0, 0)?

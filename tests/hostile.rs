@@ -1,0 +1,639 @@
+//! Hostile and careless input, over every subcommand: truncated, duplicate-key, wrong-type,
+//! non-finite and extreme files; FIFOs and devices; escaping paths; an output that is an input;
+//! SIGKILL at every rename of every multi-file writer; huge requested work.
+//!
+//! Every case asserts the exact exit code (0 ok, 1 a failed check, 2 bad input), that nothing
+//! panicked, that the run ended within 10 s (it is killed and the test fails otherwise), and
+//! that nothing was written outside the case's folder. Run with `cargo test --test hostile`.
+#![cfg(unix)]
+
+mod common;
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::p1;
+use serde_json::Value;
+
+/// A case's folder: the process runs in `work`; `root` holds only `work`, so a file escaping
+/// `work` by `..` shows up beside it.
+struct Sandbox {
+    _root: tempfile::TempDir,
+    root: PathBuf,
+    work: PathBuf,
+}
+
+impl Sandbox {
+    fn new() -> Self {
+        let root = tempfile::tempdir().unwrap();
+        let work = root.path().join("work");
+        std::fs::create_dir(&work).unwrap();
+        Sandbox {
+            root: root.path().to_path_buf(),
+            _root: root,
+            work,
+        }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.work.join(name)
+    }
+
+    fn write(&self, name: &str, text: &str) -> String {
+        let p = self.path(name);
+        std::fs::write(&p, text).unwrap();
+        p.display().to_string()
+    }
+
+    fn fifo(&self, name: &str) -> String {
+        let p = self.path(name);
+        let ok = Command::new("mkfifo").arg(&p).status().unwrap().success();
+        assert!(ok, "mkfifo");
+        p.display().to_string()
+    }
+
+    /// Runs gaitlab in `work` with `env`; asserts the exit code, no panic, under 10 s and
+    /// nothing outside `work`. Returns stdout and stderr.
+    fn run_env(&self, args: &[&str], env: &[(&str, &str)], code: i32) -> (String, String) {
+        let (status, out, err) = run_bounded(&self.work, args, env);
+        assert!(!err.contains("panicked at"), "{args:?} panicked: {err}");
+        assert_eq!(
+            status,
+            Some(code),
+            "{args:?}: exit {status:?}, stderr {err}"
+        );
+        let outside: Vec<_> = std::fs::read_dir(&self.root)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .filter(|n| n != "work")
+            .collect();
+        assert!(
+            outside.is_empty(),
+            "{args:?} wrote outside its folder: {outside:?}"
+        );
+        (out, err)
+    }
+
+    fn run(&self, args: &[&str], code: i32) -> (String, String) {
+        self.run_env(args, &[], code)
+    }
+}
+
+/// Runs the binary, killing it after 10 s (the test then fails). Exit code None: killed.
+fn run_bounded(dir: &Path, args: &[&str], env: &[(&str, &str)]) -> (Option<i32>, String, String) {
+    let out = tempfile::NamedTempFile::new().unwrap();
+    let err = tempfile::NamedTempFile::new().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .envs(env.iter().copied())
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(out.reopen().unwrap())
+        .stderr(err.reopen().unwrap())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if start.elapsed() > Duration::from_secs(10) {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            panic!("{args:?} ran over 10 s");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    let read = |f: &tempfile::NamedTempFile| std::fs::read_to_string(f.path()).unwrap();
+    (status.code(), read(&out), read(&err))
+}
+
+fn robot_json() -> Value {
+    serde_json::from_str(&gaitlab::sim::RobotModel::planar7().to_json()).unwrap()
+}
+
+fn gait_text() -> String {
+    std::fs::read_to_string(p1()).unwrap()
+}
+
+/// Corrupt variants of a JSON file: (label, text).
+fn corruptions(text: &str, key: &str) -> Vec<(&'static str, String)> {
+    let v: Value = serde_json::from_str(text).unwrap();
+    let first = format!("\"{key}\": {},", v[key]);
+    assert!(text.contains(&first), "{key} in the file");
+    vec![
+        ("truncated", text[..text.len() / 2].to_string()),
+        ("empty", String::new()),
+        (
+            "duplicate key",
+            text.replacen(&first, &format!("{first} {first}"), 1),
+        ),
+        (
+            "wrong type",
+            text.replacen(&first, &format!("\"{key}\": \"fast\","), 1),
+        ),
+        (
+            "non-finite",
+            text.replacen(&first, &format!("\"{key}\": 1e999,"), 1),
+        ),
+        ("top-level array", format!("[{text}]")),
+    ]
+}
+
+#[test]
+fn corrupt_robot_files_exit_2_for_every_command() {
+    let sb = Sandbox::new();
+    let g = p1();
+    let text = serde_json::to_string_pretty(&robot_json()).unwrap();
+    let mut cases = corruptions(&text, "gravity");
+    for (link, key, x) in [("torso", "length", 1e-300), ("thigh", "length", 1e308)] {
+        let mut v = robot_json();
+        v[link][key] = x.into();
+        cases.push(("extreme length", v.to_string()));
+    }
+    let mut v = robot_json();
+    v["torque_limits"]["hip"] = 1e-300.into();
+    cases.push(("extreme torque limit", v.to_string()));
+    v = robot_json();
+    v["gravity"] = 1e308.into();
+    cases.push(("extreme gravity", v.to_string()));
+    for (label, text) in &cases {
+        let r = sb.write("robot.json", text);
+        for cmd in [
+            vec!["--robot", &r, "robot", "show"],
+            vec!["--robot", &r, "robot", "eval"],
+            vec!["--robot", &r, "plan", "--intervals", "4", "--out", "x.json"],
+            vec![
+                "--robot",
+                &r,
+                "simulate",
+                &g,
+                "--steps",
+                "1",
+                "--no-stability",
+            ],
+            vec![
+                "--robot",
+                &r,
+                "library",
+                "build",
+                "--speeds",
+                "0.2:0.2:0.1",
+                "--out",
+                "lib",
+            ],
+        ] {
+            let (_, err) = sb.run(&cmd, 2);
+            assert!(err.contains("robot.json"), "{label}: {err}");
+        }
+    }
+    let (_, err) = sb.run(
+        &[
+            "--robot",
+            &sb.write("robot.json", &cases[2].1),
+            "robot",
+            "show",
+        ],
+        2,
+    );
+    assert!(err.contains("duplicate key `gravity`"), "{err}");
+    assert_eq!(err.matches("robot.json").count(), 1, "the path once: {err}");
+}
+
+#[test]
+fn corrupt_gait_files_exit_2() {
+    let sb = Sandbox::new();
+    for (label, text) in corruptions(&gait_text(), "speed") {
+        let g = sb.write("gait.json", &text);
+        for cmd in [
+            vec!["simulate", &g, "--steps", "1", "--no-stability"],
+            vec!["verify", &g],
+            vec!["reproduce", "--gait", &g, "--steps", "1"],
+            vec!["plan", "--init", &g, "--intervals", "4", "--out", "x.json"],
+            vec![
+                "library",
+                "build",
+                "--init",
+                &g,
+                "--speeds",
+                "0.2:0.2:0.1",
+                "--out",
+                "lib",
+            ],
+        ] {
+            let (_, err) = sb.run(&cmd, 2);
+            assert!(err.contains("gait.json"), "{label} {cmd:?}: {err}");
+        }
+        // A batch member that cannot be read is a row with its error; the batch goes on.
+        let (out, _) = sb.run(&["batch", &g, "--steps", "1", "--no-rho"], 0);
+        assert!(out.contains("error"), "{label}: {out}");
+    }
+    let dup = gait_text().replacen("\"speed\":", "\"speed\": 0.3, \"speed\":", 1);
+    let (_, err) = sb.run(&["verify", &sb.write("gait.json", &dup)], 2);
+    assert!(err.contains("duplicate key `speed`"), "{err}");
+}
+
+#[test]
+fn special_files_are_refused_without_blocking() {
+    let sb = Sandbox::new();
+    let g = p1();
+    for special in [
+        sb.fifo("fifo"),
+        "/dev/zero".into(),
+        "/dev/urandom".into(),
+        "/".into(),
+    ] {
+        let s = special.as_str();
+        for cmd in [
+            vec!["--robot", s, "robot", "show"],
+            vec!["simulate", s],
+            vec!["simulate", &g, "--state-offset", s, "--steps", "1"],
+            vec!["verify", s],
+            vec!["plot", s, "--out", "figs"],
+            vec!["batch", "--index", s],
+            vec!["batch", "merge", s, "--out", "m"],
+            vec!["plan", "--init", s, "--out", "x.json"],
+        ] {
+            let (_, err) = sb.run(&cmd, 2);
+            assert!(err.contains("not a regular file"), "{cmd:?}: {err}");
+        }
+        let (out, _) = sb.run(&["batch", s, "--steps", "1", "--no-rho"], 0);
+        assert!(out.contains("not a regular file"), "{out}");
+    }
+    // As outputs: a FIFO and a device are refused, not written into or replaced.
+    let fifo = sb.path("fifo").display().to_string();
+    for out in [fifo.as_str(), "/dev/null"] {
+        sb.run(
+            &[
+                "simulate",
+                &g,
+                "--steps",
+                "1",
+                "--no-stability",
+                "--json",
+                out,
+            ],
+            2,
+        );
+        sb.run(&["robot", "show", "--out", out], 2);
+    }
+    assert!(sb.path("fifo").exists());
+}
+
+#[test]
+fn outputs_keep_mode_and_links() {
+    let sb = Sandbox::new();
+    let target = sb.write("target.json", "old");
+    std::fs::set_permissions(&target, std::fs::Permissions::from_mode(0o600)).unwrap();
+    std::os::unix::fs::symlink("target.json", sb.path("link.json")).unwrap();
+    sb.run(&["robot", "show", "--out", "link.json"], 0);
+    let link = std::fs::symlink_metadata(sb.path("link.json")).unwrap();
+    assert!(link.file_type().is_symlink(), "the link stays a link");
+    let text = std::fs::read_to_string(&target).unwrap();
+    assert!(text.contains("planar7"), "the target is replaced: {text}");
+    let mode = std::fs::metadata(&target).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600);
+}
+
+#[test]
+fn an_output_that_is_an_input_is_refused() {
+    let sb = Sandbox::new();
+    let g = sb.write("g.json", &gait_text());
+    std::os::unix::fs::symlink("g.json", sb.path("alias.json")).unwrap();
+    std::fs::create_dir(sb.path("sub")).unwrap();
+    let sim = ["simulate", "g.json", "--steps", "1", "--no-stability"];
+    for (opt, out) in [
+        ("--trace", "g.json"),
+        ("--json", "alias.json"),
+        ("--trace", "sub/../g.json"),
+    ] {
+        let mut cmd = sim.to_vec();
+        cmd.extend([opt, out]);
+        let (_, err) = sb.run(&cmd, 2);
+        assert!(err.contains("input"), "{err}");
+    }
+    let mut cmd = sim.to_vec();
+    cmd.extend(["--trace", "same.out", "--json", "same.out"]);
+    sb.run(&cmd, 2);
+    // batch: PREFIX.jsonl is an input gait; batch merge: PREFIX.jsonl is a shard.
+    std::fs::copy(&g, sb.path("b.jsonl")).unwrap();
+    sb.run(
+        &["batch", "b.jsonl", "--steps", "1", "--no-rho", "--out", "b"],
+        2,
+    );
+    sb.run(
+        &["batch", "g.json", "--steps", "1", "--no-rho", "--out", "s"],
+        0,
+    );
+    sb.run(&["batch", "merge", "s.jsonl", "--out", "s"], 2);
+    sb.run(
+        &[
+            "library",
+            "build",
+            "--init",
+            "g.json",
+            "--speeds",
+            "0.2:0.2:0.1",
+            "--no-stability",
+            "--out",
+            "lib",
+        ],
+        0,
+    );
+    sb.run(&["library", "plot", "lib", "--out", "lib/index.json"], 2);
+    assert_eq!(
+        std::fs::read_to_string(&g).unwrap(),
+        gait_text(),
+        "the input is intact"
+    );
+}
+
+/// A library folder holding `index` (members listed) and the P1 gait as `m.json`.
+fn library(sb: &Sandbox, members: Value) -> String {
+    let dir = sb.path("lib");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("m.json"), gait_text()).unwrap();
+    let index =
+        serde_json::json!({"schema": "gaitlab.library/1", "robot": "planar7", "members": members});
+    std::fs::write(dir.join("index.json"), index.to_string()).unwrap();
+    dir.join("index.json").display().to_string()
+}
+
+fn member(name: &str, file: &str) -> Value {
+    serde_json::json!({"member": name, "file": file, "speed": 0.2, "x0": 0.0, "status": "converged",
+        "objective": 1.0, "violation": 0.0, "step_length": 0.15, "period": 0.78, "verified": true,
+        "failed_condition": null, "rho": null, "spectral_radius": null})
+}
+
+#[test]
+fn escaping_and_duplicate_library_members_are_refused() {
+    let sb = Sandbox::new();
+    let outside = sb.root.join("work/../outside.json");
+    let bad = [
+        vec![member("a", "../outside.json")],
+        vec![member("a", &outside.display().to_string())],
+        vec![member("a", "/etc/hostname")],
+        vec![member("a", "m.json"), member("a", "m.json")],
+        vec![member("a", "m.json"), member("b", "m.json")],
+    ];
+    for members in bad {
+        let index = library(&sb, Value::Array(members.clone()));
+        let (_, err) = sb.run(&["batch", "--index", &index, "--steps", "1", "--no-rho"], 2);
+        assert!(err.contains("members["), "{members:?}: {err}");
+        sb.run(&["library", "plot", "lib"], 2);
+    }
+    let index = library(&sb, serde_json::json!([member("a", "m.json")]));
+    sb.run(&["batch", "--index", &index, "--steps", "1", "--no-rho"], 0);
+    // A robot whose name would lead its member files out of --out.
+    for name in ["../escape", "a/b", "..", "/abs"] {
+        let mut v = robot_json();
+        v["name"] = name.into();
+        let r = sb.write("robot.json", &v.to_string());
+        let g = sb.write("g.json", &gait_text());
+        let (_, err) = sb.run(
+            &[
+                "--robot",
+                &r,
+                "library",
+                "build",
+                "--init",
+                &g,
+                "--speeds",
+                "0.2:0.2:0.1",
+                "--out",
+                "lib2",
+            ],
+            2,
+        );
+        assert!(err.contains("field `name`"), "{err}");
+    }
+}
+
+#[test]
+fn state_offset_files_are_checked() {
+    let sb = Sandbox::new();
+    let g = p1();
+    for text in [
+        "[1, 2]",
+        r#"{"q": [0,0,0,0,0,0,0,0,0], "extra": 1}"#,
+        r#"{"q": [0], "q": [0]}"#,
+        "{",
+    ] {
+        let f = sb.write("off.json", text);
+        sb.run(
+            &[
+                "simulate",
+                &g,
+                "--state-offset",
+                &f,
+                "--steps",
+                "1",
+                "--no-stability",
+            ],
+            2,
+        );
+    }
+}
+
+#[test]
+fn robot_eval_never_prints_a_non_finite_number() {
+    let sb = Sandbox::new();
+    let big = "0,0,1e200,0,0,0,0,0,0";
+    for cmd in [
+        vec!["robot", "eval", "--dq", big],
+        vec!["robot", "eval", "--domain", "FA", "--u", "1e308,0,0,0,0,0"],
+        vec!["robot", "eval", "--domain", "FA", "--dq", big],
+    ] {
+        let (out, err) = sb.run(&cmd, 2);
+        assert!(
+            out.is_empty() && err.contains("not a finite number"),
+            "{out} {err}"
+        );
+    }
+}
+
+#[test]
+fn huge_requested_work_is_refused_with_its_count() {
+    let sb = Sandbox::new();
+    let g = p1();
+    let list = |x: &str| vec![x; 3000].join(",");
+    let (errs, ones) = (list("0"), list("1"));
+    let (_, err) = sb.run(
+        &[
+            "batch",
+            &g,
+            "--initial-error",
+            &errs,
+            "--mass-scale",
+            &ones,
+            "--inertia-scale",
+            &ones,
+            "--ground-offset",
+            &errs,
+        ],
+        2,
+    );
+    assert!(err.contains("81000000000000 walks"), "{err}");
+    let (_, err) = sb.run(
+        &[
+            "library",
+            "build",
+            "--speeds",
+            "0.1:0.5:1e-300",
+            "--out",
+            "lib",
+        ],
+        2,
+    );
+    assert!(err.contains("members"), "{err}");
+    sb.run(
+        &[
+            "verify",
+            &g,
+            "--stability",
+            "--samples",
+            "18446744073709551615",
+        ],
+        2,
+    );
+    sb.run(&["simulate", &g, "--steps", "1000000"], 2);
+    sb.run(&["reproduce", "--steps", "1000000"], 2);
+    sb.run(&["batch", &g, "--steps", "1000000"], 2);
+    sb.run(&["batch", &g, "--threads", "10000", "--steps", "1"], 2);
+}
+
+/// Kills `args` before each of its renames in turn and checks that `files` are all as `old`
+/// or all as the complete run left them; `loose` says the set is loose files, whose two renames
+/// follow back to back (files.rs: each file is whole, old or new, never a mix of old and new
+/// within one file, and no temporary file survives the next run).
+fn kill_at_every_rename(
+    sb: &Sandbox,
+    (args, code): (&[&str], i32),
+    files: &[&str],
+    old: &[&str],
+    loose: bool,
+) {
+    let reset = || {
+        for (f, o) in files.iter().zip(old) {
+            std::fs::write(sb.path(f), o).unwrap();
+        }
+    };
+    let read = || -> Vec<String> {
+        files
+            .iter()
+            .map(|f| std::fs::read_to_string(sb.path(f)).unwrap())
+            .collect()
+    };
+    reset();
+    sb.run(args, code);
+    let new = read();
+    assert!(
+        new.iter().zip(old).all(|(n, o)| n != o),
+        "the run writes every file"
+    );
+    for n in 1.. {
+        reset();
+        let at = n.to_string();
+        let (status, _, err) = run_bounded(&sb.work, args, &[("GAITLAB_TEST_KILL_AT_RENAME", &at)]);
+        assert!(!err.contains("panicked at"), "{err}");
+        let now = read();
+        if status == Some(code) {
+            assert_eq!(now, new, "no kill at rename {n}: the run completes");
+            break;
+        }
+        assert_eq!(status, None, "killed at rename {n}");
+        let each_whole = now
+            .iter()
+            .zip(old.iter().zip(&new))
+            .all(|(x, (o, w))| x == o || x == w);
+        assert!(each_whole, "rename {n}: every file old or new");
+        let all_old = now.iter().zip(old).all(|(x, o)| x == o);
+        if !loose {
+            assert!(
+                all_old || now == new,
+                "rename {n}: the set is all old or all new"
+            );
+        }
+        assert!(n < 50, "a bounded number of renames");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&sb.work)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("gaitlab-tmp"))
+        .collect();
+    assert!(
+        leftovers.is_empty(),
+        "a killed run's temporary files are removed: {leftovers:?}"
+    );
+}
+
+#[test]
+fn sigkill_at_every_rename_leaves_whole_sets() {
+    let sb = Sandbox::new();
+    let g = sb.write("g.json", &gait_text());
+    kill_at_every_rename(
+        &sb,
+        // P1 under the default controller leaves its friction cone in OA: exit 1 (a failed check).
+        (
+            &[
+                "simulate",
+                &g,
+                "--steps",
+                "1",
+                "--no-stability",
+                "--trace",
+                "t.csv",
+                "--json",
+                "s.json",
+            ],
+            1,
+        ),
+        &["t.csv", "s.json"],
+        &["old trace", "old report"],
+        true,
+    );
+    kill_at_every_rename(
+        &sb,
+        (&["batch", &g, "--steps", "1", "--no-rho", "--out", "b"], 0),
+        &["b.csv", "b.jsonl"],
+        &["old csv", "old jsonl"],
+        true,
+    );
+    let shard = std::fs::read_to_string(sb.path("b.jsonl")).unwrap();
+    sb.write("shard.jsonl", &shard);
+    kill_at_every_rename(
+        &sb,
+        (&["batch", "merge", "shard.jsonl", "--out", "m"], 0),
+        &["m.csv", "m.jsonl"],
+        &["old", "old"],
+        true,
+    );
+    std::fs::create_dir(sb.path("lib")).unwrap();
+    kill_at_every_rename(
+        &sb,
+        (
+            &[
+                "library",
+                "build",
+                "--init",
+                &g,
+                "--speeds",
+                "0.2:0.2:0.1",
+                "--no-stability",
+                "--out",
+                "lib",
+            ],
+            0,
+        ),
+        &["lib/index.json", "lib/planar7-v0.20.json"],
+        &["old index", "old member"],
+        false,
+    );
+    let lib_left: Vec<_> = std::fs::read_dir(sb.path("lib"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(lib_left.len(), 2, "{lib_left:?}");
+}
