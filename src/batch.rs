@@ -77,10 +77,11 @@ impl ScenarioGrid {
 }
 
 /// Most steps of one walk (simulate, reproduce, batch): a walk keeps its per-step summaries and
-/// its trace in memory, about 40 kB per step for planar7 at the default sampling (measured:
-/// 6.6 MB at 10 steps, 9.9 MB at 100), so 10 000 steps bound a walk to about 0.4 GB (twice that
-/// with `--trace`, whose text is built whole before its atomic write).
-pub const MAX_WALK_STEPS: usize = 10_000;
+/// its trace in memory, about 35 kB per step for planar7 (peak RSS measured: 6.6 MB at 10 steps,
+/// 9.9 MB at 100, 40 MB at 1000), and `--trace` adds its text, 72 kB per step, built whole
+/// before its atomic write; so 1000 steps bound a walk to about 0.15 GB. The longest walk the
+/// paper and SPEC ask for is 40 steps.
+pub const MAX_WALK_STEPS: usize = 1000;
 
 /// Most walks (gaits × scenarios) of one batch: each keeps a result row of a few hundred bytes,
 /// and 100 000 walks are already hours of work on a laptop.

@@ -499,6 +499,7 @@ fn huge_requested_work_is_refused_with_its_count() {
         2,
     );
     sb.run(&["simulate", &g, "--steps", "1000000"], 2);
+    sb.run(&["simulate", &g, "--steps", "1001"], 2);
     sb.run(&["reproduce", "--steps", "1000000"], 2);
     sb.run(&["batch", &g, "--steps", "1000000"], 2);
     sb.run(&["batch", &g, "--threads", "10000", "--steps", "1"], 2);

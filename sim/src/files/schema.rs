@@ -6,10 +6,10 @@
 //!   socket or a directory is refused before it is opened for reading: opening a FIFO with no
 //!   writer blocks forever and a device never ends. The type is checked on the symlink-resolved
 //!   metadata, and again on the opened handle (a file swapped in between is refused as well).
-//! - **At most [`MAX_INPUT_BYTES`] (64 MiB).** The largest file gaitlab writes is a trace of
-//!   [`MAX_INPUT_BYTES`]/10 or fewer bytes (a 10 000-step walk at 1 kHz is about 40 MB); reading
-//!   stops at the limit + 1 byte, so peak memory of a read is bounded by the limit whatever the
-//!   file claims its size is.
+//! - **At most [`MAX_INPUT_BYTES`] (128 MiB).** The largest file gaitlab writes is the trace of
+//!   the longest walk it runs (1000 steps, about 72 MB for planar7: 7.15 MB per 100 steps,
+//!   measured); reading stops at the limit + 1 byte, so a read's memory is bounded by the limit
+//!   whatever the file claims its size is.
 //! - **No duplicate JSON keys.** serde_json keeps the last of two equal keys; a file saying
 //!   `"gravity"` twice is ambiguous, so it is refused naming the key and its JSON path.
 //! - **The schema tag is checked before anything else**, then the content is deserialized with
@@ -28,8 +28,8 @@ use serde_json::{Map, Value};
 
 use crate::error::{Result, SimError};
 
-/// Largest input file read (bytes): 64 MiB.
-pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+/// Largest input file read (bytes): 128 MiB.
+pub const MAX_INPUT_BYTES: u64 = 128 << 20;
 
 /// Parses `text` as a `what` file of schema `schema` (the `"schema"` field).
 pub fn parse_versioned<T: DeserializeOwned>(text: &str, schema: &str, what: &str) -> Result<T> {
