@@ -503,6 +503,24 @@ fn huge_requested_work_is_refused_with_its_count() {
     sb.run(&["reproduce", "--steps", "1000000"], 2);
     sb.run(&["batch", &g, "--steps", "1000000"], 2);
     sb.run(&["batch", &g, "--threads", "10000", "--steps", "1"], 2);
+    // Values that stalled the planner's seed fit (SVD) before its first iteration.
+    for args in [
+        vec!["--x0", "-1e308"],
+        vec!["--x0", "-0.14", "--speed", "1e308", "--seed-speed", "1e308"],
+        vec![
+            "--x0",
+            "-0.14",
+            "--speed",
+            "1e-300",
+            "--continuation-step",
+            "0.01",
+        ],
+    ] {
+        let mut cmd = vec!["plan", "--out", "p.json"];
+        cmd.extend(args);
+        let (_, err) = sb.run(&cmd, 2);
+        assert!(err.contains("expected"), "{err}");
+    }
 }
 
 /// Kills `args` before each of its renames in turn and checks that `files` are all as `old`

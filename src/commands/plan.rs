@@ -15,6 +15,10 @@ use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
 
+/// Walking speeds the planner accepts (m/s): far beyond any biped at either end, and inside
+/// the scale its seed fit and SQP are conditioned for (1e-300 or 1e308 stalled them).
+const SPEEDS: std::ops::RangeInclusive<f64> = 1e-3..=10.0;
+
 /// Checks the arguments; the error names the option, the value and what was expected.
 pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     let bad = |name: &str, value: String, expected: &str| {
@@ -22,14 +26,19 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
             "--{name} {value}: expected {expected}"
         )))
     };
-    if !(args.speed.is_finite() && args.speed > 0.0) {
-        return bad("speed", args.speed.to_string(), "a finite speed > 0 (m/s)");
+    if !(SPEEDS.contains(&args.speed)) {
+        return bad("speed", args.speed.to_string(), "a speed in [1e-3, 10] m/s");
     }
-    if !(args.x0.is_finite() && args.x0 < 0.0) {
+    // Beyond a leg's length behind the toe the seed's fit has no pose to reach (and its SVD
+    // no scale): the hip starts behind the stance toe, within one standing hip height.
+    if !(args.x0 < 0.0 && args.x0 >= -model.standing_hip_height()) {
         return bad(
             "x0",
             args.x0.to_string(),
-            "a finite position < 0 (m): the hip starts behind the stance toe",
+            &format!(
+                "a position in [-{}, 0) m: the hip starts behind the stance toe, within a leg",
+                model.standing_hip_height()
+            ),
         );
     }
     if !(1..=100).contains(&args.intervals) {
@@ -228,11 +237,11 @@ impl SeedContinuation {
                 "--{name} {value}: expected {expected}"
             )))
         };
-        if !(self.seed_speed.is_finite() && self.seed_speed > 0.0) {
+        if !SPEEDS.contains(&self.seed_speed) {
             return bad(
                 "seed-speed",
                 self.seed_speed,
-                "a finite speed > 0 (m/s)".into(),
+                "a speed in [1e-3, 10] m/s".into(),
             );
         }
         let least = (speed - self.seed_speed).abs() / MAX_STAGES as f64;
