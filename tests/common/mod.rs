@@ -1,6 +1,8 @@
 //! What the command-line tests share: running the built binary, and the shipped P1 gait.
 #![allow(dead_code)] // each test binary uses its own part
 
+pub mod sandbox;
+
 use std::process::{Command, Output};
 
 /// Runs `gaitlab` with `args` and returns its exit status and output.
