@@ -12,8 +12,8 @@ use super::plan::{check, plan_from_seed, plan_gait, PlanRequest, SeedContinuatio
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
-use crate::files::write_atomic;
-use crate::library::{LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
+use crate::files::{refuse_output_equal_input, write_atomic, StagedDir};
+use crate::library::{check_file_stem, LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
 
 /// `gaitlab library …`.
 pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError> {
@@ -27,9 +27,20 @@ pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError>
 fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     let index_path = args.dir.join("index.json");
     let index = LibraryIndex::from_file(&index_path).map_err(CliError::BadInput)?;
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.dir.join("library.svg"));
+    let paths = index.member_paths(&index_path);
+    let inputs: Vec<&std::path::Path> = paths
+        .iter()
+        .map(|(_, p)| p.as_path())
+        .chain([index_path.as_path()])
+        .collect();
+    refuse_output_equal_input(&[&out], &inputs)?;
     let mut points = Vec::new();
-    for (m, (_, path)) in index.members.iter().zip(index.member_paths(&index_path)) {
-        let gait = load_gait(&path)?;
+    for (m, (_, path)) in index.members.iter().zip(paths.iter()) {
+        let gait = load_gait(path)?;
         points.push(FamilyPoint {
             speed: m.speed,
             objective: m.objective,
@@ -40,10 +51,6 @@ fn plot(args: &LibraryPlotArgs) -> Result<i32, CliError> {
     }
     points.sort_by(|a, b| a.speed.total_cmp(&b.speed));
     let svg = family(&points).map_err(CliError::BadInput)?;
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| args.dir.join("library.svg"));
     write_atomic(&out, svg.as_bytes())?;
     println!("wrote {}", out.display());
     Ok(0)
@@ -70,6 +77,17 @@ fn nearest(speeds: &[f64], start: f64) -> usize {
         .expect("at least one speed")
 }
 
+/// The member files stay inside `--out` (the robot's name is their stem) and the index is not
+/// the `--init` gait.
+fn check_outputs(model: &RobotModel, args: &LibraryBuildArgs) -> Result<(), CliError> {
+    check_file_stem("name", &model.name)
+        .map_err(|e| CliError::BadInput(format!("robot: {e} (it names the member files)")))?;
+    match &args.init {
+        Some(p) => refuse_output_equal_input(&[&args.out.join("index.json")], &[p]),
+        None => Ok(()),
+    }
+}
+
 fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     let speeds = &args.speeds.0;
     let request = |speed: f64| PlanRequest {
@@ -81,20 +99,20 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
         solver: args.solver,
     };
     check(&model, &request(speeds[0]))?;
+    check_outputs(&model, args)?;
     let init = match &args.init {
         Some(p) => Some(load_gait(p).map_err(|e| CliError::BadInput(format!("--init: {e}")))?),
         None => None,
     };
-    std::fs::create_dir_all(&args.out).map_err(|e| CliError::Write {
-        path: args.out.display().to_string(),
-        source: e,
-    })?;
+    // Members and index.json are one set: built in a staging folder, swapped in at once.
+    let staged = StagedDir::begin(&args.out)?;
     let clock = std::time::Instant::now();
     let ctx = Context {
         model: &model,
         speeds,
         request: &request,
         args,
+        dir: staged.path(),
     };
     let planned = ctx.plan_all(init.as_ref())?;
     let mut all: Vec<Described> = planned
@@ -110,7 +128,8 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     };
     let index_path = args.out.join("index.json");
     let text = serde_json::to_string_pretty(&index).expect("an index serializes") + "\n";
-    write_atomic(&index_path, text.as_bytes())?;
+    write_atomic(&staged.path().join("index.json"), text.as_bytes())?;
+    staged.commit()?;
     let failed = index.members.iter().filter(|m| !m.verified).count();
     println!(
         "{} members in {:.1} s, {} verified; wrote {}",
@@ -148,6 +167,8 @@ struct Context<'a> {
     speeds: &'a [f64],
     request: &'a (dyn Fn(f64) -> PlanRequest + Sync),
     args: &'a LibraryBuildArgs,
+    /// Where the members are written (the staging folder of `args.out`).
+    dir: &'a std::path::Path,
 }
 
 /// A planned member: its index, its gait and its warm-start chain (see
@@ -259,7 +280,7 @@ impl Context<'_> {
         let (verified, failed) = (verification.verified, verification.failed.first().cloned());
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
-        write_atomic(&args.out.join(&file), gait.to_json().as_bytes())?;
+        write_atomic(&self.dir.join(&file), gait.to_json().as_bytes())?;
         let rec = gait.planner.clone().expect("a planned gait has its record");
         let line = format!(
             "{:<8} {:>8} {:>6} {:>16} {:>12.5e} {:>10.3e} {:>8.4} {:>9.4} {:>11} {:>8}  {}",

@@ -17,7 +17,7 @@ use serde_json::json;
 use super::{exactly, load_gait, with_path};
 use crate::cli::SimulateArgs;
 use crate::error::CliError;
-use crate::files::write_atomic;
+use crate::files::{refuse_output_equal_input, write_set};
 
 /// Schema tag of `simulate --json`.
 pub const SIMULATE_SCHEMA: &str = "gaitlab.simulate/1";
@@ -37,8 +37,12 @@ struct StateOffset {
 
 fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
     let bad = |m: String| CliError::BadInput(with_path(path, m));
-    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
-    let offset: StateOffset = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let text = gaitlab_sim::files::schema::read_text(path).map_err(|e| bad(e.to_string()))?;
+    let value = gaitlab_sim::files::schema::parse_json(&text, "state-offset file")
+        .map_err(|e| bad(e.to_string()))?;
+    gaitlab_sim::files::schema::expect_object(&value, &["q", "dq"], "state-offset file")
+        .map_err(|e| bad(e.to_string()))?;
+    let offset: StateOffset = serde_json::from_value(value).map_err(|e| bad(e.to_string()))?;
     let vector = |key: &str, v: Option<Vec<f64>>| -> Result<VectorQ, CliError> {
         match v {
             None => Ok(VectorQ::zeros()),
@@ -48,6 +52,21 @@ fn state_offset(path: &Path) -> Result<(VectorQ, VectorQ), CliError> {
         }
     };
     Ok((vector("q", offset.q)?, vector("dq", offset.dq)?))
+}
+
+/// Refuses `--trace`/`--json` naming an input (the gait, the state offset) or each other.
+fn refuse_inputs_as_outputs(args: &SimulateArgs) -> Result<(), CliError> {
+    let outputs: Vec<&Path> = [&args.trace, &args.json]
+        .into_iter()
+        .flatten()
+        .map(|p| p.as_path())
+        .collect();
+    let inputs: Vec<&Path> = [Some(&args.gait), args.state_offset.as_ref()]
+        .into_iter()
+        .flatten()
+        .map(|p| p.as_path())
+        .collect();
+    refuse_output_equal_input(&outputs, &inputs)
 }
 
 /// The walk's gait: the file's, on the `--model-mismatch` robot when one is given.
@@ -101,6 +120,8 @@ fn sim_options(args: &SimulateArgs) -> SimOptions {
 
 /// `gaitlab simulate`.
 pub fn run(robot: Option<&RobotModel>, args: &SimulateArgs) -> Result<i32, CliError> {
+    refuse_inputs_as_outputs(args)?;
+    crate::batch::check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     let Walked { gait, planned_for } = walked_gait(robot, args)?;
     let mut init = InitialCondition::from_gait(&gait, args.initial_error);
     if let Some(p) = &args.state_offset {
@@ -149,9 +170,6 @@ fn write_outputs(
     planned_for: Option<&str>,
     stability: Option<serde_json::Value>,
 ) -> Result<(), CliError> {
-    if let Some(path) = &args.trace {
-        write_atomic(path, trace_csv(&result.trace).as_bytes())?;
-    }
     if let Some(dir) = &args.plot {
         for path in
             super::plot::write_figures(dir, &result.trace, &gait.robot, gait.speed, gait.x0, 0)?
@@ -159,7 +177,10 @@ fn write_outputs(
             println!("wrote {path}");
         }
     }
-    if let Some(path) = &args.json {
+    // The trace and the report are one set: both written and synced before either replaces
+    // what was there (files::write_set).
+    let trace = args.trace.as_ref().map(|p| (p, trace_csv(&result.trace)));
+    let report = args.json.as_ref().map(|p| {
         let mut report = report_json(result, args.steps);
         report["robot"] = json!(gait.robot.name);
         if let Some(name) = planned_for {
@@ -169,9 +190,14 @@ fn write_outputs(
             report["stability"] = st;
         }
         let text = serde_json::to_string_pretty(&report).expect("a report serializes");
-        write_atomic(path, (text + "\n").as_bytes())?;
-    }
-    Ok(())
+        (p, text + "\n")
+    });
+    let set: Vec<(&Path, &[u8])> = trace
+        .iter()
+        .chain(report.iter())
+        .map(|(p, text)| (p.as_path(), text.as_bytes()))
+        .collect();
+    write_set(&set)
 }
 
 /// The per-step table and the summary of a walk of `steps` steps asked for.
