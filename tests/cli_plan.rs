@@ -177,8 +177,8 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
 
 /// Without --init, a speed away from the seed's 0.2 m/s is reached by continuation: the seed
 /// planned at 0.2, then warm starts at 0.25 and 0.3. Each stage is what `library build` plans
-/// through files, so the result is F1's shipped v0.30 (planned 0.20 → 0.25 → 0.30) to the byte,
-/// but for the record of the stages.
+/// through files, so the result is F1's shipped v0.30 (planned 0.20 → 0.25 → 0.30) within the
+/// solver's tolerances, and it verifies.
 #[test]
 fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let dir = tempfile::tempdir().unwrap();
@@ -205,8 +205,23 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let record = gait.planner.as_mut().unwrap();
     assert_eq!(record.status, "converged");
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
-    let shipped = f1("v0.30");
-    assert_eq!(gait.to_json(), std::fs::read_to_string(shipped).unwrap());
+    // The shipped v0.30's optimum, to the solver's accuracy (SPEC §7), and a gait that verifies.
+    let shipped = Gait::from_file(std::path::Path::new(&f1("v0.30"))).unwrap();
+    let shipped = shipped.planner.unwrap();
+    assert!(
+        (record.objective - shipped.objective).abs() <= 1e-6 * shipped.objective.abs(),
+        "objective {} against the shipped {}",
+        record.objective,
+        shipped.objective
+    );
+    assert!(record.violation <= 1e-6, "{}", record.violation);
+    let o = gaitlab(&["verify", out.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
 }
 
 /// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s stays on P1's branch:

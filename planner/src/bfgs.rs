@@ -1,6 +1,8 @@
 //! Partitioned damped BFGS: one dense approximation per element of the Lagrangian's
 //! constraint part (Griewank–Toint partial separability). Each block stays PSD (Powell damping),
-//! and the sum keeps the problem's sparsity, which clarabel needs as an explicit matrix.
+//! and the sum keeps the problem's sparsity, which clarabel needs as an explicit matrix. The
+//! damped update ([`damped_update`]) and the eigenvalue clipping ([`clip_eigenvalues`]) are also
+//! the reduced space's.
 
 use std::collections::BTreeSet;
 
@@ -71,22 +73,7 @@ impl PartitionedBfgs {
                 let scale = (ye.norm() / ss.sqrt()).max(1e-6);
                 DMatrix::identity(s.len(), s.len()) * scale
             });
-            let bs = &*b * &s;
-            let sbs = s.dot(&bs);
-            let sy = s.dot(ye);
-            // Powell damping keeps B positive definite.
-            let r = if sy >= 0.2 * sbs {
-                ye.clone()
-            } else {
-                let theta = 0.8 * sbs / (sbs - sy);
-                ye * theta + &bs * (1.0 - theta)
-            };
-            let sr = s.dot(&r);
-            if sbs <= 0.0 || sr <= 0.0 {
-                continue;
-            }
-            *b -= &bs * bs.transpose() / sbs;
-            *b += &r * r.transpose() / sr;
+            damped_update(b, &s, ye);
         }
     }
 
@@ -110,4 +97,42 @@ impl PartitionedBfgs {
     pub fn is_empty(&self) -> bool {
         self.blocks.is_empty()
     }
+}
+
+/// Powell-damped BFGS update of B with the pair (s, y) (Nocedal & Wright, Procedure 18.2):
+/// y is replaced by r = θ y + (1 − θ) B s with θ < 1 where sᵀy < 0.2 sᵀBs, so that sᵀr > 0 and
+/// B stays positive definite. A step with sᵀBs ≈ 0 (or NaN) carries no information: no update.
+pub fn damped_update(b: &mut DMatrix<f64>, s: &DVector<f64>, y: &DVector<f64>) {
+    let bs = &*b * s;
+    let sbs = s.dot(&bs);
+    if sbs.is_nan() || sbs <= 1e-300 {
+        return;
+    }
+    let sy = s.dot(y);
+    let theta = if sy >= 0.2 * sbs {
+        1.0
+    } else {
+        0.8 * sbs / (sbs - sy)
+    };
+    let r = y * theta + &bs * (1.0 - theta);
+    let sr = s.dot(&r);
+    // sᵀr ≥ 0.2 sᵀBs > 0 by the damping; NaN fails this test too.
+    if sr.is_nan() || sr <= 0.0 {
+        return;
+    }
+    *b -= &bs * bs.transpose() / sbs;
+    *b += &r * r.transpose() / sr;
+}
+
+/// V diag(max(λ, floor)) Vᵀ for the symmetric h = V diag(λ) Vᵀ: the nearest matrix (Frobenius)
+/// whose eigenvalues are at least the floor, how an indefinite Hessian is made convex. The
+/// floor is `floor(max |λ|)`.
+pub fn clip_eigenvalues(h: DMatrix<f64>, floor: impl Fn(f64) -> f64) -> DMatrix<f64> {
+    if h.nrows() == 0 {
+        return h;
+    }
+    let eig = h.symmetric_eigen();
+    let floor = floor(eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+    let clipped = eig.eigenvalues.map(|l| l.max(floor));
+    &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
 }

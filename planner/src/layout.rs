@@ -2,22 +2,20 @@
 //!
 //! x = [ for each domain d in FA, UA, OA:
 //!         for each collocation point p = 0..2N (nodes even, Hermite–Simpson midpoints odd):
-//!           q (9), q̇ (9), q̈ (9), u (6), λ (n_h,d: the domain's held rows, SPEC §3 order)
+//!           z = [q (9), q̇ (9), q̈ (9), u (6), λ (n_h,d: the domain's held rows, SPEC §3
+//!           order)], laid out as the model's derivatives lay out one point ([`point`]), λ cut
+//!           to the domain's n_h rows
 //!         α_d (rows_d × (M+1), row-major: output i, coefficient k), θ_d⁺, θ_d⁻, T_d
 //!       L, δF_heel (4: st toe x, z, sw heel x, z) ]
 //!
 //! The toe strike has no impulse variables: impact invariance makes it impulse-free (see
 //! [`crate::problem`]).
 
-use gaitlab_sim::control::outputs::{output_kinds, tracks_global_position};
-use gaitlab_sim::Domain;
+use std::ops::Range;
 
-/// Offsets within one point's block.
-pub const Q: usize = 0;
-pub const DQ: usize = 9;
-pub const DDQ: usize = 18;
-pub const U: usize = 27;
-pub const LAMBDA: usize = 33;
+use gaitlab_sim::control::outputs::{output_kinds, tracks_global_position};
+pub use gaitlab_sim::model::derivatives::point;
+use gaitlab_sim::Domain;
 
 /// Where one domain's variables are.
 #[derive(Clone, Debug)]
@@ -25,7 +23,7 @@ pub struct DomainLayout {
     pub domain: Domain,
     /// Held contact rows n_h.
     pub n_rows: usize,
-    /// Offset of each point's block (stride 33 + n_h).
+    /// Offset of each point's block (stride `point::LAMBDA.start` + n_h).
     pub points: Vec<usize>,
     /// Offset of α, its number of rows (phase-based outputs) and of coefficients per row.
     pub alpha: usize,
@@ -43,19 +41,31 @@ impl DomainLayout {
     }
     /// Index of q (i = 0..9) at point p; likewise the other parts.
     pub fn q(&self, p: usize, i: usize) -> usize {
-        self.points[p] + Q + i
+        self.points[p] + point::Q.start + i
     }
     pub fn dq(&self, p: usize, i: usize) -> usize {
-        self.points[p] + DQ + i
+        self.points[p] + point::DQ.start + i
     }
     pub fn ddq(&self, p: usize, i: usize) -> usize {
-        self.points[p] + DDQ + i
+        self.points[p] + point::DDQ.start + i
     }
     pub fn u(&self, p: usize, i: usize) -> usize {
-        self.points[p] + U + i
+        self.points[p] + point::U.start + i
     }
     pub fn lambda(&self, p: usize, i: usize) -> usize {
-        self.points[p] + LAMBDA + i
+        self.points[p] + point::LAMBDA.start + i
+    }
+    /// The indices of `part` (one of [`point`]'s ranges but λ) of point p's block.
+    pub fn part(&self, p: usize, part: Range<usize>) -> Range<usize> {
+        self.points[p] + part.start..self.points[p] + part.end
+    }
+    /// The indices of λ at point p (the domain's n_h held rows).
+    pub fn lambdas(&self, p: usize) -> Range<usize> {
+        self.lambda(p, 0)..self.lambda(p, self.n_rows)
+    }
+    /// Variables per point: q, q̇, q̈, u and the domain's n_h multipliers.
+    pub fn point_width(&self) -> usize {
+        point::LAMBDA.start + self.n_rows
     }
     pub fn last(&self) -> usize {
         self.points.len() - 1
@@ -83,7 +93,7 @@ impl Layout {
             let points = (0..=2 * intervals)
                 .map(|_| {
                     let at = next;
-                    next += LAMBDA + n_rows;
+                    next += point::LAMBDA.start + n_rows;
                     at
                 })
                 .collect();
@@ -130,7 +140,7 @@ mod tests {
         let mut seen = vec![0u32; l.n];
         for d in &l.domains {
             for p in 0..d.points.len() {
-                for i in 0..LAMBDA + d.n_rows {
+                for i in 0..d.point_width() {
                     seen[d.points[p] + i] += 1;
                 }
             }

@@ -12,7 +12,7 @@
 //! Every model quantity and every derivative comes from `gaitlab-sim`, the same code the
 //! simulator runs, so a gait the planner finds is a gait the simulator walks.
 //!
-//! Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
+//! Errors before or after a solve are [`error::PlannerError`]. Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
 //! equality Jacobian's null space ([`coordinate_basis`], [`nullspace`], [`dense_qp`]) and its
 //! full-space step, the finite-difference checker ([`check`]), the gait problem on the constraint
 //! manifold ([`problem`]), its seed and warm start ([`seed`]) and the gait-file writer
@@ -21,8 +21,10 @@
 
 pub mod bfgs;
 pub mod check;
+pub mod continuation;
 pub mod coordinate_basis;
 pub mod dense_qp;
+pub mod error;
 pub mod layout;
 pub mod nlp;
 pub mod nullspace;

@@ -59,7 +59,7 @@ use nalgebra::DMatrix;
 use num_dual::DualSVec64;
 use rayon::prelude::*;
 
-use crate::layout::{DomainLayout, Layout, LAMBDA};
+use crate::layout::{DomainLayout, Layout};
 use crate::nlp::{HessianBlock, Nlp};
 use crate::sqp::{Globalization, SqpSettings, StepSpace};
 
@@ -305,18 +305,18 @@ impl GaitProblem {
     fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {
         let mut z = PointVariables::zeros();
         let o = d.points[p];
-        for j in 0..LAMBDA + d.n_rows {
+        for j in 0..d.point_width() {
             z[j] = x[o + j];
         }
         z
     }
 
     fn q_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
-        VectorQ::from_column_slice(&x[d.points[p]..d.points[p] + 9])
+        VectorQ::from_column_slice(&x[d.part(p, point::Q)])
     }
 
     fn dq_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
-        VectorQ::from_column_slice(&x[d.points[p] + 9..d.points[p] + 18])
+        VectorQ::from_column_slice(&x[d.part(p, point::DQ)])
     }
 
     /// Evaluates every row; returns the number of equality rows and the element ids.
@@ -360,7 +360,7 @@ impl GaitProblem {
                 }
                 let (r, jac) = point_residual_jacobian(&self.model, d.domain.contacts(), &z);
                 rows.nonlinear();
-                let width = LAMBDA + d.n_rows;
+                let width = d.point_width();
                 for i in 0..9 + d.n_rows {
                     let entries: Vec<(usize, f64)> =
                         (0..width).map(|j| (d.points[p] + j, jac[(i, j)])).collect();
@@ -787,7 +787,7 @@ impl GaitProblem {
         let range = (x[d.theta_plus], x[d.theta_minus]);
         let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
         let o = outputs_at(&self.model, d.domain, alpha, range, &q, &dq, &xd);
-        let ddq = VectorQ::from_column_slice(&x[d.points[p] + 18..d.points[p] + 27]);
+        let ddq = VectorQ::from_column_slice(&x[d.part(p, point::DDQ)]);
         (o.y, o.dy, o.H * ddq + o.drift)
     }
 
@@ -909,11 +909,7 @@ impl GaitProblem {
         let mut out = Vec::new();
         for d in &self.layout.domains {
             for p in 0..d.points.len() {
-                out.push((
-                    d.points[p] + 27,
-                    d.duration,
-                    simpson_weight(p, d.last()) / n,
-                ));
+                out.push((d.u(p, 0), d.duration, simpson_weight(p, d.last()) / n));
             }
         }
         out

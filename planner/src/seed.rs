@@ -18,7 +18,8 @@ use gaitlab_sim::topology::VectorQ;
 use gaitlab_sim::{Domain, Kinematics, RobotModel};
 use nalgebra::{DMatrix, DVector, Vector2};
 
-use crate::layout::LAMBDA;
+use crate::error::PlannerError;
+use crate::layout::point;
 use crate::problem::GaitProblem;
 
 /// Shape parameters of the seed walk.
@@ -251,12 +252,12 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
             .collect();
         let states: Vec<_> = times.iter().map(|&t| walk.state(t, d.domain)).collect();
         for (p, (q, dq, ddq)) in states.iter().enumerate() {
-            let o = d.points[p];
-            x[o..o + 9].copy_from_slice(q.as_slice());
-            x[o + 9..o + 18].copy_from_slice(dq.as_slice());
-            x[o + 18..o + 27].copy_from_slice(ddq.as_slice());
+            x[d.part(p, point::Q)].copy_from_slice(q.as_slice());
+            x[d.part(p, point::DQ)].copy_from_slice(dq.as_slice());
+            x[d.part(p, point::DDQ)].copy_from_slice(ddq.as_slice());
+            // u and λ side by side: `forces` returns [u; λ_h].
             let f = forces(model, d.domain, q, dq, ddq);
-            x[o + 27..o + LAMBDA + d.n_rows].copy_from_slice(f.as_slice());
+            x[d.u(p, 0)..d.lambdas(p).end].copy_from_slice(f.as_slice());
         }
         let (theta_plus, theta_minus) = (
             phase_variable(model, &states[0].0),
@@ -278,9 +279,8 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
 fn set_impulses(problem: &GaitProblem, x: &mut [f64]) {
     let l = &problem.layout;
     let dl = l.domain(Domain::UA);
-    let o = dl.points[dl.last()];
-    let q = VectorQ::from_column_slice(&x[o..o + 9]);
-    let dq = VectorQ::from_column_slice(&x[o + 9..o + 18]);
+    let q = VectorQ::from_column_slice(&x[dl.part(dl.last(), point::Q)]);
+    let dq = VectorQ::from_column_slice(&x[dl.part(dl.last(), point::DQ)]);
     if let Ok(r) = reset_map(&problem.model, Impact::HeelStrike, &q, &dq) {
         let at = l.impulse_heel;
         x[at..at + 4].copy_from_slice(r.impulse.as_slice());
@@ -338,7 +338,7 @@ fn fit_alpha(
 /// contact forces and the underactuated zero dynamics of UA then hold up to interpolation;
 /// periodicity and impact invariance are left to the optimizer. `Err` says why that step could
 /// not be walked (a fall, a guard not reached or a model failure).
-pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f64>, String> {
+pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f64>, PlannerError> {
     let x = seed(problem, shape);
     let gait = crate::solution::to_gait(problem, &x);
     from_gait(problem, &gait)
@@ -350,7 +350,7 @@ pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f6
 pub fn from_gait(
     problem: &GaitProblem,
     gait: &gaitlab_sim::files::gait::Gait,
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, PlannerError> {
     use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
     let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
     shape.durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
@@ -362,11 +362,10 @@ pub fn from_gait(
     };
     let run = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &opts);
     if run.termination != Termination::Completed {
-        return Err(format!(
-            "{:?} after {} trace rows",
-            run.termination,
-            run.trace.len()
-        ));
+        return Err(PlannerError::DoesNotWalk {
+            rows: run.trace.len(),
+            termination: run.termination,
+        });
     }
     let l = &problem.layout;
     let n = l.intervals as f64;
@@ -378,7 +377,7 @@ pub fn from_gait(
             .collect();
         let (t0, t1) = match (rows.first(), rows.last()) {
             (Some(a), Some(b)) => (a.t, b.t),
-            _ => return Err(format!("no trace rows in {}", d.domain)),
+            _ => return Err(PlannerError::NoTraceRows(d.domain)),
         };
         x[d.duration] = t1 - t0;
         for p in 0..d.points.len() {
@@ -391,19 +390,18 @@ pub fn from_gait(
                 1.0
             };
             let lerp = |u: f64, v: f64| u + w * (v - u);
-            let o = d.points[p];
             for i in 0..9 {
-                x[o + i] = lerp(a.q[i], b.q[i]);
-                x[o + 9 + i] = lerp(a.dq[i], b.dq[i]);
-                x[o + 18 + i] = lerp(a.ddq[i], b.ddq[i]);
+                x[d.q(p, i)] = lerp(a.q[i], b.q[i]);
+                x[d.dq(p, i)] = lerp(a.dq[i], b.dq[i]);
+                x[d.ddq(p, i)] = lerp(a.ddq[i], b.ddq[i]);
             }
             for i in 0..6 {
-                x[o + 27 + i] = lerp(a.u[i], b.u[i]);
+                x[d.u(p, i)] = lerp(a.u[i], b.u[i]);
             }
             for (r, row) in d.domain.contacts().rows.iter().enumerate() {
                 let c =
                     2 * row.point as usize + (row.axis == gaitlab_sim::topology::Axis::Z) as usize;
-                x[o + LAMBDA + r] = lerp(a.lambda[c], b.lambda[c]);
+                x[d.lambda(p, r)] = lerp(a.lambda[c], b.lambda[c]);
             }
         }
         let states: Vec<(VectorQ, VectorQ, VectorQ)> = d

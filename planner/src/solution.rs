@@ -5,6 +5,7 @@ use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 
+use crate::layout::point;
 use crate::problem::GaitProblem;
 
 /// The gait that decision vector `x` of `problem` describes: durations, step length, phase
@@ -45,8 +46,8 @@ pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
             oa: outputs(Domain::OA),
         },
         initial_state: StoredState {
-            q: x[f.points[0]..f.points[0] + 9].to_vec(),
-            dq: x[f.points[0] + 9..f.points[0] + 18].to_vec(),
+            q: x[f.part(0, point::Q)].to_vec(),
+            dq: x[f.part(0, point::DQ)].to_vec(),
         },
         planner: None,
         verification: None,

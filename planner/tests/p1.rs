@@ -6,6 +6,7 @@ use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
+use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
 use gaitlab_sim::RobotModel;
@@ -32,16 +33,22 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     // virtual constraints, no check fails. (OA's torques by the QP: the minimum-norm solution
     // of an unconverged plan leaves OA's friction cone by ~14 N late in OA.)
     let gait = to_gait(&p, &r.x);
-    // The shipped P1 came from the release binary; this build (other optimization levels, and
-    // whichever vector kernels this CPU selects) must find the same bits: the same IEEE
-    // operations in the same order, whatever the compiler made of them.
+    // Regression against the shipped P1 (SPEC §7): the same local optimum, to the solver's
+    // accuracy rather than to the bit, so that sums may be reordered and kernels swapped. The
+    // objective is flat at a minimum (first order in x is zero), so 1e-6 relative separates
+    // another optimum from this one while allowing for a different last iterate.
     let shipped =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gaits/p1-planar7-v0.20.json");
     let shipped = gaitlab_sim::files::gait::Gait::from_file(&shipped).expect("the shipped P1");
-    assert_eq!(gait.step_length, shipped.step_length);
-    assert_eq!(gait.durations, shipped.durations);
-    assert_eq!(gait.outputs, shipped.outputs);
-    assert_eq!(gait.initial_state, shipped.initial_state);
+    let shipped_objective = shipped.planner.as_ref().expect("P1's record").objective;
+    assert!(
+        (r.objective - shipped_objective).abs() <= 1e-6 * shipped_objective.abs(),
+        "objective {} against the shipped {shipped_objective}",
+        r.objective
+    );
+    // SPEC §8: the gait verifies (periodic, invariant, admissible), as the shipped one does.
+    let report = verify(&gait, &SimOptions::default(), &VerifyTolerances::default());
+    assert!(report.holds(), "{:?}", report.record().failed);
     let opts = SimOptions {
         steps: 3,
         torque_solver: TorqueSolver::Qp,

@@ -1,10 +1,13 @@
 //! `gaitlab plan`: plan a gait by direct collocation and write it with the planner's record.
 
+use gaitlab_planner::continuation::{self, StagePlanner, MAX_STAGES};
+pub use gaitlab_planner::continuation::{Planned, SeedContinuation, Stage};
+use gaitlab_planner::error::PlannerError;
 use gaitlab_planner::problem::{GaitProblem, Margins};
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{
-    solve, Globalization, IterationLog, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
+    solve, Globalization, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
 };
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, PlannerRecord};
@@ -75,15 +78,6 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     Ok(())
 }
 
-fn status_name(s: SqpStatus) -> &'static str {
-    match s {
-        SqpStatus::Converged => "converged",
-        SqpStatus::IterationLimit => "iteration_limit",
-        SqpStatus::LocallyInfeasible => "locally_infeasible",
-        SqpStatus::NumericalFailure => "numerical_failure",
-    }
-}
-
 /// What to plan (the options of `gaitlab plan` other than files).
 #[derive(Clone, Debug)]
 pub struct PlanRequest {
@@ -95,15 +89,7 @@ pub struct PlanRequest {
     pub solver: SolverArgs,
 }
 
-/// A planned gait (with its planner record) and how the solve went.
-pub struct Planned {
-    pub gait: Gait,
-    pub log: Vec<IterationLog>,
-    pub status: SqpStatus,
-    pub seconds: f64,
-}
-
-/// The initial guess: the `init` gait walked and resampled (`label` names it in errors), else
+/// The initial guess: the `init` gait walked and resampled, else
 /// the simulated seed, else (when the seed's gait cannot walk a step) the kinematic seed.
 ///
 /// A gait planned for another robot (other parameters of the same 7-link topology) is walked on
@@ -114,13 +100,11 @@ pub struct Planned {
 fn initial_guess(
     problem: &GaitProblem,
     req: &PlanRequest,
-    init: Option<(&Gait, &str)>,
-) -> Result<Vec<f64>, CliError> {
+    init: Option<&Gait>,
+) -> Result<Vec<f64>, PlannerError> {
     let shape = SeedShape::for_speed(req.speed, req.x0);
     match init {
-        Some((gait, label)) => from_gait(problem, gait).map_err(|e| {
-            CliError::BadInput(format!("{label}: the gait does not walk one step ({e})"))
-        }),
+        Some(gait) => from_gait(problem, gait),
         None => Ok(simulated_seed(problem, &shape).unwrap_or_else(|_| seed(problem, &shape))),
     }
 }
@@ -131,6 +115,18 @@ pub fn plan_gait(
     req: &PlanRequest,
     init: Option<(&Gait, &str)>,
 ) -> Result<Planned, CliError> {
+    plan_gait_from(model, req, init.map(|(g, _)| g))?.map_err(|e| {
+        let label = init.map_or("", |(_, label)| label);
+        CliError::BadInput(format!("{label}: {e}"))
+    })
+}
+
+/// [`plan_gait`]; the inner `Err` when `init` does not walk a step.
+fn plan_gait_from(
+    model: RobotModel,
+    req: &PlanRequest,
+    init: Option<&Gait>,
+) -> Result<Result<Planned, PlannerError>, CliError> {
     let mut problem = GaitProblem::new(model, req.speed, req.x0, req.intervals, req.bezier_order);
     problem.margins = Margins {
         friction: req.solver.friction_margin,
@@ -138,7 +134,10 @@ pub fn plan_gait(
         joint: req.solver.joint_margin,
         knee: req.solver.knee_margin,
     };
-    let x = initial_guess(&problem, req, init)?;
+    let x = match initial_guess(&problem, req, init) {
+        Ok(x) => x,
+        Err(e) => return Ok(Err(e)),
+    };
     let space = match req.solver.step_space {
         StepSpaceArg::Reduced => StepSpace::Reduced,
         StepSpaceArg::Full => StepSpace::Full,
@@ -163,7 +162,7 @@ pub fn plan_gait(
     let seconds = start.elapsed().as_secs_f64();
     let mut gait = to_gait(&problem, &result.x);
     gait.planner = Some(PlannerRecord {
-        status: status_name(result.status).into(),
+        status: result.status.as_str().into(),
         iterations: result.log.len(),
         objective: result.objective,
         violation: result.violation,
@@ -184,193 +183,83 @@ pub fn plan_gait(
     })?;
     gait.verification =
         Some(verify(&gait, &SimOptions::default(), &VerifyTolerances::default()).record());
-    Ok(Planned {
+    Ok(Ok(Planned {
         gait,
         log: result.log,
         status: result.status,
         seconds,
-    })
+    }))
 }
 
-/// How a plan without a given gait reaches a speed away from its seed's (`gaitlab plan
-/// --seed-speed --continuation-step`). The automatic seed is tuned at P1's speed: planned
-/// directly from their own seeds, 0.15 m/s and 0.30–0.60 m/s do not converge (README, "The
-/// planner"), while each is one or a few warm starts away from P1.
-#[derive(Clone, Copy, Debug)]
-pub struct SeedContinuation {
-    /// The speed the seed is built and planned at (m/s).
-    pub seed_speed: f64,
-    /// The largest speed change of one warm-started stage (m/s).
-    pub step: f64,
+/// Checks the continuation's options against the target speed; the error names the option.
+fn check_continuation(c: &SeedContinuation, speed: f64) -> Result<(), CliError> {
+    let bad = |name: &str, value: f64, expected: String| {
+        Err(CliError::BadInput(format!(
+            "--{name} {value}: expected {expected}"
+        )))
+    };
+    if !(c.seed_speed.is_finite() && c.seed_speed > 0.0) {
+        return bad(
+            "seed-speed",
+            c.seed_speed,
+            "a finite speed > 0 (m/s)".into(),
+        );
+    }
+    let least = c.least_step(speed);
+    if !(c.step.is_finite() && c.step > 0.0 && c.step >= least) {
+        return bad(
+            "continuation-step",
+            c.step,
+            format!("a finite speed step > 0 and ≥ {least} m/s (at most {MAX_STAGES} stages)"),
+        );
+    }
+    Ok(())
 }
 
-impl Default for SeedContinuation {
-    fn default() -> Self {
-        SeedContinuation {
-            seed_speed: 0.2,
-            step: 0.05,
+/// The stages of a continuation planned by [`plan_gait`] with `req`'s options.
+struct RequestPlanner<'a> {
+    model: &'a RobotModel,
+    req: &'a PlanRequest,
+}
+
+impl RequestPlanner<'_> {
+    fn at(&self, speed: f64, max_iterations: usize) -> PlanRequest {
+        PlanRequest {
+            speed,
+            max_iterations,
+            ..self.req.clone()
         }
     }
 }
 
-/// Most stages of one continuation; how often a stage that fails is retried through the
-/// midpoint of its step; most SQP iterations of a stage but the last try (warm starts converge
-/// in 10–25, and one that has not in 40 is retried closer, as `library build` does).
-const MAX_STAGES: usize = 100;
-const MAX_HALVINGS: usize = 2;
-const STAGE_ITERATIONS: usize = 40;
+impl StagePlanner for RequestPlanner<'_> {
+    type Error = CliError;
 
-impl SeedContinuation {
-    /// Checks the options against the target speed; the error names the option.
-    pub fn check(&self, speed: f64) -> Result<(), CliError> {
-        let bad = |name: &str, value: f64, expected: String| {
-            Err(CliError::BadInput(format!(
-                "--{name} {value}: expected {expected}"
-            )))
-        };
-        if !(self.seed_speed.is_finite() && self.seed_speed > 0.0) {
-            return bad(
-                "seed-speed",
-                self.seed_speed,
-                "a finite speed > 0 (m/s)".into(),
-            );
-        }
-        let least = (speed - self.seed_speed).abs() / MAX_STAGES as f64;
-        if !(self.step.is_finite() && self.step > 0.0 && self.step >= least) {
-            return bad(
-                "continuation-step",
-                self.step,
-                format!("a finite speed step > 0 and ≥ {least} m/s (at most {MAX_STAGES} stages)"),
-            );
-        }
-        Ok(())
+    fn seeded(&mut self, speed: f64) -> Result<Planned, CliError> {
+        let req = self.at(speed, self.req.max_iterations);
+        plan_gait(self.model.clone(), &req, None)
     }
 
-    /// The stages' speeds after the seed's: equal steps of at most `step` to `speed`, rounded
-    /// to 1e-6 m/s like `library build`'s members.
-    fn speeds(&self, speed: f64) -> Vec<f64> {
-        let span = speed - self.seed_speed;
-        let n = (span.abs() / self.step - 1e-9).ceil().max(0.0) as usize;
-        (1..=n)
-            .map(|k| round_speed(self.seed_speed + span * k as f64 / n as f64))
-            .collect()
+    fn warm_started(
+        &mut self,
+        speed: f64,
+        from: &Gait,
+        max_iterations: usize,
+    ) -> Result<Result<Planned, PlannerError>, CliError> {
+        let req = self.at(speed, max_iterations);
+        plan_gait_from(self.model.clone(), &req, Some(from))
     }
 }
 
-fn round_speed(v: f64) -> f64 {
-    (v * 1e6).round() / 1e6
-}
-
-/// One plan of a continuation.
-pub struct Stage {
-    pub speed: f64,
-    /// The speed of the gait it was warm-started from; none for a seed.
-    pub from: Option<f64>,
-    /// Whether the continuation went on from it (a converged stage).
-    pub kept: bool,
-    pub planned: Planned,
-}
-
-/// Plans `req` from the automatic seed. At the seed speed directly; elsewhere the seed is
-/// planned at the seed speed and the plan continued to `req.speed` in warm-started stages
-/// ([`SeedContinuation::speeds`]) of at most [`STAGE_ITERATIONS`] each. A stage that does not
-/// converge is retried through the midpoint of its step, up to [`MAX_HALVINGS`] times (and all
-/// stages within a budget); then `req.speed` is planned from the last converged stage with
-/// `req.max_iterations`, and when the seed's own plan does not converge, directly from its seed. So
-/// the last stage is always at `req.speed`; its record lists the kept stages' speeds before it.
+/// Plans `req` from the automatic seed by continuation in speed
+/// ([`gaitlab_planner::continuation::plan_from_seed`]).
 pub fn plan_from_seed(
     model: &RobotModel,
     req: &PlanRequest,
     continuation: SeedContinuation,
 ) -> Result<Vec<Stage>, CliError> {
-    let at = |speed: f64| PlanRequest {
-        speed,
-        ..req.clone()
-    };
-    let direct = |speed: f64| -> Result<Stage, CliError> {
-        Ok(Stage {
-            speed,
-            from: None,
-            kept: true,
-            planned: plan_gait(model.clone(), &at(speed), None)?,
-        })
-    };
-    let continuation = SeedContinuation {
-        seed_speed: round_speed(continuation.seed_speed),
-        ..continuation
-    };
-    let seed_speed = continuation.seed_speed;
-    if (seed_speed - req.speed).abs() < 1e-9 {
-        return Ok(vec![direct(req.speed)?]);
-    }
-    let mut stages = vec![direct(seed_speed)?];
-    if stages[0].planned.status != SqpStatus::Converged {
-        stages[0].kept = false;
-        stages.push(direct(req.speed)?);
-        return Ok(stages);
-    }
-    let mut targets = continuation.speeds(req.speed);
-    // Successes at midpoints can approach a speed that keeps failing without end: a budget.
-    let budget = targets.len() + 4 * MAX_HALVINGS;
-    let mut halvings = 0;
-    while let Some(&speed) = targets.first() {
-        let from = stages
-            .iter()
-            .rev()
-            .find(|s| s.kept)
-            .expect("the seed's stage is kept");
-        let last_try = halvings > MAX_HALVINGS || stages.len() >= budget;
-        let speed = if last_try { req.speed } else { speed };
-        let label = format!("the continuation's stage at {} m/s", from.speed);
-        let stage_req = PlanRequest {
-            max_iterations: match last_try {
-                true => req.max_iterations,
-                false => req.max_iterations.min(STAGE_ITERATIONS),
-            },
-            ..at(speed)
-        };
-        let attempt = plan_gait(
-            model.clone(),
-            &stage_req,
-            Some((&from.planned.gait, &label)),
-        );
-        let converged = matches!(&attempt, Ok(p) if p.status == SqpStatus::Converged);
-        let from_speed = from.speed;
-        match attempt {
-            Ok(planned) => stages.push(Stage {
-                speed,
-                from: Some(from_speed),
-                kept: converged,
-                planned,
-            }),
-            // The last stage's gait does not walk a step: no warm start, the seed instead.
-            Err(CliError::BadInput(_)) if last_try => stages.push(direct(req.speed)?),
-            Err(CliError::BadInput(_)) => {}
-            Err(e) => return Err(e),
-        }
-        if last_try {
-            break;
-        }
-        if converged {
-            targets.remove(0);
-            halvings = 0;
-        } else {
-            targets.insert(0, round_speed((from_speed + speed) / 2.0));
-            halvings += 1;
-        }
-    }
-    // The kept stages are the chain the last one was warm-started through (none when it
-    // fell back to its own seed).
-    let kept: Vec<f64> = stages[..stages.len() - 1]
-        .iter()
-        .filter(|s| s.kept)
-        .map(|s| s.speed)
-        .collect();
-    let last = stages.last_mut().expect("at least the seed's stage");
-    if let (Some(record), Some(_)) = (last.planned.gait.planner.as_mut(), last.from) {
-        record.continuation = kept;
-    }
-    Ok(stages)
+    let mut planner = RequestPlanner { model, req };
+    continuation::plan_from_seed(&mut planner, req.speed, req.max_iterations, continuation)
 }
 
 /// `gaitlab plan`.
@@ -414,7 +303,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
             planned: plan_gait(model, &req, Some((gait, label.as_str())))?,
         }],
         None => {
-            continuation.check(req.speed)?;
+            check_continuation(&continuation, req.speed)?;
             plan_from_seed(&model, &req, continuation)?
         }
     };
@@ -422,9 +311,6 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     for (k, stage) in stages.iter().enumerate() {
         if many {
             print_stage_header(stage);
-        }
-        if !args.quiet {
-            print_log(&stage.planned.log);
         }
         if k + 1 < stages.len() {
             println!("  {}", summary(&stage.planned));
@@ -459,19 +345,6 @@ fn print_stage_header(stage: &Stage) {
     match stage.from {
         None => println!("stage at {} m/s from the seed", stage.speed),
         Some(from) => println!("stage at {} m/s warm-started from {from} m/s", stage.speed),
-    }
-}
-
-fn print_log(log: &[IterationLog]) {
-    println!(
-        "{:>4} {:>14} {:>10} {:>10} {:>9} {:>8} {:>8}",
-        "iter", "objective", "violation", "optimality", "step", "eval s", "qp s"
-    );
-    for l in log {
-        println!(
-            "{:>4} {:>14.6e} {:>10.3e} {:>10.3e} {:>9.2e} {:>8.3} {:>8.3}",
-            l.iteration, l.objective, l.violation, l.optimality, l.step, l.eval_time, l.qp_time
-        );
     }
 }
 

@@ -8,12 +8,11 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-    ZeroConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT,
 };
 
-use super::{Bounds, Point, Step, StepModel};
-use crate::bfgs::PartitionedBfgs;
+use super::{Bounds, Point, QpStatus, Step, StepModel};
+use crate::bfgs::{clip_eigenvalues, PartitionedBfgs};
 use crate::nlp::{HessianBlock, Nlp};
 
 /// The full-space model's state across iterations.
@@ -67,13 +66,7 @@ impl StepModel for FullSpaceQp {
         loop {
             let hessian = convexified_hessian(nlp.n(), &self.blocks, self.proximal);
             let mut step = solve_qp(nlp, x, p, &hessian, bounds, elastic);
-            let failed = matches!(
-                step.status,
-                SolverStatus::NumericalError
-                    | SolverStatus::InsufficientProgress
-                    | SolverStatus::MaxIterations
-            );
-            if failed && self.proximal < self.max_proximal {
+            if step.status == QpStatus::Stalled && self.proximal < self.max_proximal {
                 self.proximal = (self.proximal * 100.0).min(self.max_proximal);
                 continue;
             }
@@ -106,11 +99,7 @@ impl StepModel for FullSpaceQp {
 fn convexified_hessian(n: usize, blocks: &[HessianBlock], proximal: f64) -> CscMatrix<f64> {
     let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
     for b in blocks {
-        let eig = b.values.clone().symmetric_eigen();
-        let clipped = eig.eigenvalues.map(|l| l.max(0.0));
-        let psd = &eig.eigenvectors
-            * nalgebra::DMatrix::from_diagonal(&clipped)
-            * eig.eigenvectors.transpose();
+        let psd = clip_eigenvalues(b.values.clone(), |_| 0.0);
         for (a, &r) in b.indices.iter().enumerate() {
             for (c, &s) in b.indices.iter().enumerate() {
                 if r <= s && psd[(a, c)] != 0.0 {
@@ -218,7 +207,7 @@ fn solve_qp(
     };
     let mut qp = match DefaultSolver::new(&hessian, &linear, &a, &b, &cones, settings) {
         Ok(s) => s,
-        Err(_) => return Step::failed(n, ne + ni, SolverStatus::NumericalError),
+        Err(_) => return Step::failed(n, ne + ni, QpStatus::Stalled),
     };
     qp.solve();
     let z = &qp.solution.z;
@@ -237,7 +226,7 @@ fn solve_qp(
         bound_z,
         curvature: 0.0,
         restricted: false,
-        status: qp.solution.status,
+        status: qp.solution.status.into(),
         full_trial: None,
     }
 }

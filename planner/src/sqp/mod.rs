@@ -9,21 +9,23 @@
 //! terms). The step length comes from backtracking on
 //! φ(x) = f + ν (‖g_E‖₁ + ‖min(g_I, 0)‖₁), ν ≥ 1.1 ‖w‖∞, or from the filter.
 
-use std::time::Instant;
-
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
     ZeroConeT,
 };
+use serde::{Deserialize, Serialize};
 
-use crate::nlp::{HessianBlock, Nlp};
+use crate::nlp::Nlp;
 
 mod full_space;
+mod line_search;
 mod reduced_space;
+mod run;
+mod scaled;
 
-use full_space::FullSpaceQp;
-use reduced_space::ReducedSpaceQp;
+use run::solve_scaled;
+use scaled::{column_scales, Scaled};
 
 /// Settings of the SQP.
 #[derive(Clone, Debug)]
@@ -120,49 +122,10 @@ pub enum Globalization {
     Filter,
 }
 
-/// Margin of the filter entries and the sufficient-decrease tests.
-const FILTER_GAMMA: f64 = 1e-5;
-
-/// The current point's data for the filter tests of one line search.
-struct FilterStep {
-    theta: f64,
-    f: f64,
-    /// ∇fᵀd.
-    gd: f64,
-    alpha: f64,
-}
-
-impl FilterStep {
-    /// Switching condition: the model promises enough objective decrease for the infeasibility.
-    fn f_type(&self) -> bool {
-        self.gd < 0.0 && self.alpha * (-self.gd) > self.theta.powf(1.1)
-    }
-
-    fn accepts(
-        &self,
-        filter: &[(f64, f64)],
-        theta_t: f64,
-        f_t: f64,
-        theta_max: f64,
-        armijo: f64,
-    ) -> bool {
-        if !(theta_t <= theta_max && f_t.is_finite()) {
-            return false;
-        }
-        if filter.iter().any(|&(tj, fj)| theta_t >= tj && f_t >= fj) {
-            return false;
-        }
-        if self.f_type() {
-            f_t <= self.f + armijo * self.alpha * self.gd
-        } else {
-            theta_t <= (1.0 - FILTER_GAMMA) * self.theta
-                || f_t <= self.f - FILTER_GAMMA * self.theta
-        }
-    }
-}
-
-/// How a solve ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// How a solve ended; serialized as the gait file's `planner.status` (`converged`,
+/// `iteration_limit`, `locally_infeasible`, `numerical_failure`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum SqpStatus {
     Converged,
     IterationLimit,
@@ -170,6 +133,63 @@ pub enum SqpStatus {
     LocallyInfeasible,
     /// The QP solver failed or no step decreased the merit function.
     NumericalFailure,
+}
+
+impl SqpStatus {
+    /// The name in the gait file and in `gaitlab plan`'s summary.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SqpStatus::Converged => "converged",
+            SqpStatus::IterationLimit => "iteration_limit",
+            SqpStatus::LocallyInfeasible => "locally_infeasible",
+            SqpStatus::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+impl std::fmt::Display for SqpStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// How a QP subproblem ended, whichever method solved it: what the SQP decides on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpStatus {
+    /// Solved to the method's tolerances.
+    Solved,
+    /// Solved to reduced tolerances (an interior-point method near its accuracy limit).
+    AlmostSolved,
+    /// The linearized constraints have no solution.
+    Infeasible,
+    /// The method stopped without an answer (numerical error, no progress, iteration limit):
+    /// a better conditioned QP (a larger proximal term) may succeed.
+    Stalled,
+    /// Any other failure (e.g. an unbounded QP).
+    Failed,
+}
+
+impl QpStatus {
+    /// Whether the step can be used.
+    pub fn solved(self) -> bool {
+        matches!(self, QpStatus::Solved | QpStatus::AlmostSolved)
+    }
+}
+
+impl From<SolverStatus> for QpStatus {
+    fn from(s: SolverStatus) -> QpStatus {
+        match s {
+            SolverStatus::Solved => QpStatus::Solved,
+            SolverStatus::AlmostSolved => QpStatus::AlmostSolved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                QpStatus::Infeasible
+            }
+            SolverStatus::NumericalError
+            | SolverStatus::InsufficientProgress
+            | SolverStatus::MaxIterations => QpStatus::Stalled,
+            _ => QpStatus::Failed,
+        }
+    }
 }
 
 /// One line of the iteration log.
@@ -222,7 +242,7 @@ struct Step {
     /// Whether a trust region of the model limited the step (then a step that does not reduce
     /// the infeasibility does not show local infeasibility).
     restricted: bool,
-    status: SolverStatus,
+    status: QpStatus,
     /// The full step's trial, when the model evaluated it already (beside its multipliers).
     full_trial: Option<FullTrial>,
 }
@@ -236,7 +256,7 @@ struct FullTrial {
 }
 
 impl Step {
-    fn failed(n: usize, m: usize, status: SolverStatus) -> Step {
+    fn failed(n: usize, m: usize, status: QpStatus) -> Step {
         Step {
             d: vec![0.0; n],
             w: vec![0.0; m],
@@ -392,99 +412,9 @@ fn least_norm(a: &CscMatrix<f64>, b: &[f64], cones: &[SupportedConeT<f64>]) -> O
     let identity = CscMatrix::identity(n);
     let mut qp = DefaultSolver::new(&identity, &vec![0.0; n], a, b, cones, settings).ok()?;
     qp.solve();
-    matches!(
-        qp.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    )
-    .then(|| qp.solution.x.clone())
-}
-
-/// `nlp` seen through scaled variables x = D x̃ (D = `columns`) with its objective multiplied
-/// by `objective`.
-struct Scaled<'a> {
-    nlp: &'a dyn Nlp,
-    objective: f64,
-    columns: Vec<f64>,
-}
-
-impl Scaled<'_> {
-    fn unscale(&self, x: &[f64]) -> Vec<f64> {
-        x.iter().zip(&self.columns).map(|(v, d)| v * d).collect()
-    }
-}
-
-impl Nlp for Scaled<'_> {
-    fn n(&self) -> usize {
-        self.nlp.n()
-    }
-    fn n_eq(&self) -> usize {
-        self.nlp.n_eq()
-    }
-    fn n_ineq(&self) -> usize {
-        self.nlp.n_ineq()
-    }
-    fn bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        let (lo, hi) = self.nlp.bounds();
-        let div =
-            |v: Vec<f64>| -> Vec<f64> { v.iter().zip(&self.columns).map(|(b, d)| b / d).collect() };
-        (div(lo), div(hi))
-    }
-    fn objective(&self, x: &[f64]) -> f64 {
-        self.objective * self.nlp.objective(&self.unscale(x))
-    }
-    fn gradient(&self, x: &[f64], grad: &mut [f64]) {
-        self.nlp.gradient(&self.unscale(x), grad);
-        for (g, d) in grad.iter_mut().zip(&self.columns) {
-            *g *= self.objective * d;
-        }
-    }
-    fn constraints(&self, x: &[f64], g: &mut [f64]) {
-        self.nlp.constraints(&self.unscale(x), g)
-    }
-    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
-        self.nlp.jacobian(&self.unscale(x), triplets);
-        for t in triplets.iter_mut() {
-            t.2 *= self.columns[t.1];
-        }
-    }
-    fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
-        let start = blocks.len();
-        self.nlp
-            .hessian(&self.unscale(x), sigma * self.objective, w, blocks);
-        for b in &mut blocks[start..] {
-            for (a, &i) in b.indices.iter().enumerate() {
-                for (c, &j) in b.indices.iter().enumerate() {
-                    b.values[(a, c)] *= self.columns[i] * self.columns[j];
-                }
-            }
-        }
-    }
-    fn quasi_newton_elements(&self) -> Vec<Option<usize>> {
-        self.nlp.quasi_newton_elements()
-    }
-    fn quasi_newton_column(&self, j: usize) -> bool {
-        self.nlp.quasi_newton_column(j)
-    }
-}
-
-/// Column scales D that give every column of the constraint Jacobian at x₀ unit 2-norm, kept
-/// within [1e-3, 1e3]; a column without entries keeps scale 1.
-fn column_scales(nlp: &dyn Nlp, x0: &[f64]) -> Vec<f64> {
-    let mut t = Vec::new();
-    nlp.jacobian(x0, &mut t);
-    let mut norm = vec![0.0; nlp.n()];
-    for &(_, j, v) in &t {
-        norm[j] += v * v;
-    }
-    norm.iter()
-        .map(|&s| {
-            if s > 0.0 {
-                (1.0 / s.sqrt()).clamp(1e-3, 1e3)
-            } else {
-                1.0
-            }
-        })
-        .collect()
+    QpStatus::from(qp.solution.status)
+        .solved()
+        .then(|| qp.solution.x.clone())
 }
 
 /// Solves `nlp` from `x0` (clamped into the bounds).
@@ -533,276 +463,4 @@ fn solve_keeping_best(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpR
         }
     }
     r
-}
-
-fn solve_scaled(
-    nlp: &dyn Nlp,
-    x0: &[f64],
-    settings: &SqpSettings,
-    best: &mut Option<SqpResult>,
-) -> SqpResult {
-    let n = nlp.n();
-    let bounds = nlp.bounds();
-    let mut x: Vec<f64> = (0..n)
-        .map(|j| x0[j].clamp(bounds.0[j], bounds.1[j]))
-        .collect();
-    let mut w = vec![0.0; nlp.n_eq() + nlp.n_ineq()];
-    let mut bound_z = vec![0.0; n];
-    let mut nu: f64 = 1.0;
-    let mut history: Vec<(f64, f64)> = Vec::new();
-    let mut filter: Vec<(f64, f64)> = Vec::new();
-    let mut theta_max: Option<f64> = None;
-    let mut log = Vec::new();
-    let mut t0 = Instant::now();
-    let mut p = evaluate(nlp, &x);
-    let mut have_multipliers = false;
-    let mut model: Box<dyn StepModel> = match settings.space {
-        StepSpace::Full => Box::new(FullSpaceQp::new(
-            nlp,
-            &p,
-            settings.quasi_newton,
-            settings.proximal,
-            settings.max_proximal,
-        )),
-        StepSpace::Reduced => Box::new(ReducedSpaceQp::new(
-            nlp,
-            settings.quasi_newton,
-            settings.proximal,
-            settings.reduced_qp,
-        )),
-    };
-    for iteration in 0..settings.max_iterations {
-        let viol = violation(nlp, &p.g);
-        let grad_l = lagrangian_gradient(&p, &w, &bound_z);
-        let optimality = inf_norm(&grad_l) / inf_norm(&p.grad).max(1.0);
-        if viol <= settings.tol_feasibility && best.as_ref().is_none_or(|b| p.f < b.objective) {
-            *best = Some(SqpResult {
-                status: SqpStatus::IterationLimit,
-                x: x.clone(),
-                multipliers: w.clone(),
-                objective: p.f,
-                violation: viol,
-                optimality,
-                log: Vec::new(),
-            });
-        }
-        let eval_time = t0.elapsed().as_secs_f64();
-        let entry = IterationLog {
-            iteration,
-            objective: p.f,
-            violation: viol,
-            optimality,
-            step: 0.0,
-            eval_time,
-            qp_time: 0.0,
-        };
-        if have_multipliers
-            && viol <= settings.tol_feasibility
-            && optimality <= settings.tol_optimality
-        {
-            log.push(entry);
-            return finish(SqpStatus::Converged, x, w, &p, viol, optimality, log);
-        }
-        let tq = Instant::now();
-        let mut qp = model.step(nlp, &x, &p, &w, &bounds, (10.0 * nu).clamp(1e3, 1e5));
-        let qp_time = tq.elapsed().as_secs_f64();
-        match qp.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                log.push(IterationLog { qp_time, ..entry });
-                return finish(
-                    SqpStatus::LocallyInfeasible,
-                    x,
-                    w,
-                    &p,
-                    viol,
-                    optimality,
-                    log,
-                );
-            }
-            _ => {
-                log.push(IterationLog { qp_time, ..entry });
-                return finish(SqpStatus::NumericalFailure, x, w, &p, viol, optimality, log);
-            }
-        }
-        // First-order measure with the new multipliers at the current point.
-        let grad_new = lagrangian_gradient(&p, &qp.w, &qp.bound_z);
-        let optimality_new = inf_norm(&grad_new) / inf_norm(&p.grad).max(1.0);
-        let step_small = inf_norm(&qp.d) <= 1e-12 * (1.0 + inf_norm(&x));
-        if viol <= settings.tol_feasibility
-            && (optimality_new <= settings.tol_optimality || step_small)
-        {
-            log.push(IterationLog {
-                qp_time,
-                optimality: optimality_new,
-                ..entry
-            });
-            return finish(SqpStatus::Converged, x, qp.w, &p, viol, optimality_new, log);
-        }
-        // Penalty: at least what descent needs (Nocedal & Wright 18.36, ρ = 0.1) and what
-        // exactness needs near a solution (ν > ‖w‖∞).
-        let infeasibility = infeasibility_l1(nlp, &p.g);
-        // The ℓ1 violation the step leaves in the linearization (non-zero when the elastic
-        // variables are used); the model's decrease of the violation is the difference.
-        let mut linear = p.g.clone();
-        for &(i, j, v) in &p.jac {
-            linear[i] += v * qp.d[j];
-        }
-        let reduction = (infeasibility - infeasibility_l1(nlp, &linear)).max(0.0);
-        // Infeasible, and no step reduces the linearized violation: a stationary point of the
-        // infeasibility, which is what "locally infeasible" means for the elastic QP. "No step"
-        // allows for the interior-point QP's accuracy (1e-8, relative).
-        if viol > settings.tol_feasibility
-            && !qp.restricted
-            && reduction <= 1e-8 * (1.0 + infeasibility)
-        {
-            log.push(IterationLog { qp_time, ..entry });
-            return finish(
-                SqpStatus::LocallyInfeasible,
-                x,
-                qp.w,
-                &p,
-                viol,
-                optimality,
-                log,
-            );
-        }
-        if reduction > 0.0 {
-            let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
-            let need = (gd + 0.5 * qp.curvature) / (0.9 * reduction);
-            nu = nu.max(need);
-        }
-        nu = nu.max(1.1 * inf_norm(&qp.w));
-        let merit = |pt: &Values| pt.f + nu * infeasibility_l1(nlp, &pt.g);
-        history.push((p.f, infeasibility_l1(nlp, &p.g)));
-        if history.len() > settings.nonmonotone.max(1) {
-            history.remove(0);
-        }
-        let phi0 = history
-            .iter()
-            .map(|&(f, inf)| f + nu * inf)
-            .fold(f64::NEG_INFINITY, f64::max);
-        let slope = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum::<f64>() - nu * reduction;
-        let gd: f64 = p.grad.iter().zip(&qp.d).map(|(g, d)| g * d).sum();
-        let theta = infeasibility_l1(nlp, &p.g);
-        theta_max.get_or_insert(1e4 * theta.max(1.0));
-        let accept = |pt: &Values, alpha: f64| -> bool {
-            match settings.globalization {
-                Globalization::Merit => {
-                    merit(pt) <= phi0 + settings.armijo * alpha * slope.min(0.0)
-                }
-                Globalization::Filter => {
-                    let step = FilterStep {
-                        theta,
-                        f: p.f,
-                        gd,
-                        alpha,
-                    };
-                    step.accepts(
-                        &filter,
-                        infeasibility_l1(nlp, &pt.g),
-                        pt.f,
-                        theta_max.unwrap_or(f64::INFINITY),
-                        settings.armijo,
-                    )
-                }
-            }
-        };
-        let mut alpha = 1.0;
-        let (full, full_point, correction) = match qp.full_trial.take() {
-            Some(t) => (t.x, t.values, Some(t.correction)),
-            None => {
-                let full = within(x.iter().zip(&qp.d).map(|(xi, di)| xi + di), &bounds);
-                let values = evaluate_values(nlp, &full);
-                (full, values, None)
-            }
-        };
-        let mut corrected = None;
-        if !accept(&full_point, 1.0) {
-            let correction = correction.unwrap_or_else(|| model.correction(nlp, &p, &full_point.g));
-            if let Some(dc) = correction {
-                let trial = within(full.iter().zip(&dc).map(|(a, b)| a + b), &bounds);
-                let pt = evaluate_values(nlp, &trial);
-                if accept(&pt, 1.0) {
-                    corrected = Some((trial, pt));
-                }
-            }
-        } else {
-            corrected = Some((full, full_point));
-        }
-        let accepted = if corrected.is_some() {
-            corrected
-        } else {
-            alpha = 0.5;
-            loop {
-                let trial = within(x.iter().zip(&qp.d).map(|(xi, di)| xi + alpha * di), &bounds);
-                let pt = evaluate_values(nlp, &trial);
-                if accept(&pt, alpha) {
-                    break Some((trial, pt));
-                }
-                alpha *= 0.5;
-                if alpha < settings.min_step {
-                    break None;
-                }
-            }
-        };
-        let accepted = accepted.map(|(trial, values)| {
-            let point = values.with_derivatives(nlp, &trial);
-            (trial, point)
-        });
-        // Evaluation time: everything in this iteration but the QP (line search included).
-        let eval_time = t0.elapsed().as_secs_f64() - qp_time;
-        log.push(IterationLog {
-            step: alpha,
-            qp_time,
-            eval_time,
-            ..entry
-        });
-        match accepted {
-            Some((trial, pt)) => {
-                if settings.globalization == Globalization::Filter {
-                    let step = FilterStep {
-                        theta,
-                        f: p.f,
-                        gd,
-                        alpha,
-                    };
-                    if !step.f_type() || pt.f > p.f + settings.armijo * alpha * gd {
-                        filter.push(((1.0 - FILTER_GAMMA) * theta, p.f - FILTER_GAMMA * theta));
-                    }
-                }
-                model.accepted(&x, &trial, &p, &pt, &qp, alpha);
-                x = trial;
-                p = pt;
-                w = qp.w;
-                bound_z = qp.bound_z;
-                have_multipliers = true;
-            }
-            None => return finish(SqpStatus::NumericalFailure, x, w, &p, viol, optimality, log),
-        }
-        t0 = Instant::now();
-    }
-    let viol = violation(nlp, &p.g);
-    let optimality = inf_norm(&lagrangian_gradient(&p, &w, &bound_z)) / inf_norm(&p.grad).max(1.0);
-    finish(SqpStatus::IterationLimit, x, w, &p, viol, optimality, log)
-}
-
-fn finish(
-    status: SqpStatus,
-    x: Vec<f64>,
-    w: Vec<f64>,
-    p: &Point,
-    violation: f64,
-    optimality: f64,
-    log: Vec<IterationLog>,
-) -> SqpResult {
-    SqpResult {
-        status,
-        x,
-        multipliers: w,
-        objective: p.f,
-        violation,
-        optimality,
-        log,
-    }
 }

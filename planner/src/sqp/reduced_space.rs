@@ -26,13 +26,14 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT,
 };
 use nalgebra::{DMatrix, DVector, DVectorViewMut};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::{Bounds, FullTrial, Point, ReducedQpMethod, Step, StepModel};
+use super::{Bounds, FullTrial, Point, QpStatus, ReducedQpMethod, Step, StepModel};
+use crate::bfgs::{clip_eigenvalues, damped_update};
 use crate::coordinate_basis::CoordinateBasis;
 use crate::dense_qp::{self, DenseQp};
 use crate::nlp::{HessianBlock, Nlp};
@@ -165,7 +166,7 @@ impl StepModel for ReducedSpaceQp {
         let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
         let first = self.basis.is_none();
         let Ok(p_y) = self.update_basis(nlp, p) else {
-            return Step::failed(n, ne + ni, SolverStatus::NumericalError);
+            return Step::failed(n, ne + ni, QpStatus::Stalled);
         };
         if self.exact || first {
             self.hessian = self.exact_reduced_hessian(nlp, x, w);
@@ -184,7 +185,7 @@ impl StepModel for ReducedSpaceQp {
             ReducedQpMethod::InteriorPoint => None,
         };
         let Some(solution) = solution.or_else(|| qp.solve(self.radius, self.trust)) else {
-            return Step::failed(n, ne + ni, SolverStatus::NumericalError);
+            return Step::failed(n, ne + ni, QpStatus::Stalled);
         };
         let p_z = &solution.p_z;
         self.radius = p_z.norm().max(RADIUS_FLOOR);
@@ -302,7 +303,7 @@ impl StepModel for ReducedSpaceQp {
         }
         let s = z.tr_mul(&dx);
         let y = z.tr_mul(&DVector::from_vec(dg));
-        damped_bfgs(&mut self.hessian, &s, &y);
+        damped_update(&mut self.hessian, &s, &y);
     }
 }
 
@@ -334,7 +335,7 @@ struct ReducedQp<'a> {
 /// The QP's solution: p_z and the multiplier (≥ 0) of every row it kept.
 struct ReducedSolution {
     p_z: DVector<f64>,
-    status: SolverStatus,
+    status: QpStatus,
     multipliers: Vec<(RowKind, f64)>,
 }
 
@@ -510,7 +511,7 @@ impl<'a> ReducedQp<'a> {
             .collect();
         Some(ReducedSolution {
             p_z: solution.x.rows(0, r).into_owned(),
-            status: SolverStatus::Solved,
+            status: QpStatus::Solved,
             multipliers,
         })
     }
@@ -587,8 +588,8 @@ impl<'a> ReducedQp<'a> {
         };
         let mut solver = DefaultSolver::new(&pm, &q, &a, &b, &cones, settings).ok()?;
         solver.solve();
-        let status = solver.solution.status;
-        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        let status = QpStatus::from(solver.solution.status);
+        if !status.solved() {
             return None;
         }
         let p_z = DVector::from_column_slice(&solver.solution.x[..r]);
@@ -697,37 +698,10 @@ fn within_bounds(p_y: Vec<f64>, z: &DMatrix<f64>, x: &[f64], bounds: &Bounds) ->
     best.1
 }
 
-/// Powell-damped BFGS update of B with the pair (s, y).
-fn damped_bfgs(b: &mut DMatrix<f64>, s: &DVector<f64>, y: &DVector<f64>) {
-    let bs = &*b * s;
-    let sbs = s.dot(&bs);
-    // Also catches NaN.
-    if sbs.is_nan() || sbs <= 1e-300 {
-        return;
-    }
-    let sy = s.dot(y);
-    let theta = if sy >= 0.2 * sbs {
-        1.0
-    } else {
-        0.8 * sbs / (sbs - sy)
-    };
-    let r = y * theta + &bs * (1.0 - theta);
-    let sr = s.dot(&r);
-    *b -= &bs * bs.transpose() / sbs;
-    *b += &r * r.transpose() / sr;
-}
-
 /// Symmetric part of h with eigenvalues raised to the floor.
 fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
     let sym = (&h + h.transpose()) * 0.5;
-    if sym.nrows() == 0 {
-        return sym;
-    }
-    let eig = sym.symmetric_eigen();
-    let top = eig.eigenvalues.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let floor = (RELATIVE_FLOOR * top).max(ABSOLUTE_FLOOR);
-    let clipped = eig.eigenvalues.map(|l| l.max(floor));
-    &eig.eigenvectors * DMatrix::from_diagonal(&clipped) * eig.eigenvectors.transpose()
+    clip_eigenvalues(sym, |top| (RELATIVE_FLOOR * top).max(ABSOLUTE_FLOOR))
 }
 
 fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
