@@ -5,10 +5,9 @@
 
 use std::hint::black_box;
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use clarabel::solver::DefaultSettings;
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab_planner::dense_qp::{solve, DenseQp};
+use gaitlab_planner::dense_qp::{solve, solve_by_clarabel, DenseQp};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -32,43 +31,14 @@ fn reduced_shaped_qp(n: usize, m: usize) -> (DMatrix<f64>, DVector<f64>, DMatrix
     (g, a, normals, lower)
 }
 
-/// clarabel on min ½xᵀGx + aᵀx s.t. Nᵀx ≥ b, as −Nᵀx + s = −b, s ≥ 0.
-fn clarabel_solve(
-    g: &DMatrix<f64>,
-    a: &DVector<f64>,
-    normals: &DMatrix<f64>,
-    lower: &[f64],
-) -> Vec<f64> {
-    let (n, m) = normals.shape();
-    let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    for j in 0..n {
-        for i in 0..=j {
-            pr.push(i);
-            pc.push(j);
-            pv.push(g[(i, j)]);
-        }
-    }
-    let p = CscMatrix::new_from_triplets(n, n, pr, pc, pv);
-    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    for k in 0..m {
-        for j in 0..n {
-            ar.push(k);
-            ac.push(j);
-            av.push(-normals[(j, k)]);
-        }
-    }
-    let am = CscMatrix::new_from_triplets(m, n, ar, ac, av);
-    let b: Vec<f64> = lower.iter().map(|v| -v).collect();
+/// clarabel at its default tolerances, as the SQP's fallback runs it.
+fn clarabel_solve(qp: &DenseQp) -> Vec<f64> {
     let settings = DefaultSettings {
         verbose: false,
         ..DefaultSettings::default()
     };
-    let q: Vec<f64> = a.iter().copied().collect();
-    let mut solver =
-        DefaultSolver::new(&p, &q, &am, &b, &[NonnegativeConeT(m)], settings).expect("set up");
-    solver.solve();
-    assert_eq!(solver.solution.status, SolverStatus::Solved);
-    solver.solution.x.clone()
+    let x = solve_by_clarabel(qp, settings).expect("clarabel solves it");
+    x.iter().copied().collect()
 }
 
 fn bench_qp(c: &mut Criterion) {
@@ -80,7 +50,7 @@ fn bench_qp(c: &mut Criterion) {
         lower: &lower,
     };
     let active_set = solve(&qp, 100_000).expect("the active-set QP solves");
-    let interior = clarabel_solve(&g, &a, &normals, &lower);
+    let interior = clarabel_solve(&qp);
     let gap = active_set
         .x
         .iter()
@@ -98,7 +68,7 @@ fn bench_qp(c: &mut Criterion) {
         b.iter(|| solve(black_box(&qp), 100_000))
     });
     group.bench_function("clarabel (interior point)", |b| {
-        b.iter(|| clarabel_solve(black_box(&g), &a, &normals, &lower))
+        b.iter(|| clarabel_solve(black_box(&qp)))
     });
     group.finish();
 }

@@ -29,6 +29,13 @@ fn coarse_run(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Ou
     o
 }
 
+/// `gaitlab verify` accepts the gait file at `path` (exit 0).
+fn assert_verifies(path: &std::path::Path) {
+    let o = gaitlab(&["verify", path.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+}
+
 /// [`coarse_run`] with `--quiet`; returns the file's bytes.
 fn coarse_plan(out: &std::path::Path, extra: &[&str], env: &[(&str, &str)]) -> Vec<u8> {
     coarse_run(out, &[&["--quiet"], extra].concat(), env);
@@ -215,13 +222,7 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
         shipped.objective
     );
     assert!(record.violation <= 1e-6, "{}", record.violation);
-    let o = gaitlab(&["verify", out.to_str().unwrap()]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert_verifies(&out);
 }
 
 /// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s stays on P1's branch:
@@ -255,13 +256,7 @@ fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
         gait,
         Gait::from_file(std::path::Path::new(&default)).unwrap()
     );
-    let o = gaitlab(&["verify", out.to_str().unwrap()]);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    assert_verifies(&out);
 }
 
 /// A gait of another robot warm-starts the plan: P1 (planar7's) for the heavier robot. Without

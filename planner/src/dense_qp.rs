@@ -13,7 +13,11 @@
 //! last full product are skipped). For the reduced SQP's QP (n ≈ 80, m ≈ 2000,
 //! a few dozen active rows) that is far below an interior-point method's O(mn²) per iteration.
 
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
 use nalgebra::{DMatrix, DVector};
+
+use crate::sqp::QpStatus;
 
 /// A row holds when N_iᵀx − b_i ≥ −`FEASIBILITY` · (1 + |b_i| + ‖N_i‖ ‖x‖).
 const FEASIBILITY: f64 = 1e-12;
@@ -310,3 +314,36 @@ fn most_violated(
 /// Bound on the relative round-off of a dot product of the QP's size (n ε for n up to ~10⁴),
 /// with room to spare; it only decides which rows are recomputed.
 const ROUND_OFF: f64 = 1e-11;
+
+/// The same QP by clarabel's interior-point method (`settings` its tolerances): the reference
+/// the tests check [`solve`] against and the alternative `benches/qp.rs` times it against.
+/// Nᵀx ≥ b is posed as −Nᵀx + s = −b, s ≥ 0. `None` unless clarabel reports it solved.
+pub fn solve_by_clarabel(qp: &DenseQp, settings: DefaultSettings<f64>) -> Option<DVector<f64>> {
+    let (n, m) = qp.normals.shape();
+    let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    for j in 0..n {
+        for i in 0..=j {
+            pr.push(i);
+            pc.push(j);
+            pv.push(qp.hessian[(i, j)]);
+        }
+    }
+    let p = CscMatrix::new_from_triplets(n, n, pr, pc, pv);
+    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..m {
+        for j in 0..n {
+            ar.push(i);
+            ac.push(j);
+            av.push(-qp.normals[(j, i)]);
+        }
+    }
+    let a = CscMatrix::new_from_triplets(m, n, ar, ac, av);
+    let b: Vec<f64> = qp.lower.iter().map(|v| -v).collect();
+    let q: Vec<f64> = qp.gradient.iter().copied().collect();
+    let cones = [NonnegativeConeT(m)];
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings).ok()?;
+    solver.solve();
+    QpStatus::from(solver.solution.status)
+        .solved()
+        .then(|| DVector::from_column_slice(&solver.solution.x))
+}

@@ -1,9 +1,8 @@
 //! The dual active-set QP: a textbook optimum, the KKT conditions and clarabel's answer on random
 //! QPs, degenerate rows, and infeasible rows.
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
-use gaitlab_planner::dense_qp::{solve, DenseQp, DenseQpError};
+use clarabel::solver::DefaultSettings;
+use gaitlab_planner::dense_qp::{solve, solve_by_clarabel, DenseQp, DenseQpError};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -73,27 +72,12 @@ fn clarabel_reference(
     normals: &DMatrix<f64>,
     lower: &[f64],
 ) -> DVector<f64> {
-    let (n, m) = (g.nrows(), normals.ncols());
-    let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
-    for j in 0..n {
-        for i in 0..=j {
-            pr.push(i);
-            pc.push(j);
-            pv.push(g[(i, j)]);
-        }
-    }
-    let p = CscMatrix::new_from_triplets(n, n, pr, pc, pv);
-    // Nᵀx ≥ b  ⇔  −Nᵀx + s = −b, s ≥ 0.
-    let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    for i in 0..m {
-        for j in 0..n {
-            ar.push(i);
-            ac.push(j);
-            av.push(-normals[(j, i)]);
-        }
-    }
-    let am = CscMatrix::new_from_triplets(m, n, ar, ac, av);
-    let b: Vec<f64> = lower.iter().map(|v| -v).collect();
+    let qp = DenseQp {
+        hessian: g,
+        gradient: a,
+        normals,
+        lower,
+    };
     let settings = DefaultSettings {
         verbose: false,
         tol_gap_abs: 1e-12,
@@ -101,14 +85,7 @@ fn clarabel_reference(
         tol_feas: 1e-12,
         ..DefaultSettings::default()
     };
-    let q: Vec<f64> = a.iter().copied().collect();
-    let mut s = DefaultSolver::new(&p, &q, &am, &b, &[NonnegativeConeT(m)], settings).unwrap();
-    s.solve();
-    assert!(matches!(
-        s.solution.status,
-        SolverStatus::Solved | SolverStatus::AlmostSolved
-    ));
-    DVector::from_column_slice(&s.solution.x)
+    solve_by_clarabel(&qp, settings).expect("clarabel solves it")
 }
 
 /// Asserts the KKT conditions of `solve`'s answer to 1e-11 and a non-trivial active set

@@ -131,19 +131,18 @@ fn quadratic_form(h: &CscMatrix<f64>, d: &[f64]) -> f64 {
     sum
 }
 
-/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
-/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
-/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
-/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
-/// is what the merit function measures. Equality rows stay hard.
-fn solve_qp(
+/// A bound row of the QP: (row, variable, sign of the variable in the row).
+type BoundRow = (usize, usize, f64);
+
+/// The QP's constraint rows in clarabel's form A [d; t] + s = b: the equalities (zero cone),
+/// then (nonnegative cone) g_I + J_I d + t ≥ 0, t ≥ 0 and the finite bounds of x + d; the
+/// bound rows as (row, variable, sign) for their multipliers.
+fn elastic_constraints(
     nlp: &dyn Nlp,
     x: &[f64],
     p: &Point,
-    hessian: &CscMatrix<f64>,
     bounds: &Bounds,
-    elastic: f64,
-) -> Step {
+) -> (CscMatrix<f64>, Vec<f64>, Vec<BoundRow>) {
     let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
     let (lo, hi) = bounds;
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
@@ -188,6 +187,25 @@ fn solve_qp(
         }
     }
     let a = CscMatrix::new_from_triplets(row, n + ni, ar, ac, av);
+    (a, b, bound_rows)
+}
+
+/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
+/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
+/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
+/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
+/// is what the merit function measures. Equality rows stay hard.
+fn solve_qp(
+    nlp: &dyn Nlp,
+    x: &[f64],
+    p: &Point,
+    hessian: &CscMatrix<f64>,
+    bounds: &Bounds,
+    elastic: f64,
+) -> Step {
+    let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
+    let (a, b, bound_rows) = elastic_constraints(nlp, x, p, bounds);
+    let row = a.m;
     let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(row - ne)];
     let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
     for j in 0..n {

@@ -1,0 +1,164 @@
+//! Rows at the impacts and the step's ends: the heel strike's reset (Eq. 5), the impulse-free
+//! toe strike with periodicity and relabel, and the kinematic equalities (stance toe, phase
+//! range, guards).
+
+use super::*;
+
+impl GaitProblem {
+    /// M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0 and J q̇⁺ = 0 for held rows `set`. `dq_plus_column(i)` is the
+    /// variable holding component i of q̇⁺; q, q̇⁻ are those of point `pre` of domain `d`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn impact_rows(
+        &self,
+        x: &[f64],
+        rows: &mut Rows,
+        set: &ContactSet,
+        d: &DomainLayout,
+        pre: usize,
+        dq_plus_column: &dyn Fn(usize) -> usize,
+        impulse: usize,
+    ) {
+        let nf = set.rows.len();
+        let q = self.q_at(x, d, pre);
+        let dqm = self.dq_at(x, d, pre);
+        let dqp = VectorQ::from_fn(|i, _| x[dq_plus_column(i)]);
+        let mut z1 = PointVariables::zeros();
+        let mut z0 = PointVariables::zeros();
+        let mut z2 = PointVariables::zeros();
+        for i in 0..9 {
+            z0[i] = q[i];
+            z1[i] = q[i];
+            z2[i] = q[i];
+            z1[point::DDQ.start + i] = dqp[i] - dqm[i];
+            z2[point::DDQ.start + i] = dqp[i];
+        }
+        for k in 0..nf {
+            z1[point::LAMBDA.start + k] = x[impulse + k];
+        }
+        let (r1, j1) = point_residual_jacobian(&self.model, set, &z1);
+        let (r0, j0) = point_residual_jacobian(&self.model, set, &z0);
+        let (r2, j2) = point_residual_jacobian(&self.model, set, &z2);
+        rows.nonlinear();
+        for i in 0..9 {
+            let mut e = Vec::with_capacity(27 + nf);
+            for j in 0..9 {
+                e.push((d.q(pre, j), j1[(i, j)] - j0[(i, j)]));
+                e.push((dq_plus_column(j), j1[(i, 18 + j)]));
+                e.push((d.dq(pre, j), -j1[(i, 18 + j)]));
+            }
+            for k in 0..nf {
+                e.push((impulse + k, j1[(i, 33 + k)]));
+            }
+            rows.push(r1[i] - r0[i], &e);
+        }
+        for r in 0..nf {
+            let mut e = Vec::with_capacity(18);
+            for j in 0..9 {
+                e.push((d.q(pre, j), j2[(9 + r, j)]));
+                e.push((dq_plus_column(j), j2[(9 + r, 18 + j)]));
+            }
+            rows.push(r2[9 + r], &e);
+        }
+    }
+
+    pub(super) fn heel_strike_rows(&self, x: &[f64], rows: &mut Rows) {
+        let (u, o) = (
+            self.layout.domain(Domain::UA),
+            self.layout.domain(Domain::OA),
+        );
+        rows.linear();
+        for i in 0..9 {
+            let (co, cu) = (o.q(0, i), u.q(u.last(), i));
+            rows.push(x[co] - x[cu], &[(co, 1.0), (cu, -1.0)]);
+        }
+        let plus = |i: usize| o.dq(0, i);
+        self.impact_rows(
+            x,
+            rows,
+            Domain::OA.contacts(),
+            u,
+            u.last(),
+            &plus,
+            self.layout.impulse_heel,
+        );
+    }
+
+    pub(super) fn toe_strike_rows(&self, x: &[f64], rows: &mut Rows) {
+        let (o, f) = (
+            self.layout.domain(Domain::OA),
+            self.layout.domain(Domain::FA),
+        );
+        let l = self.layout.step_length;
+        rows.linear();
+        for i in 0..9 {
+            let (cf, co) = (f.q(0, i), o.q(o.last(), relabel_index(i)));
+            let shift = if i == 0 { x[l] } else { 0.0 };
+            let mut e = vec![(cf, 1.0), (co, -1.0)];
+            if i == 0 {
+                e.push((l, 1.0));
+            }
+            rows.push(x[cf] - x[co] + shift, &e);
+        }
+        // Impulse-free toe strike: q̇ continuous through the relabel, the toe arriving at rest.
+        for i in 0..9 {
+            let (cf, co) = (f.dq(0, i), o.dq(o.last(), relabel_index(i)));
+            rows.push(x[cf] - x[co], &[(cf, 1.0), (co, -1.0)]);
+        }
+        let p = o.last();
+        let (q, dq) = (self.q_at(x, o, p), self.dq_at(x, o, p));
+        let cd = contact_derivatives(&self.model, ContactPoint::SwToe, &q, &dq, &VectorQ::zeros());
+        let e: Vec<(usize, f64)> = (0..9)
+            .flat_map(|j| [(o.q(p, j), cd.dv_dq[(1, j)]), (o.dq(p, j), cd.J[(1, j)])])
+            .collect();
+        rows.nonlinear();
+        rows.push(cd.v[1], &e);
+    }
+
+    /// A contact point's height or x at point p as a row (value − offset).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn point_row(
+        &self,
+        x: &[f64],
+        rows: &mut Rows,
+        d: &DomainLayout,
+        p: usize,
+        c: ContactPoint,
+        axis: usize,
+        offset: f64,
+    ) {
+        let q = self.q_at(x, d, p);
+        let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros()).contact(&self.model, c);
+        let e: Vec<(usize, f64)> = (0..9).map(|j| (d.q(p, j), pk.J[(axis, j)])).collect();
+        rows.push(pk.p[axis] - offset, &e);
+    }
+
+    pub(super) fn kinematic_equality_rows(&self, x: &[f64], rows: &mut Rows) {
+        let f = self.layout.domain(Domain::FA);
+        rows.nonlinear();
+        self.point_row(x, rows, f, 0, ContactPoint::StToe, 0, 0.0);
+        for d in &self.layout.domains {
+            for (p, var) in [(0, d.theta_plus), (d.last(), d.theta_minus)] {
+                // θ_var − θ(q) with θ = x_b − x_st_toe.
+                let q = self.q_at(x, d, p);
+                let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros())
+                    .contact(&self.model, ContactPoint::StToe);
+                let mut e = vec![(var, 1.0)];
+                for j in 0..9 {
+                    let dtheta = if j == 0 { 1.0 } else { 0.0 } - pk.J[(0, j)];
+                    e.push((d.q(p, j), -dtheta));
+                }
+                rows.nonlinear();
+                rows.push(x[var] - (q[0] - pk.p.x), &e);
+            }
+        }
+        rows.linear();
+        let heel_z = f.lambda(f.last(), 1);
+        rows.push(x[heel_z], &[(heel_z, 1.0)]);
+        let u = self.layout.domain(Domain::UA);
+        rows.nonlinear();
+        self.point_row(x, rows, u, u.last(), ContactPoint::SwHeel, 1, 0.0);
+        let o = self.layout.domain(Domain::OA);
+        rows.nonlinear();
+        self.point_row(x, rows, o, o.last(), ContactPoint::SwToe, 1, 0.0);
+    }
+}

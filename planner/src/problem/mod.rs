@@ -1,0 +1,354 @@
+//! The gait problem of SPEC §7 as a sparse NLP: Hermite–Simpson collocation of FA → UA → OA,
+//! transcribed on the constraint manifold.
+//!
+//! Every collocation point carries (q, q̇, q̈, u, λ) and satisfies the full-order dynamics and
+//! held-contact accelerations, the held contacts' positions and velocities, and y = ẏ = ÿ = 0.
+//! In FA and OA there are as many outputs plus held rows as coordinates (6 + 3 = 5 + 4 = 9), so
+//! these rows fix (q, q̇, q̈) at every point from α and t alone: the motion needs no integration
+//! and the points carry no collocation defects (defects there would repeat, up to the
+//! discretization error, what the outputs already fix, which is what made the first
+//! transcription's Jacobian nearly rank deficient and its multipliers reach 1e7). In UA one
+//! degree of freedom is free, the hip's x (θ = x_b when the stance toe is at x = 0); its
+//! Hermite–Simpson defects in (x_b, ẋ_b) integrate the zero dynamics. This departs from SPEC §7
+//! note 4 (y at nodes, ÿ at midpoints, defects on the full state) for that reason; the full-order
+//! dynamics still hold at every point.
+//!
+//! Equality rows, in this order:
+//! 1. dynamics and held-contact acceleration at every point (Eqs. 2–3), `r(z_p) = 0`;
+//! 2. UA's Hermite–Simpson defects of x_b (h = T_U/N):
+//!    `s_c = (s_a + s_b)/2 + h/8 (ṡ_a − ṡ_b)`, `s_b − s_a = h/6 (ṡ_a + 4ṡ_c + ṡ_b)` for s = x_b, ẋ_b;
+//! 3. held contacts at every point after a domain's first: position equal to the first point's,
+//!    velocity zero (the first point's come from the previous domain, its guard or its impact);
+//! 4. FA → UA continuity of (q, q̇);
+//! 5. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
+//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, `q̇_F,0 = relabel(q̇_O,N)` and
+//!    the swing toe arriving at rest. The toe strike is impulse-free, necessarily: the swing heel
+//!    is already held in OA, so the impact could only stop the toe's vertical velocity, and any
+//!    such impulse changes ẋ_b, which impact invariance (Eq. 12: ẋ_b = v both before, in OA, and
+//!    after, in FA) forbids. Written with impulses and a released-toe separation row (first
+//!    version), the equalities pinned the impulse at 0 exactly and made those rows linearly
+//!    dependent on them (measured: the separation row lay in the equality rows' span to 1e-15);
+//!    a transversal-toe-strike row could never hold;
+//! 7. the stance toe at x = 0 at the start of the step;
+//! 8. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
+//! 9. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
+//! 10. virtual constraints with x_d(t) = v t + x_0: y = ẏ = ÿ = 0 at every point; at a domain's
+//!     first point, y = ẏ = 0 is impact invariance (Eq. 12).
+//!
+//! Inequality rows (≥ 0): friction cones at every point (FA's whole-foot cone), clearance of every
+//! free foot point (the swing toe ≥ 0.03 m at the end of FA), admissible impacts (impulses in
+//! their cones), a transversal heel strike (the heel descending at ≥ 0.01 m/s). Bounds: joint and torque limits, normal forces ≥ 0,
+//! durations and step length.
+//!
+//! Redundant rows left out (SPEC §7 notes 1–3): contact positions and velocities at domain starts
+//! already implied by a guard, an impact row or a contact held in the previous domain; the speed
+//! row L = vT (implied by x_b = x_d at both ends and periodicity); the FA heel's normal-force bound
+//! at the FA → UA guard; clearance rows of points that are on the ground by construction.
+#![allow(non_snake_case)]
+
+mod cost;
+mod dynamics;
+mod impact;
+mod inequalities;
+mod virtual_constraints;
+
+use gaitlab_sim::control::outputs::{outputs_at, tracks_global_position, DesiredPosition};
+use gaitlab_sim::model::derivatives::{
+    contact_derivatives, point, point_residual_jacobian, point_residuals, ContactVelocity,
+    PointVariables, VelocityKinematics,
+};
+use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::topology::ContactPoint;
+use gaitlab_sim::topology::ContactSet;
+use gaitlab_sim::{Domain, RobotModel, VectorQ};
+use nalgebra::DMatrix;
+use num_dual::DualSVec64;
+use rayon::prelude::*;
+
+use crate::layout::{DomainLayout, Layout};
+use crate::nlp::{HessianBlock, Nlp};
+use crate::sqp::{Globalization, SqpSettings, StepSpace};
+
+/// Problem data of one gait optimization (immutable).
+#[derive(Clone, Debug)]
+pub struct GaitProblem {
+    pub model: RobotModel,
+    /// v (m/s) and x_0 (m) of x_d(t) = v t + x_0.
+    pub speed: f64,
+    pub x0: f64,
+    pub layout: Layout,
+    /// [lower, upper] of T_F, T_U, T_O (s) and of L (m).
+    pub duration_bounds: [[f64; 2]; 3],
+    pub step_length_bounds: [f64; 2],
+    /// Swing-toe height at the end of FA (m).
+    pub toe_clearance: f64,
+    /// Least downward speed of the heel just before it strikes (m/s). SPEC §7 asks only for an
+    /// admissible impact, whose cost optimum is a grazing touch-down (zero impulse, zero normal
+    /// velocity): a degenerate vertex of the NLP and a guard the simulator can miss, since the
+    /// hybrid model assumes guards are crossed transversally. A small margin keeps both well posed.
+    pub landing_speed: f64,
+    /// Least height of the swing heel at FA's collocation points (m). SPEC §7 asks for a clearance
+    /// of 0, and the cost optimum lets the swing heel skim the ground late in FA so that it lands
+    /// softly; but between FA's nodes (0.14 s apart at 0.10 m/s) the closed loop follows the
+    /// virtual constraints, not the collocation polynomials, and there it dipped 0.19 mm below
+    /// the ground (measured on F1's v0.10, which `verify` then rejects). 1 mm covers that
+    /// sampling error; the heel's own strike is in UA, which this leaves alone.
+    pub swing_heel_clearance: f64,
+    /// Margins the plan keeps from the robot's limits (see [`Margins`]).
+    pub margins: Margins,
+    n_eq: usize,
+    n_ineq: usize,
+    elements: Vec<Option<usize>>,
+    blocks: RowBlocks,
+}
+
+/// (block name, first row) of each block of constraint rows, in order.
+type RowBlocks = Vec<(&'static str, usize)>;
+
+/// The blocks of constraint rows in their order, by name: the equality blocks first
+/// ([`EQUALITY_BLOCKS`] of them), then the inequality blocks.
+type RowBlock = fn(&GaitProblem, &[f64], &mut Rows);
+const ROW_BLOCKS: [(&str, RowBlock); 11] = [
+    ("dynamics", GaitProblem::dynamics_rows),
+    ("UA x_b defects", GaitProblem::collocation_rows),
+    ("held contacts", GaitProblem::held_contact_rows),
+    ("FA-UA continuity", GaitProblem::junction_rows),
+    ("heel strike", GaitProblem::heel_strike_rows),
+    ("toe strike and periodicity", GaitProblem::toe_strike_rows),
+    (
+        "toe x, phase range, guards",
+        GaitProblem::kinematic_equality_rows,
+    ),
+    ("virtual constraints", GaitProblem::output_rows),
+    ("friction", GaitProblem::friction_rows),
+    ("clearance", GaitProblem::clearance_rows),
+    (
+        "impact admissibility",
+        GaitProblem::impact_admissibility_rows,
+    ),
+];
+const EQUALITY_BLOCKS: usize = 8;
+
+/// One point's rows: each row's value and its Jacobian entries (variable, derivative).
+type PointRows = Vec<(f64, Vec<(usize, f64)>)>;
+
+/// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
+struct Rows<'a> {
+    g: &'a mut Vec<f64>,
+    jac: Option<&'a mut Vec<(usize, usize, f64)>>,
+    elements: Vec<Option<usize>>,
+    element: Option<usize>,
+    next_element: usize,
+    blocks: RowBlocks,
+}
+
+impl Rows<'_> {
+    fn push(&mut self, value: f64, entries: &[(usize, f64)]) {
+        let r = self.g.len();
+        self.g.push(value);
+        if let Some(j) = self.jac.as_mut() {
+            j.extend(entries.iter().map(|&(c, v)| (r, c, v)));
+        }
+        self.elements.push(self.element);
+    }
+    /// Whether the Jacobian is wanted (a line-search trial needs only the values).
+    fn derivatives(&self) -> bool {
+        self.jac.is_some()
+    }
+    /// Following rows form one new nonlinear element.
+    fn nonlinear(&mut self) {
+        self.element = Some(self.next_element);
+        self.next_element += 1;
+    }
+    /// Following rows belong to the block `name`.
+    fn block(&mut self, name: &'static str) {
+        self.blocks.push((name, self.g.len()));
+    }
+    /// Following rows are linear.
+    fn linear(&mut self) {
+        self.element = None;
+    }
+}
+
+/// The outputs of a domain in f64 (at most 6).
+type OutputVector = nalgebra::SVector<f64, 6>;
+
+/// Whether the output row (kind 0: y, 1: ẏ, 2: ÿ; output i) at point p of `domain` is left out:
+/// FA's ẋ_b = v at its start repeats OA's at its end (q̇ is continuous through the
+/// impulse-free toe strike).
+fn repeats_oa_end(domain: Domain, p: usize, kind: usize, i: usize) -> bool {
+    domain == Domain::FA && p == 0 && kind == 1 && i == 0
+}
+
+/// Relabel permutation of q (SPEC §1).
+fn relabel_index(i: usize) -> usize {
+    match i {
+        3..=5 => i + 3,
+        6..=8 => i - 3,
+        _ => i,
+    }
+}
+
+/// Simpson weight of point p (in units of the interval length h).
+fn simpson_weight(p: usize, last: usize) -> f64 {
+    if p % 2 == 1 {
+        4.0 / 6.0
+    } else if p == 0 || p == last {
+        1.0 / 6.0
+    } else {
+        2.0 / 6.0
+    }
+}
+
+/// What the plan leaves unused of the robot's limits, so that the closed loop has room away
+/// from the orbit: the friction cones (contact forces and impact impulses) use μ (1 − `friction`),
+/// the torque bounds |u_i| ≤ u_max,i (1 − `torque`) (fractions in [0, 1)), every joint stays
+/// `joint` rad inside its limits and both knees `knee` rad above their lower limit (either below
+/// half the narrowest range). By default only the knee margin is set, to [`KNEE_MARGIN`]; with
+/// it 0 the problem is SPEC §7's P1 to the letter.
+///
+/// Why a knee margin: planar7's knee limit is 0 rad, the straight leg, where the stance leg's
+/// Jacobian loses rank and so does the decoupling matrix of the paper's controller. A gait the
+/// controller cannot track is no gait, but SPEC's problem has optima on or near that limit:
+/// - at 0.10 m/s, on it: walked, the closed loop's torques grow without bound as the knee
+///   straightens (measured: FA lost its heel at 0.45 s instead of 1.22 s);
+/// - P1 itself, from its seed, came within 0.044 rad (cost 6 899). It walks its own orbit, but
+///   from the paper's 5 cm initial error, and on a ground 1 mm lower, the decoupling matrix
+///   turns singular in the first OA (a model failure).
+///
+/// With 0.05 rad P1 converges (cost 8 614) and walks from 5 cm, and F1 built from it has all
+/// nine members verified and stable (README).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Margins {
+    pub friction: f64,
+    pub torque: f64,
+    pub joint: f64,
+    pub knee: f64,
+}
+
+/// The default knee margin (rad): see [`Margins`].
+pub const KNEE_MARGIN: f64 = 0.05;
+
+impl Default for Margins {
+    fn default() -> Self {
+        Margins {
+            friction: 0.0,
+            torque: 0.0,
+            joint: 0.0,
+            knee: KNEE_MARGIN,
+        }
+    }
+}
+
+impl GaitProblem {
+    /// P1 of SPEC §7 with `intervals` per domain and Bézier `order`, at speed `speed` and x_0.
+    pub fn new(
+        model: RobotModel,
+        speed: f64,
+        x0: f64,
+        intervals: usize,
+        order: usize,
+    ) -> GaitProblem {
+        let mut p = GaitProblem {
+            model,
+            speed,
+            x0,
+            layout: Layout::new(intervals, order),
+            duration_bounds: [[0.2, 1.5], [0.05, 0.6], [0.05, 0.6]],
+            step_length_bounds: [0.1, 0.6],
+            toe_clearance: 0.03,
+            landing_speed: 0.01,
+            swing_heel_clearance: 1e-3,
+            margins: Margins::default(),
+            n_eq: 0,
+            n_ineq: 0,
+            elements: Vec::new(),
+            blocks: Vec::new(),
+        };
+        let x = vec![0.1; p.layout.n];
+        let mut g = Vec::new();
+        let (n_eq, elements, blocks) = p.rows(&x, &mut g, None);
+        p.blocks = blocks;
+        p.n_eq = n_eq;
+        p.n_ineq = g.len() - n_eq;
+        p.elements = elements;
+        p
+    }
+
+    /// The SQP settings `gaitlab plan` solves gait problems with (README, "Solver"): the cost
+    /// (O(1e4) in SI units) scaled by 1e-3 to O(10) like the rows, and per step space its
+    /// measured best line search and proximal term. Reduced: the ℓ1 merit function, and
+    /// 1e-3·I added to the first reduced Hessian; P1 from its seed converged at cost
+    /// 13 635 / 10 997 / 10 368 / 8 893 with 1e-1 / 1e-2 / 3e-3 / 1e-3 and failed with 1e-4
+    /// (the flat optimum has many local minima; a small term explores further). Full: the filter
+    /// and a 1e-2 proximal term.
+    pub fn sqp_settings(space: StepSpace, max_iterations: usize) -> SqpSettings {
+        let (globalization, proximal) = match space {
+            StepSpace::Reduced => (Globalization::Merit, 1e-3),
+            StepSpace::Full => (Globalization::Filter, 1e-2),
+        };
+        SqpSettings {
+            max_iterations,
+            proximal,
+            objective_scale: 1e-3,
+            globalization,
+            space,
+            ..SqpSettings::default()
+        }
+    }
+
+    /// The block a constraint row belongs to and its index within the block.
+    pub fn row_label(&self, row: usize) -> (&'static str, usize) {
+        let &(name, first) = self
+            .blocks
+            .iter()
+            .rev()
+            .find(|&&(_, first)| first <= row)
+            .expect("row 0 starts the first block");
+        (name, row - first)
+    }
+
+    fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {
+        let mut z = PointVariables::zeros();
+        let o = d.points[p];
+        for j in 0..d.point_width() {
+            z[j] = x[o + j];
+        }
+        z
+    }
+
+    fn q_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
+        VectorQ::from_column_slice(&x[d.part(p, point::Q)])
+    }
+
+    fn dq_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> VectorQ {
+        VectorQ::from_column_slice(&x[d.part(p, point::DQ)])
+    }
+
+    /// Evaluates every row; returns the number of equality rows and the element ids.
+    fn rows(
+        &self,
+        x: &[f64],
+        g: &mut Vec<f64>,
+        jac: Option<&mut Vec<(usize, usize, f64)>>,
+    ) -> (usize, Vec<Option<usize>>, RowBlocks) {
+        g.clear();
+        let mut rows = Rows {
+            g,
+            jac,
+            elements: Vec::new(),
+            element: None,
+            next_element: 0,
+            blocks: Vec::new(),
+        };
+        let mut n_eq = 0;
+        for (k, &(name, block)) in ROW_BLOCKS.iter().enumerate() {
+            if k == EQUALITY_BLOCKS {
+                n_eq = rows.g.len();
+            }
+            rows.block(name);
+            block(self, x, &mut rows);
+        }
+        (n_eq, rows.elements, rows.blocks)
+    }
+}

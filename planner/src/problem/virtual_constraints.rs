@@ -1,0 +1,191 @@
+//! The virtual-constraint rows: y = ẏ = ÿ = 0 at every point with x_d(t) = v t + x_0 (impact
+//! invariance, Eq. 12, at a domain's first point).
+
+use super::*;
+
+impl GaitProblem {
+    /// Time of point p of domain d: t = Σ_{d' < d} T_d' + p/(2N) T_d.
+    pub(super) fn time_coefficients(&self, d: Domain, p: usize) -> Vec<(usize, f64)> {
+        let n = self.layout.intervals as f64;
+        Domain::ALL
+            .iter()
+            .take(d as usize + 1)
+            .map(|&k| {
+                let c = if k == d { p as f64 / (2.0 * n) } else { 1.0 };
+                (self.layout.domain(k).duration, c)
+            })
+            .collect()
+    }
+
+    /// The virtual constraints' rows. Dual numbers over q, q̇, θ⁺, θ⁻ and t (21 directions): ÿ is
+    /// affine in q̈ with ∂ÿ/∂q̈ = H, which needs no dual part, and α enters affinely (below).
+    pub(super) fn output_rows(&self, x: &[f64], rows: &mut Rows) {
+        let alphas: Vec<Vec<Vec<f64>>> = self
+            .layout
+            .domains
+            .iter()
+            .map(|d| {
+                (0..d.alpha_rows)
+                    .map(|r| (0..d.alpha_len).map(|k| x[d.alpha_index(r, k)]).collect())
+                    .collect()
+            })
+            .collect();
+        if !rows.derivatives() {
+            for (d, alpha) in self.layout.domains.iter().zip(&alphas) {
+                for p in 0..d.points.len() {
+                    let tc = self.time_coefficients(d.domain, p);
+                    let t: f64 = tc.iter().map(|&(i, c)| c * x[i]).sum();
+                    self.output_values(x, d, p, t, alpha, rows);
+                }
+            }
+            return;
+        }
+        // The points' rows are independent: computed on both threads, pushed in order.
+        let points: Vec<(usize, usize)> = (0..self.layout.domains.len())
+            .flat_map(|k| (0..self.layout.domains[k].points.len()).map(move |p| (k, p)))
+            .collect();
+        let per_point: Vec<PointRows> = points
+            .par_iter()
+            .with_min_len(8)
+            .map(|&(k, p)| self.output_point_rows(x, &self.layout.domains[k], p, &alphas[k]))
+            .collect();
+        for point_rows in per_point {
+            rows.nonlinear();
+            for (value, entries) in point_rows {
+                rows.push(value, &entries);
+            }
+        }
+    }
+
+    /// The virtual-constraint rows of point p (y, ẏ, ÿ of every output, less those that repeat
+    /// OA's end) with their Jacobian entries.
+    pub(super) fn output_point_rows(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        alpha: &[Vec<f64>],
+    ) -> PointRows {
+        type D = DualSVec64<21>;
+        let dom = d.domain;
+        let skip = tracks_global_position(dom) as usize;
+        let n_out = d.alpha_rows + skip;
+        let tc = self.time_coefficients(dom, p);
+        let t: f64 = tc.iter().map(|&(i, c)| c * x[i]).sum();
+        let var = |i: usize, dir: usize| D::from_re(x[i]).derivative(dir);
+        let q: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.q(p, i), i));
+        let dq: VectorQ<D> = VectorQ::from_fn(|i, _| var(d.dq(p, i), 9 + i));
+        let ddq: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(x[d.ddq(p, i)]));
+        let range = (var(d.theta_plus, 18), var(d.theta_minus, 19));
+        let td = D::from_re(t).derivative(20);
+        let xd = DesiredPosition {
+            x: td * self.speed + D::from_re(self.x0),
+            dx: D::from_re(self.speed),
+            ddx: D::from_re(0.0),
+        };
+        let out = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
+        let ddy = out.H * ddq + out.drift;
+        // ∂/∂α_{i,k}: the outputs are affine in α, so differences with unit α are exact.
+        let f64_out = |a: &[Vec<f64>]| self.output_values_at(x, d, p, t, a);
+        let zero = vec![vec![0.0; d.alpha_len]; d.alpha_rows];
+        let base = f64_out(&zero);
+        let unit: Vec<_> = (0..d.alpha_len)
+            .map(|k| {
+                let a: Vec<Vec<f64>> = (0..d.alpha_rows)
+                    .map(|_| {
+                        (0..d.alpha_len)
+                            .map(|j| if j == k { 1.0 } else { 0.0 })
+                            .collect()
+                    })
+                    .collect();
+                f64_out(&a)
+            })
+            .collect();
+        let mut point_rows = Vec::with_capacity(3 * n_out);
+        // (kind 0: y, 1: ẏ, 2: ÿ)
+        for kind in 0..3 {
+            for i in 0..n_out {
+                if repeats_oa_end(dom, p, kind, i) {
+                    continue;
+                }
+                let v = match kind {
+                    0 => out.y[i],
+                    1 => out.dy[i],
+                    _ => ddy[i],
+                };
+                let eps = v.eps.unwrap_generic(nalgebra::Const::<21>, nalgebra::U1);
+                let mut e = Vec::with_capacity(40);
+                for j in 0..9 {
+                    let by_ddq = if kind == 2 { out.H[(i, j)].re } else { 0.0 };
+                    e.push((d.q(p, j), eps[j]));
+                    e.push((d.dq(p, j), eps[9 + j]));
+                    e.push((d.ddq(p, j), by_ddq));
+                }
+                e.push((d.theta_plus, eps[18]));
+                e.push((d.theta_minus, eps[19]));
+                for &(ti, c) in &tc {
+                    e.push((ti, eps[20] * c));
+                }
+                if i >= skip {
+                    for (k, unit_k) in unit.iter().enumerate() {
+                        let pick = |o: &(OutputVector, OutputVector, OutputVector)| {
+                            let (y, dy, ddy) = o;
+                            match kind {
+                                0 => y[i],
+                                1 => dy[i],
+                                _ => ddy[i],
+                            }
+                        };
+                        e.push((d.alpha_index(i - skip, k), pick(unit_k) - pick(&base)));
+                    }
+                }
+                point_rows.push((v.re, e));
+            }
+        }
+        point_rows
+    }
+
+    /// (y, ẏ, ÿ) of the outputs at point p (time t) with coefficients α, in f64.
+    pub(super) fn output_values_at(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        t: f64,
+        alpha: &[Vec<f64>],
+    ) -> (OutputVector, OutputVector, OutputVector) {
+        let xd = DesiredPosition {
+            x: self.speed * t + self.x0,
+            dx: self.speed,
+            ddx: 0.0,
+        };
+        let range = (x[d.theta_plus], x[d.theta_minus]);
+        let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+        let o = outputs_at(&self.model, d.domain, alpha, range, &q, &dq, &xd);
+        let ddq = VectorQ::from_column_slice(&x[d.part(p, point::DDQ)]);
+        (o.y, o.dy, o.H * ddq + o.drift)
+    }
+
+    /// [`GaitProblem::output_rows`]' values at point p, without derivatives: the same rows in
+    /// the same order.
+    pub(super) fn output_values(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        t: f64,
+        alpha: &[Vec<f64>],
+        rows: &mut Rows,
+    ) {
+        let n_out = d.alpha_rows + tracks_global_position(d.domain) as usize;
+        let (y, dy, ddy) = self.output_values_at(x, d, p, t, alpha);
+        rows.nonlinear();
+        for (kind, values) in [y, dy, ddy].iter().enumerate() {
+            for (i, &v) in values.iter().enumerate().take(n_out) {
+                if !repeats_oa_end(d.domain, p, kind, i) {
+                    rows.push(v, &[]);
+                }
+            }
+        }
+    }
+}
