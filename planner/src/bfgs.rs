@@ -2,7 +2,10 @@
 //! constraint part (Griewank–Toint partial separability). Each block stays PSD (Powell damping),
 //! and the sum keeps the problem's sparsity, which clarabel needs as an explicit matrix. The
 //! damped update ([`damped_update`]) and the eigenvalue clipping ([`clip_eigenvalues`]) are also
-//! the reduced space's.
+//! the reduced space's. Hand-written rather than a library's: the blocks live inside the
+//! problem's sparsity pattern (clarabel needs H as an explicit sparse matrix) and the reduced
+//! space updates a dense r × r matrix in place; the update is the O(r²) textbook formula, which
+//! nalgebra's products already run (`benches/plan.rs` times the solves that use it).
 
 use std::collections::BTreeSet;
 

@@ -12,6 +12,11 @@
 //! O(mn) per addition to find the next violated row (less: rows that certainly hold since the
 //! last full product are skipped). For the reduced SQP's QP (n ≈ 80, m ≈ 2000,
 //! a few dozen active rows) that is far below an interior-point method's O(mn²) per iteration.
+//!
+//! Why not a library: `benches/qp.rs` solves a strictly convex QP of that shape (r = 80,
+//! m = 2000, 78 rows active at the solution) both ways. Measured (2 shared cores): this method
+//! 70 ms (338 active-set changes), clarabel's interior-point method 2.05 s, the same x to
+//! 1.5e-9. clarabel stays the reduced space's fallback ([`solve_by_clarabel`] poses the same QP).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};

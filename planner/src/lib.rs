@@ -15,7 +15,8 @@
 //! Errors before or after a solve are [`error::PlannerError`]. Status: the NLP interface ([`nlp`]), the SQP ([`sqp`]) with its reduced-space step on the
 //! equality Jacobian's null space ([`coordinate_basis`], [`nullspace`], [`dense_qp`]) and its
 //! full-space step, the finite-difference checker ([`check`]), the gait problem on the constraint
-//! manifold ([`problem`]), its seed and warm start ([`seed`]) and the gait-file writer
+//! manifold ([`problem`]), its seed and warm start ([`seed`]), the continuation in speed from the seed
+//! ([`continuation`]) and the gait-file writer
 //! ([`solution`]) are written and tested. Benchmark P1 converges from its seed in 19 iterations,
 //! about 0.45 s (see the README).
 
