@@ -6,7 +6,8 @@
 //! a second thread running, a TLB shoot-down interrupt to the other core. Measured with `perf` on
 //! the 0.25 m/s warm start: 9 % of the samples in page faults and 3.7 % in TLB flushes, against
 //! 5 % and 0.9 % with the thresholds below (set through `GLIBC_TUNABLES` for that measurement).
-//! The memory is kept for reuse instead.
+//! The memory is kept for reuse instead. Still needed: `cargo bench --bench plan` without it
+//! takes 808 / 702 / 350 ms for its three cases against 732 / 438 / 201 ms with it.
 
 /// Blocks below this size come from the heap, whose free memory is kept.
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
