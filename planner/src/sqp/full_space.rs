@@ -8,12 +8,11 @@
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT,
-    ZeroConeT,
+    DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SupportedConeT, ZeroConeT,
 };
 
-use super::{Bounds, Point, Step, StepModel};
-use crate::bfgs::PartitionedBfgs;
+use super::{Bounds, Point, QpStatus, Step, StepModel};
+use crate::bfgs::{clip_eigenvalues, PartitionedBfgs};
 use crate::nlp::{HessianBlock, Nlp};
 
 /// The full-space model's state across iterations.
@@ -67,13 +66,7 @@ impl StepModel for FullSpaceQp {
         loop {
             let hessian = convexified_hessian(nlp.n(), &self.blocks, self.proximal);
             let mut step = solve_qp(nlp, x, p, &hessian, bounds, elastic);
-            let failed = matches!(
-                step.status,
-                SolverStatus::NumericalError
-                    | SolverStatus::InsufficientProgress
-                    | SolverStatus::MaxIterations
-            );
-            if failed && self.proximal < self.max_proximal {
+            if step.status == QpStatus::Stalled && self.proximal < self.max_proximal {
                 self.proximal = (self.proximal * 100.0).min(self.max_proximal);
                 continue;
             }
@@ -106,11 +99,7 @@ impl StepModel for FullSpaceQp {
 fn convexified_hessian(n: usize, blocks: &[HessianBlock], proximal: f64) -> CscMatrix<f64> {
     let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
     for b in blocks {
-        let eig = b.values.clone().symmetric_eigen();
-        let clipped = eig.eigenvalues.map(|l| l.max(0.0));
-        let psd = &eig.eigenvectors
-            * nalgebra::DMatrix::from_diagonal(&clipped)
-            * eig.eigenvectors.transpose();
+        let psd = clip_eigenvalues(b.values.clone(), |_| 0.0);
         for (a, &r) in b.indices.iter().enumerate() {
             for (c, &s) in b.indices.iter().enumerate() {
                 if r <= s && psd[(a, c)] != 0.0 {
@@ -142,19 +131,18 @@ fn quadratic_form(h: &CscMatrix<f64>, d: &[f64]) -> f64 {
     sum
 }
 
-/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
-/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
-/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
-/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
-/// is what the merit function measures. Equality rows stay hard.
-fn solve_qp(
+/// A bound row of the QP: (row, variable, sign of the variable in the row).
+type BoundRow = (usize, usize, f64);
+
+/// The QP's constraint rows in clarabel's form A [d; t] + s = b: the equalities (zero cone),
+/// then (nonnegative cone) g_I + J_I d + t ≥ 0, t ≥ 0 and the finite bounds of x + d; the
+/// bound rows as (row, variable, sign) for their multipliers.
+fn elastic_constraints(
     nlp: &dyn Nlp,
     x: &[f64],
     p: &Point,
-    hessian: &CscMatrix<f64>,
     bounds: &Bounds,
-    elastic: f64,
-) -> Step {
+) -> (CscMatrix<f64>, Vec<f64>, Vec<BoundRow>) {
     let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
     let (lo, hi) = bounds;
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
@@ -199,6 +187,25 @@ fn solve_qp(
         }
     }
     let a = CscMatrix::new_from_triplets(row, n + ni, ar, ac, av);
+    (a, b, bound_rows)
+}
+
+/// The QP in elastic form for the inequality rows: `g_I + J_I d + t ≥ 0`, `t ≥ 0`, with
+/// `elastic · Σ t` added to the objective (Sℓ1QP). Far from feasibility the linearized
+/// inequalities can contradict each other (P1's seed: the transversal-strike rows against the
+/// impact cones); the elastic form still returns the step that reduces their ℓ1 violation, which
+/// is what the merit function measures. Equality rows stay hard.
+fn solve_qp(
+    nlp: &dyn Nlp,
+    x: &[f64],
+    p: &Point,
+    hessian: &CscMatrix<f64>,
+    bounds: &Bounds,
+    elastic: f64,
+) -> Step {
+    let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
+    let (a, b, bound_rows) = elastic_constraints(nlp, x, p, bounds);
+    let row = a.m;
     let cones: Vec<SupportedConeT<f64>> = vec![ZeroConeT(ne), NonnegativeConeT(row - ne)];
     let (mut pr, mut pc, mut pv) = (Vec::new(), Vec::new(), Vec::new());
     for j in 0..n {
@@ -218,7 +225,7 @@ fn solve_qp(
     };
     let mut qp = match DefaultSolver::new(&hessian, &linear, &a, &b, &cones, settings) {
         Ok(s) => s,
-        Err(_) => return Step::failed(n, ne + ni, SolverStatus::NumericalError),
+        Err(_) => return Step::failed(n, ne + ni, QpStatus::Stalled),
     };
     qp.solve();
     let z = &qp.solution.z;
@@ -237,7 +244,7 @@ fn solve_qp(
         bound_z,
         curvature: 0.0,
         restricted: false,
-        status: qp.solution.status,
+        status: qp.solution.status.into(),
         full_trial: None,
     }
 }
