@@ -3,7 +3,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitlab::batch::{run, BatchOptions, Member, ScenarioGrid};
-use gaitlab::sim::hybrid::simulate::SimOptions;
+use gaitlab::sim::hybrid::SimOptions;
 
 fn bench_batch(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/p1-planar7-v0.20.json");

@@ -5,7 +5,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitlab::sim::files::gait::Gait;
-use gaitlab::sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab::sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 
 fn bench_simulate(c: &mut Criterion) {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/p1-planar7-v0.20.json");

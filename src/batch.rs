@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use gaitlab_sim::analysis::stability::{lyapunov_ratio, RatioOptions};
 use gaitlab_sim::files::gait::Gait;
-use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, Push, SimOptions, Termination};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, Push, SimOptions, Termination};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 

@@ -6,7 +6,7 @@
 
 use std::fmt::Write;
 
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::topology::{Body, ContactPoint, Leg};
 use gaitlab_sim::{Domain, RobotModel};

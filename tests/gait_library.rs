@@ -4,7 +4,7 @@
 
 use gaitlab::sim::control::controller::TorqueSolver;
 use gaitlab::sim::files::gait::Gait;
-use gaitlab::sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab::sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 
 fn shipped() -> Vec<(String, Gait)> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits");
@@ -102,7 +102,7 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
     assert!(paper.steps[0]
         .violations
         .iter()
-        .any(|v| v.kind == gaitlab::sim::hybrid::simulate::ViolationKind::FrictionCone));
+        .any(|v| v.kind == gaitlab::sim::hybrid::ViolationKind::FrictionCone));
 }
 
 /// The shipped family F1 (`gaits/f1`, built by `gaitlab library build`): its index is true to

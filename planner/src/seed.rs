@@ -351,7 +351,7 @@ pub fn from_gait(
     problem: &GaitProblem,
     gait: &gaitlab_sim::files::gait::Gait,
 ) -> Result<Vec<f64>, String> {
-    use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+    use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
     let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
     shape.durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
     let mut x = seed(problem, &shape);

@@ -7,7 +7,7 @@ use gaitlab_planner::seed::{simulated_seed, SeedShape};
 use gaitlab_planner::solution::to_gait;
 use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
 use gaitlab_sim::control::controller::TorqueSolver;
-use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 use gaitlab_sim::RobotModel;
 
 #[test]

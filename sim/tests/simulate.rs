@@ -6,7 +6,7 @@ use gaitlab_sim::control::outputs::{
     DomainOutputs,
 };
 use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
-use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, SimResult};
 use gaitlab_sim::model::dynamics::{actuate, mass_matrix_and_bias};
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::model::reset::{project_onto_held, reset_map, Impact};
@@ -99,7 +99,7 @@ fn gait_with(
     }
 }
 
-fn first_domain_rows(r: &SimResult, d: Domain) -> Vec<&gaitlab_sim::hybrid::simulate::TraceRow> {
+fn first_domain_rows(r: &SimResult, d: Domain) -> Vec<&gaitlab_sim::hybrid::TraceRow> {
     r.trace
         .iter()
         .take_while(|row| row.domain == d && row.step == 0)
@@ -470,7 +470,7 @@ fn torque_qp_keeps_tightened_limits_and_the_exact_linearization() {
 
 #[test]
 fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
-    use gaitlab_sim::hybrid::simulate::Push;
+    use gaitlab_sim::hybrid::Push;
     let m = RobotModel::planar7();
     let q0 = configuration(&m, 0.05, [-0.25, 0.3], 0.0, [0.35, 0.5, -0.3]);
     let gait = gait_with(
@@ -539,7 +539,7 @@ fn a_hip_push_obeys_the_impulse_balance_with_contacts_held() {
 #[test]
 fn a_ground_offset_is_where_the_feet_land() {
     const LEVEL: f64 = -0.0002;
-    use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions};
+    use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions};
     let gait = shipped_p1();
     let m = &gait.robot;
     let opts = SimOptions {
@@ -549,7 +549,7 @@ fn a_ground_offset_is_where_the_feet_land() {
     };
     let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
     assert_eq!(run.steps_completed(), 3, "{:?}", run.termination);
-    let height = |row: &gaitlab_sim::hybrid::simulate::TraceRow, c: ContactPoint| {
+    let height = |row: &gaitlab_sim::hybrid::TraceRow, c: ContactPoint| {
         Kinematics::new(m, &row.q, &row.dq).contact(m, c).p.y
     };
     // In step 0's OA the swing heel is held where it struck: on the raised ground.
@@ -674,7 +674,7 @@ fn the_closed_loop_acceleration_equals_the_controllers_in_every_domain() {
 #[test]
 fn the_blend_ends_at_sigma_one_up_to_rounding() {
     use gaitlab_sim::control::outputs::DesiredPosition;
-    use gaitlab_sim::hybrid::simulate::ModifiedPosition;
+    use gaitlab_sim::hybrid::ModifiedPosition;
     let m = ModifiedPosition {
         t0: 0.3,
         e0: 0.01,

@@ -6,7 +6,7 @@ use gaitlab_sim::analysis::stability::{
     error_coordinates, lyapunov_constants, lyapunov_ratio, ErrorFrame, RatioOptions,
 };
 use gaitlab_sim::files::gait::Gait;
-use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions};
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::model::reset::{project_onto_held, switch_state};
 use gaitlab_sim::topology::ContactPoint;
@@ -129,7 +129,7 @@ fn the_switching_linearization_predicts_a_perturbed_walk() {
     init.dq = project_onto_held(&gait.robot, Domain::FA, &init.q, &init.dq).unwrap();
     let run = simulate(&gait, &init, &opts);
     // The errors just before and after switch k of a walk.
-    let switch_errors = |run: &gaitlab_sim::hybrid::simulate::SimResult, k: usize| {
+    let switch_errors = |run: &gaitlab_sim::hybrid::SimResult, k: usize| {
         let from = Domain::ALL[k];
         let t = run.steps[0].switch_times[k];
         let pre = run

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use gaitlab_sim::analysis::stability::RatioOptions;
 use gaitlab_sim::control::controller::TorqueSolver;
-use gaitlab_sim::hybrid::simulate::{Push, SimOptions};
+use gaitlab_sim::hybrid::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::simulate::parse_push;

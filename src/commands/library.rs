@@ -3,7 +3,7 @@
 use gaitlab_sim::analysis::stability::{lyapunov_ratio, poincare, RatioOptions};
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, VerificationRecord};
-use gaitlab_sim::hybrid::simulate::SimOptions;
+use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 use rayon::prelude::*;
 

@@ -8,7 +8,7 @@ use gaitlab_planner::sqp::{
 };
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, PlannerRecord};
-use gaitlab_sim::hybrid::simulate::SimOptions;
+use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::parse_trace_csv;
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
 
 use crate::cli::PlotArgs;

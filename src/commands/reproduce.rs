@@ -5,7 +5,7 @@
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::files::gait::Gait;
-use gaitlab_sim::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 
 use super::simulate::report_text;
 use super::verify::{print_conditions, stability_report};

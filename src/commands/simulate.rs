@@ -5,9 +5,7 @@ use std::path::Path;
 use gaitlab_sim::control::controller::{Gains, TorqueSolver};
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::trace_csv;
-use gaitlab_sim::hybrid::simulate::{
-    simulate, InitialCondition, Push, SimOptions, SimResult, Termination,
-};
+use gaitlab_sim::hybrid::{simulate, InitialCondition, Push, SimOptions, SimResult, Termination};
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::VectorQ;
 use serde_json::json;

@@ -8,7 +8,7 @@ use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTo
 use gaitlab_sim::control::controller::Gains;
 use gaitlab_sim::control::outputs::output_kinds;
 use gaitlab_sim::files::gait::Gait;
-use gaitlab_sim::hybrid::simulate::SimOptions;
+use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 use serde_json::json;

@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::control::controller::TorqueSolver;
 use crate::files::gait::{Gait, VerificationRecord};
-use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
+use crate::hybrid::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
 use crate::topology::Domain;
 
 /// Tolerances of the conditions.

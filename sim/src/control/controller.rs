@@ -96,31 +96,15 @@ pub fn control_with(
     dq: &VectorQ,
     xd: &DesiredPosition,
 ) -> Result<ControlOutput> {
-    let kin = Kinematics::new(model, q, dq);
-    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
-    control_from(model, &kin, domain, out, gains, solver)
-}
-
-/// [`control_with`] from the kinematics and outputs of (q, q̇).
-fn control_from(
-    model: &RobotModel,
-    kin: &Kinematics,
-    domain: Domain,
-    out: OutputState,
-    gains: Gains,
-    solver: TorqueSolver,
-) -> Result<ControlOutput> {
-    let law = Law {
+    let law = Controller {
         model,
         domain,
+        desired,
         gains,
         solver,
     };
-    match domain {
-        Domain::FA => law.apply(&HeldDynamics::<3>::new(model, kin, domain)?, out),
-        Domain::UA => law.apply(&HeldDynamics::<2>::new(model, kin, domain)?, out),
-        Domain::OA => law.apply(&HeldDynamics::<4>::new(model, kin, domain)?, out),
-    }
+    let kin = Kinematics::new(model, q, dq);
+    law.control(&kin, law.outputs(&kin, q, dq, xd))
 }
 
 /// q̈ of the closed loop of `domain` at (q, q̇), without forming the torques: the motion that
@@ -142,44 +126,61 @@ pub fn closed_loop_acceleration(
     dq: &VectorQ,
     xd: &DesiredPosition,
 ) -> Option<VectorQ> {
+    let law = Controller {
+        model,
+        domain,
+        desired,
+        gains,
+        solver: TorqueSolver::MinimumNorm,
+    };
     let kin = Kinematics::new(model, q, dq);
-    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
-    acceleration_from(model, &kin, domain, &out, gains)
+    law.acceleration(&kin, &law.outputs(&kin, q, dq, xd))
 }
 
-/// [`control_with`] and [`closed_loop_acceleration`] at one state, sharing the kinematics and
-/// the outputs (the simulator's samples need both: the first for the checks and the trace, the
-/// second as the integrator's next stage).
-#[allow(clippy::too_many_arguments)]
-pub fn control_and_acceleration(
-    model: &RobotModel,
-    domain: Domain,
-    desired: &DomainOutputs,
-    gains: Gains,
-    solver: TorqueSolver,
-    q: &VectorQ,
-    dq: &VectorQ,
-    xd: &DesiredPosition,
-) -> Result<(ControlOutput, Option<VectorQ>)> {
-    let kin = Kinematics::new(model, q, dq);
-    let out = evaluate_outputs_with(model, &kin, domain, desired, q, dq, xd);
-    let ddq = acceleration_from(model, &kin, domain, &out, gains);
-    Ok((control_from(model, &kin, domain, out, gains, solver)?, ddq))
+/// The control law of one domain (model, desired outputs, gains, torque solver), evaluated at a
+/// state whose [`Kinematics`] the caller computed once and shares with its other uses (the
+/// simulator's guards and checks read the same kinematics).
+#[derive(Clone, Copy)]
+pub struct Controller<'a> {
+    pub model: &'a RobotModel,
+    pub domain: Domain,
+    pub desired: &'a DomainOutputs,
+    pub gains: Gains,
+    pub solver: TorqueSolver,
 }
 
-/// [`closed_loop_acceleration`] from the kinematics and outputs of (q, q̇).
-fn acceleration_from(
-    model: &RobotModel,
-    kin: &Kinematics,
-    domain: Domain,
-    out: &OutputState,
-    gains: Gains,
-) -> Option<VectorQ> {
-    let v = |i: usize| -gains.kp * out.y[i] - gains.kd * out.dy[i] - out.drift[i];
-    match domain {
-        Domain::FA => kinematic_acceleration::<3>(model, kin, domain, out, v),
-        Domain::OA => kinematic_acceleration::<4>(model, kin, domain, out, v),
-        Domain::UA => underactuated_acceleration(model, kin, out, v),
+impl Controller<'_> {
+    /// The tracking errors y at (q, q̇) (kinematics `kin` of that state) for x_d = `xd`.
+    pub fn outputs(
+        &self,
+        kin: &Kinematics,
+        q: &VectorQ,
+        dq: &VectorQ,
+        xd: &DesiredPosition,
+    ) -> OutputState {
+        evaluate_outputs_with(self.model, kin, self.domain, self.desired, q, dq, xd)
+    }
+
+    /// Eqs. (13)/(14) at the state of `kin` with its outputs `out`: u, then q̈ and λ under u.
+    pub fn control(&self, kin: &Kinematics, out: OutputState) -> Result<ControlOutput> {
+        let (model, domain) = (self.model, self.domain);
+        match domain {
+            Domain::FA => self.apply(&HeldDynamics::<3>::new(model, kin, domain)?, out),
+            Domain::UA => self.apply(&HeldDynamics::<2>::new(model, kin, domain)?, out),
+            Domain::OA => self.apply(&HeldDynamics::<4>::new(model, kin, domain)?, out),
+        }
+    }
+
+    /// [`closed_loop_acceleration`] at the state of `kin` with its outputs `out`.
+    pub fn acceleration(&self, kin: &Kinematics, out: &OutputState) -> Option<VectorQ> {
+        let gains = self.gains;
+        let v = |i: usize| -gains.kp * out.y[i] - gains.kd * out.dy[i] - out.drift[i];
+        let (model, domain) = (self.model, self.domain);
+        match domain {
+            Domain::FA => kinematic_acceleration::<3>(model, kin, domain, out, v),
+            Domain::OA => kinematic_acceleration::<4>(model, kin, domain, out, v),
+            Domain::UA => underactuated_acceleration(model, kin, out, v),
+        }
     }
 }
 
@@ -242,31 +243,21 @@ fn underactuated_acceleration(
     solve_in_place(&mut K, &mut r).then(|| VectorQ::from_fn(|i, _| r[i]))
 }
 
-/// The control law of one domain.
-struct Law<'a> {
-    model: &'a RobotModel,
-    domain: Domain,
-    gains: Gains,
-    solver: TorqueSolver,
-}
-
-impl Law<'_> {
-    /// Eqs. (13)/(14) from the domain's factored dynamics: u, then q̈ and λ under u.
-    fn apply<const NH: usize>(
+impl Controller<'_> {
+    /// The decoupling matrix A = H M⁻¹ B̄ (n×NU) and rhs = v + H M⁻¹ c̄ − drift (dim n) of
+    /// Eq. (13) from the domain's factored dynamics; rows past n are zero (OA has 5 outputs).
+    fn decoupling<const NH: usize>(
         &self,
         held: &HeldDynamics<NH>,
-        out: OutputState,
-    ) -> Result<ControlOutput> {
-        let domain = self.domain;
+        out: &OutputState,
+    ) -> Result<(SMatrix<f64, MAX_OUTPUTS, NU>, SVector<f64, MAX_OUTPUTS>)> {
         let red = held.reduced()?;
-        let n = out.n;
         let Minv_Bbar = held.chol.solve(&red.B_bar);
         let Minv_cbar = held.chol.solve(&red.c_bar);
-        let H = out.H.rows(0, n);
-        // Rows past n stay zero (OA has 5 outputs).
+        let H = out.H.rows(0, out.n);
         let mut A = SMatrix::<f64, MAX_OUTPUTS, NU>::zeros();
         let mut rhs = SVector::<f64, MAX_OUTPUTS>::zeros();
-        for i in 0..n {
+        for i in 0..out.n {
             for j in 0..NU {
                 A[(i, j)] = (H.row(i) * Minv_Bbar.column(j))[0];
             }
@@ -274,6 +265,18 @@ impl Law<'_> {
                 + (H.row(i) * Minv_cbar)[0]
                 - out.drift[i];
         }
+        Ok((A, rhs))
+    }
+
+    /// Eqs. (13)/(14) from the domain's factored dynamics: u, then q̈ and λ under u.
+    fn apply<const NH: usize>(
+        &self,
+        held: &HeldDynamics<NH>,
+        out: OutputState,
+    ) -> Result<ControlOutput> {
+        let domain = self.domain;
+        let n = out.n;
+        let (A, rhs) = self.decoupling(held, &out)?;
         let solved = match n {
             6 => decoupled_solve_6(&A, &rhs),
             _ => decoupled_solve_5(&A, &rhs),
@@ -303,8 +306,8 @@ impl Law<'_> {
     }
 }
 
-/// min ‖u‖² s.t. A u = rhs, |u| ≤ limits, λ(u) in the domain's cones, with the contact forces
-/// affine in u: λ = λ₀ + G u, G = −Λ J M⁻¹ B, λ₀ = Λ (J M⁻¹ c − J̇ q̇), Λ = (J M⁻¹ Jᵀ)⁻¹.
+/// min ‖u‖² s.t. A u = rhs, |u| ≤ limits, λ(u) in the domain's cones (clarabel), with the
+/// contact forces affine in u (see [`force_map`]).
 fn torque_qp<const NH: usize>(
     model: &RobotModel,
     domain: Domain,
@@ -312,21 +315,34 @@ fn torque_qp<const NH: usize>(
     A: &DMatrix<f64>,
     rhs: &DVector<f64>,
 ) -> Result<VectorU> {
-    use clarabel::algebra::CscMatrix;
-    use clarabel::solver::{
-        DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
-    };
-    let set = domain.contacts();
+    let (G, lambda0) = force_map(domain, held)?;
+    let rows = inequality_rows(model, domain, &G, &lambda0);
+    solve_torque_qp(domain, A, rhs, &rows)
+}
+
+/// λ = λ₀ + G u with G = −Λ J M⁻¹ B (NH×NU), λ₀ = Λ (J M⁻¹ c − J̇ q̇), Λ = (J M⁻¹ Jᵀ)⁻¹.
+fn force_map<const NH: usize>(
+    domain: Domain,
+    held: &HeldDynamics<NH>,
+) -> Result<(SMatrix<f64, NH, NU>, SVector<f64, NH>)> {
     let Lambda = (held.J * held.MinvJt)
         .try_inverse()
         .ok_or_else(|| crate::model::dynamics::dependent_rows(domain))?;
-    let G = -(Lambda
-        * held.J
-        * held
-            .chol
-            .solve(&crate::model::dynamics::actuation_matrix::<f64>()));
+    let B = crate::model::dynamics::actuation_matrix::<f64>();
+    let G = -(Lambda * held.J * held.chol.solve(&B));
     let lambda0 = Lambda * (held.J * held.chol.solve(&held.c) - held.jdq);
-    // Rows of "row · u ≤ bound": torque limits, then −(cone expressions) ≤ their value at u = 0.
+    Ok((G, lambda0))
+}
+
+/// Rows of "row · u ≤ bound": the torque limits ±u_i ≤ limit_i, then every normal force
+/// λ_z ≥ 0 and both sides of every friction cone, μ Σλ_z ∓ λ_x ≥ 0, written as −(expression
+/// at u) ≤ its value at u = 0 (the cones of [`crate::topology::ContactSet::cones`]).
+fn inequality_rows<const NH: usize>(
+    model: &RobotModel,
+    domain: Domain,
+    G: &SMatrix<f64, NH, NU>,
+    lambda0: &SVector<f64, NH>,
+) -> Vec<(DVector<f64>, f64)> {
     let mut rows: Vec<(DVector<f64>, f64)> = Vec::new();
     for (i, lim) in model.torque_limits_u().iter().enumerate() {
         let mut e = DVector::zeros(NU);
@@ -336,7 +352,7 @@ fn torque_qp<const NH: usize>(
     }
     let mu = model.friction_coefficient;
     let g = |k: usize| DVector::from_iterator(NU, G.row(k).iter().copied());
-    for cone in set.cones {
+    for cone in domain.contacts().cones {
         let (x, normals): (usize, Vec<usize>) = match *cone {
             crate::topology::Cone::Point { x, z } => (x, vec![z]),
             crate::topology::Cone::FlatFoot { x, heel_z, toe_z } => (x, vec![heel_z, toe_z]),
@@ -353,24 +369,32 @@ fn torque_qp<const NH: usize>(
             rows.push((-(&gn * mu - g(x) * sign), mu * ln - sign * lambda0[x]));
         }
     }
+    rows
+}
+
+/// min ‖u‖² s.t. A u = rhs (zero cone) and the `rows` (non-negative cone), by clarabel.
+fn solve_torque_qp(
+    domain: Domain,
+    A: &DMatrix<f64>,
+    rhs: &DVector<f64>,
+    rows: &[(DVector<f64>, f64)],
+) -> Result<VectorU> {
+    use clarabel::algebra::CscMatrix;
+    use clarabel::solver::{
+        DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+    };
     let n_eq = A.nrows();
     let (mut ri, mut ci, mut vi) = (Vec::new(), Vec::new(), Vec::new());
     let mut b = Vec::new();
-    for i in 0..n_eq {
+    let all = (0..n_eq).map(|i| (A.row(i).transpose(), rhs[i]));
+    let all = all.chain(rows.iter().map(|(row, bound)| (row.clone(), *bound)));
+    for (k, (row, bound)) in all.enumerate() {
         for j in 0..NU {
-            ri.push(i);
-            ci.push(j);
-            vi.push(A[(i, j)]);
-        }
-        b.push(rhs[i]);
-    }
-    for (k, (row, bound)) in rows.iter().enumerate() {
-        for j in 0..NU {
-            ri.push(n_eq + k);
+            ri.push(k);
             ci.push(j);
             vi.push(row[j]);
         }
-        b.push(*bound);
+        b.push(bound);
     }
     let a = CscMatrix::new_from_triplets(n_eq + rows.len(), NU, ri, ci, vi);
     let p =
@@ -392,27 +416,29 @@ fn torque_qp<const NH: usize>(
     }
 }
 
-/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank; the first N rows of `A`): the minimum-norm
-/// solution of A u = rhs, and A⁻¹ rhs when N = 6. Returns u and an upper bound of the 2-norm
-/// condition number of A, √(tr G · tr G⁻¹) ≥ √(λ_max/λ_min) of G = A Aᵀ (tr G⁻¹ = ‖L⁻¹‖²_F from
-/// G's Cholesky factor L); `None` when G is not positive definite. One function per size
-/// (5: OA, 6: FA and UA), all on the stack.
+/// The minimum-norm solution of A u = rhs for A (N×6, full row rank; the first N rows of `A`),
+/// which is A⁻¹ rhs when N = 6, from the thin QR factorization Aᵀ = Q R (Q 6×N orthonormal,
+/// R N×N upper triangular): A = Rᵀ Qᵀ, so Rᵀ w = rhs and u = Q w. Working on A itself keeps the
+/// solve's relative error at about ε κ(A); the normal equations A Aᵀ y = rhs would square it
+/// (ε κ², so a singularity limit of 1e10 would act from κ ≈ 1e8 on).
+///
+/// Returns u and an upper bound of the 2-norm condition number of A, ‖R‖_F ‖R⁻¹‖_F ≥ κ₂(R) =
+/// κ₂(A), at most N times κ₂(A); `None` when R has a zero pivot. One function per size (5: OA,
+/// 6: FA and UA), all on the stack.
 macro_rules! decoupled_solve {
     ($name:ident, $n:literal) => {
         fn $name(
             A: &SMatrix<f64, MAX_OUTPUTS, NU>,
             rhs: &SVector<f64, MAX_OUTPUTS>,
         ) -> Option<(VectorU, f64)> {
-            let a = A.fixed_rows::<$n>(0).into_owned();
-            let g = a * a.transpose();
-            let chol = g.cholesky()?;
-            let y = chol.solve(&rhs.fixed_rows::<$n>(0).into_owned());
-            let l_inv = chol
-                .l()
-                .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
-            let bound = (g.trace() * l_inv.norm_squared()).sqrt();
+            let at = A.fixed_rows::<$n>(0).transpose();
+            let qr = at.qr();
+            let (q, r) = (qr.q(), qr.r());
+            let w = r.tr_solve_upper_triangular(&rhs.fixed_rows::<$n>(0).into_owned())?;
+            let r_inv = r.solve_upper_triangular(&SMatrix::<f64, $n, $n>::identity())?;
+            let bound = r.norm() * r_inv.norm();
             Some((
-                a.transpose() * y,
+                q * w,
                 if bound.is_finite() {
                     bound
                 } else {
@@ -425,14 +451,13 @@ macro_rules! decoupled_solve {
 decoupled_solve!(decoupled_solve_5, 5);
 decoupled_solve!(decoupled_solve_6, 6);
 
-/// The 2-norm condition number of the first n rows of A, √(λ_max/λ_min) of A Aᵀ (∞ when A Aᵀ
-/// is not positive definite).
+/// The 2-norm condition number σ_max/σ_min of the first n rows of A, from its singular values
+/// (∞ when σ_min = 0).
 fn decoupling_condition(A: &SMatrix<f64, MAX_OUTPUTS, NU>, n: usize) -> f64 {
-    let a = A.rows(0, n);
-    let eig = (a * a.transpose()).symmetric_eigenvalues();
-    let (lmax, lmin) = (eig.max(), eig.min());
-    if lmin > 0.0 && lmax.is_finite() {
-        (lmax / lmin).sqrt()
+    let sv = A.rows(0, n).into_owned().singular_values();
+    let (smax, smin) = (sv.max(), sv.min());
+    if smin > 0.0 && smax.is_finite() {
+        smax / smin
     } else {
         f64::INFINITY
     }

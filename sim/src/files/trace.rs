@@ -2,7 +2,7 @@
 
 use std::fmt::Write;
 
-use crate::hybrid::simulate::TraceRow;
+use crate::hybrid::TraceRow;
 
 /// The header row of a trace file.
 pub fn trace_header() -> String {

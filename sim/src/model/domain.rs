@@ -3,25 +3,32 @@
 
 use crate::topology::{Cone, ContactSet};
 
+/// The friction part of the cones alone: the smallest `μ Σλ_z − |λ_x|` over the set's cones (N),
+/// with no condition on the normals themselves (FA's heel normal is its guard and vanishes there
+/// while the whole-foot cone stays open).
+pub fn friction_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
+    set.cones
+        .iter()
+        .map(|cone| match *cone {
+            Cone::Point { x, z } => mu * forces[z] - forces[x].abs(),
+            Cone::FlatFoot { x, heel_z, toe_z } => {
+                mu * (forces[heel_z] + forces[toe_z]) - forces[x].abs()
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// How far a force vector of a contact set is from leaving its cones: the smallest of every
 /// normal force and every cone margin `μ Σλ_z − |λ_x|` (N). Non-negative means admissible.
 pub fn cone_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
-    let mut margin = f64::INFINITY;
-    for cone in set.cones {
-        match *cone {
-            Cone::Point { x, z } => {
-                margin = margin.min(forces[z]).min(mu * forces[z] - forces[x].abs());
-            }
-            Cone::FlatFoot { x, heel_z, toe_z } => {
-                let normal = forces[heel_z] + forces[toe_z];
-                margin = margin
-                    .min(forces[heel_z])
-                    .min(forces[toe_z])
-                    .min(mu * normal - forces[x].abs());
-            }
-        }
-    }
-    margin
+    let normals = set.cones.iter().flat_map(|cone| match *cone {
+        Cone::Point { z, .. } => [Some(z), None],
+        Cone::FlatFoot { heel_z, toe_z, .. } => [Some(heel_z), Some(toe_z)],
+    });
+    normals
+        .flatten()
+        .map(|z| forces[z])
+        .fold(friction_margin(set, forces, mu), f64::min)
 }
 
 #[cfg(test)]

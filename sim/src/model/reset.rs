@@ -66,6 +66,24 @@ pub enum ImpactViolation {
     ReleasedPenetrates { point: ContactPoint, velocity: f64 },
 }
 
+impl std::fmt::Display for ImpactViolation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            ImpactViolation::OutsideFrictionCone { margin } => {
+                write!(
+                    f,
+                    "impulse margin {margin:.4e} N·s outside the friction cone"
+                )
+            }
+            ImpactViolation::ReleasedPenetrates { point, velocity } => write!(
+                f,
+                "the released {} moves into the ground at {velocity:.4e} m/s",
+                point.name()
+            ),
+        }
+    }
+}
+
 /// Result of applying a reset map.
 #[derive(Clone, Debug)]
 pub struct ImpactOutcome {

@@ -25,7 +25,7 @@ use serde::Serialize;
 use super::switching::tangent_basis;
 use super::StabilityError;
 use crate::files::gait::Gait;
-use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, Termination};
+use crate::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 use crate::model::kinematics::Kinematics;
 use crate::model::reset::project_onto_held;
 use crate::topology::Domain;

@@ -42,7 +42,7 @@ use super::switching::{error_coordinates, tangent_basis, ErrorFrame, SwitchLinea
 use super::StabilityError;
 use crate::control::outputs::output_kinds;
 use crate::files::gait::Gait;
-use crate::hybrid::simulate::{simulate, InitialCondition, SimOptions, SimResult};
+use crate::hybrid::{simulate, InitialCondition, SimOptions, SimResult};
 use crate::model::kinematics::Kinematics;
 use crate::model::reset::switch_state;
 use crate::topology::Domain;

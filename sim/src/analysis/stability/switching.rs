@@ -25,7 +25,7 @@ use serde::Serialize;
 use super::StabilityError;
 use crate::control::outputs::evaluate_outputs;
 use crate::files::gait::Gait;
-use crate::hybrid::simulate::{ModifiedPosition, TraceRow};
+use crate::hybrid::{ModifiedPosition, TraceRow};
 use crate::model::dynamics::held_rows;
 use crate::model::kinematics::{pitch_selector, Kinematics};
 use crate::model::reset::{project_onto_held, switch_state};
