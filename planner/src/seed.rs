@@ -363,7 +363,7 @@ pub fn from_gait(
     let run = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &opts);
     if run.termination != Termination::Completed {
         return Err(format!(
-            "{:?} after {} trace rows",
+            "{} after {} trace rows",
             run.termination,
             run.trace.len()
         ));

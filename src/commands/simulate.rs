@@ -228,7 +228,7 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
         s,
         "steps completed: {} of {}",
         r.steps_completed(),
-        r.steps.len().max(1)
+        r.steps_requested
     );
     let _ = writeln!(s, "termination: {}", r.termination);
     let _ = writeln!(
@@ -245,6 +245,9 @@ pub fn report_text(gait: &Gait, r: &SimResult) -> String {
     let _ = writeln!(s, "violations: {}", violations.len());
     for v in violations.iter().take(20) {
         let _ = writeln!(s, "  {v}");
+    }
+    if violations.len() > 20 {
+        let _ = writeln!(s, "  … and {} more", violations.len() - 20);
     }
     s
 }

@@ -108,13 +108,13 @@ pub fn stability_report(
             serde_json::to_value(&r).expect("a report serializes")
         }
         Err(e) => {
-            println!("Lyapunov ratio: not estimated: {}", e.0);
-            json!({ "error": e.0 })
+            println!("Lyapunov ratio: not estimated: {e}");
+            json!({ "error": e.to_string() })
         }
     };
     let walk = walk_options(base);
     let p = poincare(gait, &walk, POINCARE_STEP)
-        .map_err(|e| CliError::Failed(format!("step-to-step map: {}", e.0)))?;
+        .map_err(|e| CliError::Failed(format!("step-to-step map: {e}")))?;
     println!(
         "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
         p.perturbation,
@@ -131,7 +131,7 @@ pub fn stability_report(
     }
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
-        .map_err(|e| CliError::Failed(format!("measured contraction: {}", e.0)))?;
+        .map_err(|e| CliError::Failed(format!("measured contraction: {e}")))?;
     let ratios: Vec<f64> = contraction
         .deviations
         .windows(2)

@@ -8,11 +8,13 @@
 //! the step: unilateral contact, friction, torque and joint limits, clearance (no foot point below
 //! ground), the phase range and admissible impacts.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::control::controller::TorqueSolver;
 use crate::files::gait::{Gait, VerificationRecord};
-use crate::hybrid::{simulate, InitialCondition, SimOptions, Termination, ViolationKind};
+use crate::hybrid::{
+    simulate, InitialCondition, SimOptions, SimResult, Termination, ViolationKind,
+};
 use crate::topology::Domain;
 
 /// Tolerances of the conditions.
@@ -37,13 +39,82 @@ impl Default for VerifyTolerances {
     }
 }
 
-/// One verified condition.
+/// A condition of the verification (the module docs). Serialized in snake_case; its
+/// [`label`](ConditionKind::label) is what a gait file's `verification.failed` lists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConditionKind {
+    InvarianceAtStart,
+    InvarianceAfterFaUa,
+    InvarianceAfterHeelStrike,
+    InvarianceAfterToeStrike,
+    SwitchTimeFaUa,
+    SwitchTimeUaOa,
+    SwitchTimeOaFa,
+    PeriodicityQ,
+    PeriodicityDq,
+    UnilateralContact,
+    FrictionCones,
+    TorqueLimits,
+    JointLimits,
+    Clearance,
+    PhaseRange,
+    AdmissibleImpacts,
+    StepWalked,
+}
+
+impl ConditionKind {
+    /// The condition as a sentence fragment with its unit, as gait files record it.
+    pub fn label(self) -> &'static str {
+        use ConditionKind::*;
+        match self {
+            InvarianceAtStart => "impact invariance after step start (FA): |y|, |ẏ|",
+            InvarianceAfterFaUa => "impact invariance after FA → UA: |y|, |ẏ|",
+            InvarianceAfterHeelStrike => "impact invariance after UA → OA (heel strike): |y|, |ẏ|",
+            InvarianceAfterToeStrike => "impact invariance after OA → FA (toe strike): |y|, |ẏ|",
+            SwitchTimeFaUa => "FA → UA at the desired moment: |T − τ| (s)",
+            SwitchTimeUaOa => "UA → OA at the desired moment: |T − τ| (s)",
+            SwitchTimeOaFa => "OA → FA at the desired moment: |T − τ| (s)",
+            PeriodicityQ => "periodicity of q (relabelled, shifted by L)",
+            PeriodicityDq => "periodicity of q̇",
+            UnilateralContact => "unilateral contact (N)",
+            FrictionCones => "friction cones (N)",
+            TorqueLimits => "torque limits (N·m)",
+            JointLimits => "joint limits (rad)",
+            Clearance => "clearance: foot points above ground (m)",
+            PhaseRange => "phase within its domain's range",
+            AdmissibleImpacts => "admissible impacts",
+            StepWalked => "the step is walked to its end",
+        }
+    }
+}
+
+impl std::fmt::Display for ConditionKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
+/// One verified condition: its residual against its tolerance (units of the condition).
 #[derive(Clone, Debug, Serialize)]
 pub struct Condition {
+    pub kind: ConditionKind,
+    /// [`ConditionKind::label`].
     pub name: String,
     pub residual: f64,
     pub tolerance: f64,
     pub holds: bool,
+}
+
+impl std::fmt::Display for Condition {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let verdict = if self.holds { "holds" } else { "fails" };
+        write!(
+            f,
+            "{}: residual {:.3e}, tolerance {:.1e}, {verdict}",
+            self.name, self.residual, self.tolerance
+        )
+    }
 }
 
 /// The verdict on a gait.
@@ -73,9 +144,10 @@ impl VerifyReport {
     }
 }
 
-fn condition(name: &str, residual: f64, tolerance: f64) -> Condition {
+fn condition(kind: ConditionKind, residual: f64, tolerance: f64) -> Condition {
     Condition {
-        name: name.into(),
+        kind,
+        name: kind.label().into(),
         residual,
         tolerance,
         holds: residual <= tolerance,
@@ -106,60 +178,91 @@ pub fn verify(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> VerifyR
     };
     // Two steps, so that the second step's first row is the state right after the toe strike.
     let run = simulate(gait, &init, &opts);
-    let mut conditions = Vec::new();
-    let first = |step: usize, d: Domain| run.trace.iter().find(|r| r.step == step && r.domain == d);
-    let names = [
-        ("step start (FA)", 0, Domain::FA),
-        ("FA → UA", 0, Domain::UA),
-        ("UA → OA (heel strike)", 0, Domain::OA),
-        ("OA → FA (toe strike)", 1, Domain::FA),
-    ];
-    for (name, step, d) in names {
-        let residual =
-            first(step, d).map_or(f64::INFINITY, |r| inf_norm(&r.y).max(inf_norm(&r.dy)));
-        conditions.push(condition(
-            &format!("impact invariance after {name}: |y|, |ẏ|"),
-            residual,
-            tol.invariance,
-        ));
+    let mut conditions = invariance(&run, tol);
+    conditions.extend(switching_times(&run, tol));
+    conditions.extend(periodicity(gait, &run, tol));
+    conditions.extend(step_violations(&run));
+    let walked = matches!(run.termination, Termination::Completed);
+    let residual = if walked { 0.0 } else { 1.0 };
+    conditions.push(condition(ConditionKind::StepWalked, residual, 0.0));
+    VerifyReport {
+        conditions,
+        termination: run.termination,
     }
+}
+
+/// The first trace row of `domain` in step `step`.
+fn first_row(run: &SimResult, step: usize, d: Domain) -> Option<&crate::hybrid::TraceRow> {
+    run.trace.iter().find(|r| r.step == step && r.domain == d)
+}
+
+/// Eq. (12): |y|, |ẏ| at the step's start and right after each of its three switches.
+fn invariance(run: &SimResult, tol: &VerifyTolerances) -> Vec<Condition> {
+    [
+        (ConditionKind::InvarianceAtStart, 0, Domain::FA),
+        (ConditionKind::InvarianceAfterFaUa, 0, Domain::UA),
+        (ConditionKind::InvarianceAfterHeelStrike, 0, Domain::OA),
+        (ConditionKind::InvarianceAfterToeStrike, 1, Domain::FA),
+    ]
+    .into_iter()
+    .map(|(kind, step, d)| {
+        let residual =
+            first_row(run, step, d).map_or(f64::INFINITY, |r| inf_norm(&r.y).max(inf_norm(&r.dy)));
+        condition(kind, residual, tol.invariance)
+    })
+    .collect()
+}
+
+/// |T − τ| of each switch of the first step (s).
+fn switching_times(run: &SimResult, tol: &VerifyTolerances) -> Vec<Condition> {
     let record = run.steps.first();
-    for (k, name) in ["FA → UA", "UA → OA", "OA → FA"].iter().enumerate() {
+    [
+        ConditionKind::SwitchTimeFaUa,
+        ConditionKind::SwitchTimeUaOa,
+        ConditionKind::SwitchTimeOaFa,
+    ]
+    .into_iter()
+    .enumerate()
+    .map(|(k, kind)| {
         let residual = record
             .and_then(|s| Some((s.switch_times.get(k)?, s.desired_switch_times.get(k)?)))
             .map_or(f64::INFINITY, |(t, tau)| (t - tau).abs());
-        conditions.push(condition(
-            &format!("{name} at the desired moment: |T − τ| (s)"),
-            residual,
-            tol.switching_time,
-        ));
-    }
+        condition(kind, residual, tol.switching_time)
+    })
+    .collect()
+}
+
+/// The state after the toe strike, relabelled, against the initial one shifted by L.
+fn periodicity(gait: &Gait, run: &SimResult, tol: &VerifyTolerances) -> [Condition; 2] {
     let (q0, dq0) = gait.initial();
-    let (dq_res, q_res) = first(1, Domain::FA).map_or((f64::INFINITY, f64::INFINITY), |r| {
-        let mut dq = r.q - q0;
-        dq[0] -= gait.step_length;
-        (inf_norm((r.dq - dq0).as_slice()), inf_norm(dq.as_slice()))
-    });
-    conditions.push(condition(
-        "periodicity of q (relabelled, shifted by L)",
-        q_res,
-        tol.periodicity,
-    ));
-    conditions.push(condition("periodicity of q̇", dq_res, tol.periodicity));
+    let (dq_res, q_res) =
+        first_row(run, 1, Domain::FA).map_or((f64::INFINITY, f64::INFINITY), |r| {
+            let mut dq = r.q - q0;
+            dq[0] -= gait.step_length;
+            (inf_norm((r.dq - dq0).as_slice()), inf_norm(dq.as_slice()))
+        });
+    [
+        condition(ConditionKind::PeriodicityQ, q_res, tol.periodicity),
+        condition(ConditionKind::PeriodicityDq, dq_res, tol.periodicity),
+    ]
+}
+
+/// The simulator's checks over the first step: the worst |value − limit| of each kind.
+fn step_violations(run: &SimResult) -> Vec<Condition> {
     let kinds = [
-        (ViolationKind::NegativeNormalForce, "unilateral contact (N)"),
-        (ViolationKind::FrictionCone, "friction cones (N)"),
-        (ViolationKind::TorqueLimit, "torque limits (N·m)"),
-        (ViolationKind::JointLimit, "joint limits (rad)"),
         (
-            ViolationKind::FootBelowGround,
-            "clearance: foot points above ground (m)",
+            ViolationKind::NegativeNormalForce,
+            ConditionKind::UnilateralContact,
         ),
+        (ViolationKind::FrictionCone, ConditionKind::FrictionCones),
+        (ViolationKind::TorqueLimit, ConditionKind::TorqueLimits),
+        (ViolationKind::JointLimit, ConditionKind::JointLimits),
+        (ViolationKind::FootBelowGround, ConditionKind::Clearance),
+        (ViolationKind::PhaseOutOfRange, ConditionKind::PhaseRange),
         (
-            ViolationKind::PhaseOutOfRange,
-            "phase within its domain's range",
+            ViolationKind::InadmissibleImpact,
+            ConditionKind::AdmissibleImpacts,
         ),
-        (ViolationKind::InadmissibleImpact, "admissible impacts"),
     ];
     let step0: Vec<_> = run
         .steps
@@ -167,22 +270,15 @@ pub fn verify(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> VerifyR
         .filter(|s| s.step == 0)
         .flat_map(|s| s.violations.iter())
         .collect();
-    for (kind, name) in kinds {
-        let residual = step0
-            .iter()
-            .filter(|v| v.kind == kind)
-            .map(|v| (v.value - v.limit).abs())
-            .fold(0.0, f64::max);
-        conditions.push(condition(name, residual, 0.0));
-    }
-    let walked = matches!(run.termination, Termination::Completed);
-    conditions.push(condition(
-        "the step is walked to its end",
-        if walked { 0.0 } else { 1.0 },
-        0.0,
-    ));
-    VerifyReport {
-        conditions,
-        termination: run.termination,
-    }
+    kinds
+        .into_iter()
+        .map(|(violation, kind)| {
+            let residual = step0
+                .iter()
+                .filter(|v| v.kind == violation)
+                .map(|v| (v.value - v.limit).abs())
+                .fold(0.0, f64::max);
+            condition(kind, residual, 0.0)
+        })
+        .collect()
 }

@@ -519,4 +519,88 @@ mod tests {
             }
         }
     }
+
+    /// The normal-equations form u = Aᵀ (A Aᵀ)⁻¹ rhs, for comparison with the QR solve.
+    fn normal_equations(
+        a: &SMatrix<f64, MAX_OUTPUTS, NU>,
+        rhs: &SVector<f64, MAX_OUTPUTS>,
+        n: usize,
+    ) -> Option<VectorU> {
+        let a = a.rows(0, n).into_owned();
+        let y = (&a * a.transpose())
+            .cholesky()?
+            .solve(&rhs.rows(0, n).into_owned());
+        Some(VectorU::from_iterator((a.transpose() * y).iter().copied()))
+    }
+
+    #[test]
+    fn the_qr_solve_matches_the_normal_equations_on_p1s_oa_states() {
+        use crate::files::gait::Gait;
+        use crate::hybrid::{simulate, InitialCondition, SimOptions};
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gaits/p1-planar7-v0.20.json");
+        let gait = Gait::from_file(&path).unwrap();
+        let opts = SimOptions {
+            steps: 1,
+            ..SimOptions::default()
+        };
+        let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
+        let law = Controller {
+            model: &gait.robot,
+            domain: Domain::OA,
+            desired: &gait.outputs.oa.outputs,
+            gains: Gains::default(),
+            solver: TorqueSolver::MinimumNorm,
+        };
+        let mut compared = 0;
+        for row in run.trace.iter().filter(|r| r.domain == Domain::OA) {
+            let kin = Kinematics::new(&gait.robot, &row.q, &row.dq);
+            let out = law.outputs(&kin, &row.q, &row.dq, &gait.desired_position(row.t));
+            let held = HeldDynamics::<4>::new(&gait.robot, &kin, Domain::OA).unwrap();
+            let (a, rhs) = law.decoupling(&held, &out).unwrap();
+            let (u, _) = decoupled_solve_5(&a, &rhs).unwrap();
+            let reference = normal_equations(&a, &rhs, 5).unwrap();
+            let rel = (u - reference).amax() / reference.amax();
+            assert!(rel < 1e-9, "t = {}: relative difference {rel:e}", row.t);
+            compared += 1;
+        }
+        assert!(compared > 10, "{compared} OA samples");
+    }
+
+    #[test]
+    fn a_decoupling_matrix_of_condition_1e9_is_solved_accurately() {
+        let kappa = 1e9;
+        for rows in [5, 6] {
+            let a = with_condition(kappa, rows);
+            let rhs =
+                SVector::<f64, MAX_OUTPUTS>::from_fn(
+                    |i, _| if i < rows { 1.0 + i as f64 } else { 0.0 },
+                );
+            let (u, bound) = match rows {
+                6 => decoupled_solve_6(&a, &rhs),
+                _ => decoupled_solve_5(&a, &rhs),
+            }
+            .unwrap();
+            let exact = decoupling_condition(&a, rows);
+            assert!((exact / kappa - 1.0).abs() < 1e-5, "{exact:e}");
+            assert!(
+                bound >= exact && bound < MAX_DECOUPLING_CONDITION,
+                "{bound:e}"
+            );
+            // A backward-stable solve leaves a residual of about ε ‖A‖ ‖u‖ ≤ ε κ ‖rhs‖.
+            let res = (a.rows(0, rows) * u - rhs.rows(0, rows)).amax() / rhs.amax();
+            assert!(
+                res < 100.0 * f64::EPSILON * kappa,
+                "{rows} rows: QR residual {res:e}"
+            );
+            // The normal equations work with κ² = 1e18 > 1/ε: they lose every digit.
+            let normal = normal_equations(&a, &rhs, rows).map_or(f64::INFINITY, |v| {
+                (a.rows(0, rows) * v - rhs.rows(0, rows)).amax() / rhs.amax()
+            });
+            assert!(
+                normal > 1e3 * res,
+                "{rows} rows: normal equations {normal:e} vs QR {res:e}"
+            );
+        }
+    }
 }

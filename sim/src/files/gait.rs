@@ -132,11 +132,19 @@ impl Gait {
     /// Checks every field: robot, finite positive scalars, output names and shapes, state lengths.
     pub fn validate(&self) -> Result<()> {
         self.robot.validate().map_err(|e| prefix("robot", e))?;
-        let bad = |field: &str, value: String, expected: &str| SimError::InvalidField {
-            field: field.into(),
-            value,
-            expected: expected.into(),
-        };
+        self.validate_scalars()?;
+        self.validate_outputs()?;
+        if let Some(v) = &self.verification {
+            v.validate()?;
+        }
+        if let Some(r) = &self.planner {
+            r.validate(0.5 * self.robot.narrowest_joint_range())?;
+        }
+        self.validate_initial_state()
+    }
+
+    /// Speed, step length and durations finite and > 0; x₀ finite.
+    fn validate_scalars(&self) -> Result<()> {
         for (name, v) in [
             ("speed", self.speed),
             ("step_length", self.step_length),
@@ -151,6 +159,11 @@ impl Gait {
         if !self.x0.is_finite() {
             return Err(bad("x0", self.x0.to_string(), "a finite number"));
         }
+        Ok(())
+    }
+
+    /// Each domain's output names as [`output_names`] lists them, and its coefficients' shapes.
+    fn validate_outputs(&self) -> Result<()> {
         for d in Domain::ALL {
             let key = format!("outputs.{}", d.name().to_lowercase());
             let stored = self.outputs.get(d);
@@ -159,75 +172,17 @@ impl Gait {
             if stored.names != expected {
                 return Err(bad(
                     &format!("{key}.names"),
-                    format!("{:?}", stored.names),
-                    &format!("{expected:?}"),
+                    stored.names.join(", "),
+                    &expected.join(", "),
                 ));
             }
             stored.outputs.validate(d, &key)?;
         }
-        if let Some(v) = &self.verification {
-            if v.verified != v.failed.is_empty() {
-                return Err(bad(
-                    "verification.verified",
-                    v.verified.to_string(),
-                    &format!(
-                        "{} (verification.failed lists {} conditions)",
-                        v.failed.is_empty(),
-                        v.failed.len()
-                    ),
-                ));
-            }
-        }
-        if let Some(r) = &self.planner {
-            for (name, v) in [
-                ("planner.objective", r.objective),
-                ("planner.violation", r.violation),
-                ("planner.optimality", r.optimality),
-            ] {
-                if !v.is_finite() {
-                    return Err(bad(name, v.to_string(), "a finite number"));
-                }
-            }
-            if let Some(p) = r.proximal.filter(|p| !(p.is_finite() && *p >= 0.0)) {
-                return Err(bad(
-                    "planner.proximal",
-                    p.to_string(),
-                    "a finite number ≥ 0",
-                ));
-            }
-            if let Some(v) = r
-                .continuation
-                .iter()
-                .find(|v| !(v.is_finite() && **v > 0.0))
-            {
-                return Err(bad(
-                    "planner.continuation",
-                    v.to_string(),
-                    "finite speeds > 0 (m/s)",
-                ));
-            }
-            for (name, v) in [
-                ("planner.friction_margin", r.friction_margin),
-                ("planner.torque_margin", r.torque_margin),
-            ] {
-                if !(0.0..1.0).contains(&v) {
-                    return Err(bad(name, v.to_string(), "a fraction in [0, 1)"));
-                }
-            }
-            let half_range = 0.5 * self.robot.narrowest_joint_range();
-            for (name, m) in [
-                ("planner.joint_margin", r.joint_margin),
-                ("planner.knee_margin", r.knee_margin),
-            ] {
-                if m.is_nan() || m < 0.0 || m >= half_range {
-                    return Err(bad(
-                        name,
-                        m.to_string(),
-                        &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
-                    ));
-                }
-            }
-        }
+        Ok(())
+    }
+
+    /// The initial state: 9 finite values each of q and q̇.
+    fn validate_initial_state(&self) -> Result<()> {
         for (name, v) in [
             ("initial_state.q", &self.initial_state.q),
             ("initial_state.dq", &self.initial_state.dq),
@@ -266,6 +221,88 @@ impl Gait {
             dx: self.speed,
             ddx: 0.0,
         }
+    }
+}
+
+/// The error of a field `field` holding `value` where `expected` was.
+fn bad(field: &str, value: String, expected: &str) -> SimError {
+    SimError::InvalidField {
+        field: field.into(),
+        value,
+        expected: expected.into(),
+    }
+}
+
+impl VerificationRecord {
+    /// `verified` agrees with an empty `failed` list.
+    fn validate(&self) -> Result<()> {
+        if self.verified == self.failed.is_empty() {
+            return Ok(());
+        }
+        Err(bad(
+            "verification.verified",
+            self.verified.to_string(),
+            &format!(
+                "{} (verification.failed lists {} conditions)",
+                self.failed.is_empty(),
+                self.failed.len()
+            ),
+        ))
+    }
+}
+
+impl PlannerRecord {
+    /// Finite figures, a proximal weight ≥ 0, continuation speeds > 0, margins in their ranges
+    /// (`half_range`: half the narrowest joint range, rad).
+    fn validate(&self, half_range: f64) -> Result<()> {
+        for (name, v) in [
+            ("planner.objective", self.objective),
+            ("planner.violation", self.violation),
+            ("planner.optimality", self.optimality),
+        ] {
+            if !v.is_finite() {
+                return Err(bad(name, v.to_string(), "a finite number"));
+            }
+        }
+        if let Some(p) = self.proximal.filter(|p| !(p.is_finite() && *p >= 0.0)) {
+            return Err(bad(
+                "planner.proximal",
+                p.to_string(),
+                "a finite number ≥ 0",
+            ));
+        }
+        if let Some(v) = self
+            .continuation
+            .iter()
+            .find(|v| !(v.is_finite() && **v > 0.0))
+        {
+            return Err(bad(
+                "planner.continuation",
+                v.to_string(),
+                "finite speeds > 0 (m/s)",
+            ));
+        }
+        for (name, v) in [
+            ("planner.friction_margin", self.friction_margin),
+            ("planner.torque_margin", self.torque_margin),
+        ] {
+            if !(0.0..1.0).contains(&v) {
+                return Err(bad(name, v.to_string(), "a fraction in [0, 1)"));
+            }
+        }
+        for (name, m) in [
+            ("planner.joint_margin", self.joint_margin),
+            ("planner.knee_margin", self.knee_margin),
+        ] {
+            if m.is_nan() || m < 0.0 || m >= half_range {
+                return Err(bad(
+                    name,
+                    m.to_string(),
+                    &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
+                ));
+            }
+        }
+        Ok(())
     }
 }
 

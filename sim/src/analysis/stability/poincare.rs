@@ -63,9 +63,7 @@ pub(super) fn start(
         &q,
         &(dq0 + VectorQ::from_column_slice(dq_vel.as_slice())),
     )
-    .ok_or_else(|| {
-        StabilityError("FA's contact rows are singular at the perturbed start".into())
-    })?;
+    .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
     Ok(InitialCondition {
         t: -e / gait.speed,
         q,
@@ -116,16 +114,13 @@ fn step_map(
         .trace
         .iter()
         .find(|r| r.step == 1 && r.domain == Domain::FA)
-        .ok_or_else(|| {
-            StabilityError(format!(
-                "a perturbed step did not reach the next FA ({:?})",
-                run.termination
-            ))
+        .ok_or_else(|| StabilityError::NextStepNotReached {
+            termination: run.termination.clone(),
         })?;
-    if let Termination::ModelFailure { message, .. } = &run.termination {
-        if run.steps.len() < 2 {
-            return Err(StabilityError(message.clone()));
-        }
+    if matches!(run.termination, Termination::ModelFailure { .. }) && run.steps.len() < 2 {
+        return Err(StabilityError::NextStepNotReached {
+            termination: run.termination.clone(),
+        });
     }
     Ok(section(gait, basis, &next.q, &next.dq, next.t) - section(gait, basis, &q0, &dq0, 0.0))
 }
@@ -201,36 +196,35 @@ pub fn measured_contraction(
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
     // The section at the start of each step reached, and why the walk stopped short.
-    let starts = |z: &DVector<f64>| -> Result<(Vec<DVector<f64>>, Option<String>), StabilityError> {
-        let dq_pos = &basis * z.rows(0, 6);
-        let dq_vel = &basis * z.rows(6, 6);
-        let init = start(gait, &dq_pos, &dq_vel, z[12])?;
-        let run = simulate(
-            gait,
-            &init,
-            &SimOptions {
-                steps: steps + 1,
-                ..opts.clone()
-            },
-        );
-        let mut sections = Vec::new();
-        for k in 0..=steps {
-            match run
-                .trace
-                .iter()
-                .find(|r| r.step == k && r.domain == Domain::FA)
-            {
-                Some(row) => sections.push(section(gait, &basis, &row.q, &row.dq, row.t)),
-                None => return Ok((sections, Some(run.termination.to_string()))),
+    let starts =
+        |z: &DVector<f64>| -> Result<(Vec<DVector<f64>>, Option<Termination>), StabilityError> {
+            let dq_pos = &basis * z.rows(0, 6);
+            let dq_vel = &basis * z.rows(6, 6);
+            let init = start(gait, &dq_pos, &dq_vel, z[12])?;
+            let run = simulate(
+                gait,
+                &init,
+                &SimOptions {
+                    steps: steps + 1,
+                    ..opts.clone()
+                },
+            );
+            let mut sections = Vec::new();
+            for k in 0..=steps {
+                match run
+                    .trace
+                    .iter()
+                    .find(|r| r.step == k && r.domain == Domain::FA)
+                {
+                    Some(row) => sections.push(section(gait, &basis, &row.q, &row.dq, row.t)),
+                    None => return Ok((sections, Some(run.termination))),
+                }
             }
-        }
-        Ok((sections, None))
-    };
+            Ok((sections, None))
+        };
     let (nominal, nominal_stop) = starts(&DVector::zeros(SECTION_DIM))?;
-    if let Some(why) = nominal_stop {
-        return Err(StabilityError(format!(
-            "the unperturbed walk stopped: {why}"
-        )));
+    if let Some(termination) = nominal_stop {
+        return Err(StabilityError::NominalWalkStopped { termination });
     }
     let (perturbed, stopped) = starts(&DVector::from_element(
         SECTION_DIM,
@@ -243,6 +237,6 @@ pub fn measured_contraction(
         .collect();
     Ok(Contraction {
         deviations,
-        stopped,
+        stopped: stopped.map(|t| t.to_string()),
     })
 }

@@ -139,20 +139,15 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
         .steps
         .first()
         .filter(|s| s.switch_times.len() == 3)
-        .ok_or_else(|| {
-            StabilityError(format!(
-                "a walk did not complete its step ({:?})",
-                run.termination
-            ))
+        .ok_or_else(|| StabilityError::StepNotWalked {
+            termination: run.termination.clone(),
         })?;
     let find = |k: usize| -> Result<Crossing, StabilityError> {
         let from = Domain::ALL[k];
         let time = step.switch_times[k];
-        let missing = || {
-            StabilityError(format!(
-                "the switch at the end of {from} is missing from a walk ({:?})",
-                run.termination
-            ))
+        let missing = || StabilityError::SwitchMissing {
+            from,
+            termination: run.termination.clone(),
         };
         let pre = run
             .trace
@@ -162,7 +157,7 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
             .ok_or_else(missing)?;
         let post = if from == Domain::OA {
             let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq, 0.0)
-                .map_err(|e| StabilityError(format!("toe strike: {e}")))?;
+                .map_err(|source| StabilityError::Switch { from, source })?;
             (q, dq)
         } else {
             let row = run
@@ -209,8 +204,10 @@ fn measure_sample(
         z[12],
     )?;
     let run = simulate(gait, &init, walk);
-    let cross =
-        crossings(gait, &run).map_err(|e| StabilityError(format!("sample {sample}: {}", e.0)))?;
+    let cross = crossings(gait, &run).map_err(|e| StabilityError::Sample {
+        sample,
+        source: Box::new(e),
+    })?;
     let mut m = SampleMeasure {
         ratio: [0.0; 3],
         time_error: [0.0; 3],
@@ -243,18 +240,22 @@ fn measure_sample(
 
 fn check(ro: &RatioOptions) -> Result<(), StabilityError> {
     if ro.samples == 0 {
-        return Err(StabilityError(
-            "samples 0: expected at least one perturbed walk".into(),
-        ));
+        return Err(StabilityError::InvalidOption {
+            what: "samples",
+            value: 0.0,
+            expected: "at least one perturbed walk",
+        });
     }
     for (name, v) in [
         ("radius", ro.radius),
         ("difference step", ro.difference_step),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            return Err(StabilityError(format!(
-                "{name} {v}: expected a finite value > 0"
-            )));
+            return Err(StabilityError::InvalidOption {
+                what: name,
+                value: v,
+                expected: "a finite value > 0",
+            });
         }
     }
     Ok(())
@@ -280,21 +281,20 @@ pub fn lyapunov_ratio(
     let mut lyapunov = Vec::new();
     for d in Domain::ALL {
         let g = opts.gains.get(d);
-        lyapunov.push(
-            lyapunov_constants(g.kp, g.kd, output_kinds(d).len()).ok_or_else(|| {
-                StabilityError(format!(
-                    "gains of {d} ({}, {}): expected both > 0",
-                    g.kp, g.kd
-                ))
-            })?,
-        );
+        lyapunov.push(lyapunov_constants(g.kp, g.kd, output_kinds(d).len()).ok_or(
+            StabilityError::InvalidGains {
+                domain: d,
+                kp: g.kp,
+                kd: g.kd,
+            },
+        )?);
     }
     let lyapunov: [LyapunovConstants; 3] = lyapunov.try_into().expect("three domains");
     let durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
 
     let nominal = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &walk);
     let frame = ErrorFrame::new(gait, opts.modified_xd, &nominal.trace)
-        .ok_or_else(|| StabilityError("the nominal walk has no UA phase".into()))?;
+        .ok_or(StabilityError::NoUnderactuatedPhase)?;
     let mut lins = Vec::new();
     for (k, c) in crossings(gait, &nominal)?.iter().enumerate() {
         let from = Domain::ALL[k];

@@ -246,11 +246,8 @@ impl SwitchLinearization {
             let dqv = &velocity_basis * z.rows(np, nv);
             let qz = q + VectorQ::from_column_slice(dqp.as_slice());
             let dqz = dq + VectorQ::from_column_slice(dqv.as_slice());
-            let dqz = project_onto_held(&gait.robot, from, &qz, &dqz).ok_or_else(|| {
-                StabilityError(format!(
-                    "the contact rows of {from} are singular at the switch"
-                ))
-            })?;
+            let dqz = project_onto_held(&gait.robot, from, &qz, &dqz)
+                .ok_or(StabilityError::SingularContacts { domain: from })?;
             Ok((qz, dqz))
         };
         let pre = |t: f64, z: &DVector<f64>| -> Result<DVector<f64>, StabilityError> {
@@ -266,7 +263,7 @@ impl SwitchLinearization {
         let post = |t: f64, z: &DVector<f64>| -> Result<DVector<f64>, StabilityError> {
             let (qz, dqz) = state(z)?;
             let (qp, dqp, _) = switch_state(&gait.robot, from, &qz, &dqz, 0.0)
-                .map_err(|e| StabilityError(format!("switch at the end of {from}: {e}")))?;
+                .map_err(|source| StabilityError::Switch { from, source })?;
             Ok(error_coordinates(frame, to, t, &qp, &dqp, true))
         };
         let zero = DVector::zeros(np + nv);
@@ -289,11 +286,7 @@ impl SwitchLinearization {
             .transpose()
             .lu()
             .solve(&fz.transpose())
-            .ok_or_else(|| {
-                StabilityError(format!(
-                    "the errors of {from} are not a chart of its state at the switch (singular ∂x/∂z)"
-                ))
-            })?
+            .ok_or(StabilityError::NotAChart { from })?
             .transpose();
         let d_t = ft - &d * gt;
         let nx = if sliding { d.ncols() - 1 } else { d.ncols() };
