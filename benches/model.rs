@@ -157,4 +157,37 @@ fn bench_controller(c: &mut Criterion) {
 }
 
 criterion_group!(controller, bench_controller);
-criterion_main!(benches, controller);
+
+/// The hand-written Gaussian elimination of `model::dense` against nalgebra's LU on the systems
+/// the simulator solves per stage: 9×9 (FA, OA) and 11×11 (UA), diagonally weighted like
+/// [H; J_h] (entries of a smooth sequence, fixed, built outside the timed closures).
+fn bench_dense(c: &mut Criterion) {
+    use gaitlab::sim::model::dense::solve_in_place;
+    use nalgebra::{SMatrix, SVector};
+    macro_rules! case {
+        ($n:literal) => {{
+            const N: usize = $n;
+            let a = SMatrix::<f64, N, N>::from_fn(|i, j| {
+                ((i * 7 + j * 3) as f64 * 0.37).sin() + if i == j { 3.0 } else { 0.0 }
+            });
+            let b = SVector::<f64, N>::from_fn(|i, _| i as f64 - 2.0);
+            let rows: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| a[(i, j)]));
+            let rhs: [f64; N] = std::array::from_fn(|i| b[i]);
+            c.bench_function(&format!("dense LU {N}×{N} (model::dense)"), |bench| {
+                bench.iter(|| {
+                    let (mut k, mut r) = (black_box(rows), black_box(rhs));
+                    assert!(solve_in_place(&mut k, &mut r));
+                    r
+                })
+            });
+            c.bench_function(&format!("dense LU {N}×{N} (nalgebra LU)"), |bench| {
+                bench.iter(|| black_box(a).lu().solve(&black_box(b)).unwrap())
+            });
+        }};
+    }
+    case!(9);
+    case!(11);
+}
+
+criterion_group!(dense, bench_dense);
+criterion_main!(benches, controller, dense);

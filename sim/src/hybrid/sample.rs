@@ -3,6 +3,7 @@
 //! guards, the checks and the trace), and the closed-loop vector field of the integrator.
 
 use crate::control::controller::{ControlOutput, Controller};
+use crate::control::outputs::OutputState;
 use crate::error::SimError;
 use crate::hybrid::integrator::{dop853_step, State};
 use crate::hybrid::reference::{desired_at, ModifiedPosition};
@@ -63,6 +64,22 @@ impl Run<'_> {
         }
     }
 
+    /// The law of `domain` at (t, x) with the blend `modified`: the state's kinematics (the one
+    /// evaluation per state), its outputs, and q̇.
+    fn at_state(
+        &self,
+        domain: Domain,
+        t: f64,
+        x: &State,
+        modified: Option<ModifiedPosition>,
+    ) -> (Controller<'_>, Kinematics, OutputState, VectorQ) {
+        let (q, dq) = split(x);
+        let law = self.controller(domain);
+        let kin = Kinematics::new(self.model, &q, &dq);
+        let out = law.outputs(&kin, &q, &dq, &desired_at(self.gait, t, modified));
+        (law, kin, out, dq)
+    }
+
     /// The full controller at (t, x) with the blend `modified`.
     pub(super) fn evaluate(
         &self,
@@ -71,10 +88,7 @@ impl Run<'_> {
         x: &State,
         modified: Option<ModifiedPosition>,
     ) -> Result<SampleData, SimError> {
-        let (q, dq) = split(x);
-        let law = self.controller(domain);
-        let kin = Kinematics::new(self.model, &q, &dq);
-        let out = law.outputs(&kin, &q, &dq, &desired_at(self.gait, t, modified));
+        let (law, kin, out, _) = self.at_state(domain, t, x, modified);
         let ctrl = law.control(&kin, out)?;
         Ok(SampleData { kin, ctrl })
     }
@@ -90,10 +104,7 @@ impl Run<'_> {
         x: &State,
         modified: Option<ModifiedPosition>,
     ) -> Result<State, SimError> {
-        let (q, dq) = split(x);
-        let law = self.controller(domain);
-        let kin = Kinematics::new(self.model, &q, &dq);
-        let out = law.outputs(&kin, &q, &dq, &desired_at(self.gait, t, modified));
+        let (law, kin, out, dq) = self.at_state(domain, t, x, modified);
         match law.acceleration(&kin, &out) {
             Some(ddq) => Ok(join(&dq, &ddq)),
             None => Err(match law.control(&kin, out) {
@@ -126,10 +137,7 @@ impl Run<'_> {
         x: &State,
         modified: Option<ModifiedPosition>,
     ) -> Result<(State, SampleData), SimError> {
-        let (q, dq) = split(x);
-        let law = self.controller(domain);
-        let kin = Kinematics::new(self.model, &q, &dq);
-        let out = law.outputs(&kin, &q, &dq, &desired_at(self.gait, t, modified));
+        let (law, kin, out, dq) = self.at_state(domain, t, x, modified);
         let fast = law.acceleration(&kin, &out);
         let ctrl = law.control(&kin, out)?;
         let ddq = ctrl.dynamics.ddq;

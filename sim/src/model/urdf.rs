@@ -50,72 +50,54 @@ pub fn to_urdf(model: &RobotModel) -> String {
         [-std::f64::consts::PI, std::f64::consts::PI],
         0.0,
     );
-    let limits = model.joint_limits.as_array();
-    let torques = model.torque_limits.as_array();
     for leg in ["st", "sw"] {
-        let thigh = format!("{leg}_thigh");
-        let shank = format!("{leg}_shank");
-        let foot = format!("{leg}_foot");
-        link(
-            &mut s,
-            &thigh,
-            model.thigh.mass,
-            model.thigh.com,
-            model.thigh.inertia,
-        );
-        link(
-            &mut s,
-            &shank,
-            model.shank.mass,
-            model.shank.com,
-            model.shank.inertia,
-        );
-        link(
-            &mut s,
-            &foot,
-            model.foot.mass,
-            model.foot.com,
-            model.foot.inertia,
-        );
-        revolute(
-            &mut s,
-            &format!("{leg}_hip"),
-            "torso",
-            &thigh,
-            [0.0, 0.0],
-            limits[0],
-            torques[0],
-        );
-        revolute(
-            &mut s,
-            &format!("{leg}_knee"),
-            &thigh,
-            &shank,
-            [0.0, -model.thigh.length],
-            limits[1],
-            torques[1],
-        );
-        revolute(
-            &mut s,
-            &format!("{leg}_ankle"),
-            &shank,
-            &foot,
-            [0.0, -model.shank.length],
-            limits[2],
-            torques[2],
-        );
-        for (point, at) in [("heel", model.foot.heel), ("toe", model.foot.toe)] {
-            let frame = format!("{leg}_{point}");
-            let _ = writeln!(s, "  <link name=\"{frame}\"/>");
-            let _ = writeln!(
-                s,
-                "  <joint name=\"{frame}_fixed\" type=\"fixed\">\n    <parent link=\"{foot}\"/>\n    <child link=\"{frame}\"/>\n    <origin xyz=\"{} 0 {}\" rpy=\"0 0 0\"/>\n  </joint>",
-                at[0], at[1]
-            );
-        }
+        leg_chain(&mut s, model, leg);
     }
     let _ = writeln!(s, "</robot>");
     s
+}
+
+/// One leg (`st` or `sw`): thigh, shank and foot links, hip, knee and ankle joints with their
+/// limits (rad) and torque limits (N·m), and the fixed heel and toe frames.
+fn leg_chain(s: &mut String, model: &RobotModel, leg: &str) {
+    let limits = model.joint_limits.as_array();
+    let torques = model.torque_limits.as_array();
+    let thigh = format!("{leg}_thigh");
+    let shank = format!("{leg}_shank");
+    let foot = format!("{leg}_foot");
+    for (name, l) in [(&thigh, &model.thigh), (&shank, &model.shank)] {
+        link(s, name, l.mass, l.com, l.inertia);
+    }
+    let f = &model.foot;
+    link(s, &foot, f.mass, f.com, f.inertia);
+    let joints = [
+        ("hip", "torso", thigh.as_str(), [0.0, 0.0]),
+        (
+            "knee",
+            thigh.as_str(),
+            shank.as_str(),
+            [0.0, -model.thigh.length],
+        ),
+        (
+            "ankle",
+            shank.as_str(),
+            foot.as_str(),
+            [0.0, -model.shank.length],
+        ),
+    ];
+    for (k, (joint, parent, child, origin)) in joints.into_iter().enumerate() {
+        let name = format!("{leg}_{joint}");
+        revolute(s, &name, parent, child, origin, limits[k], torques[k]);
+    }
+    for (point, at) in [("heel", model.foot.heel), ("toe", model.foot.toe)] {
+        let frame = format!("{leg}_{point}");
+        let _ = writeln!(s, "  <link name=\"{frame}\"/>");
+        let _ = writeln!(
+            s,
+            "  <joint name=\"{frame}_fixed\" type=\"fixed\">\n    <parent link=\"{foot}\"/>\n    <child link=\"{frame}\"/>\n    <origin xyz=\"{} 0 {}\" rpy=\"0 0 0\"/>\n  </joint>",
+            at[0], at[1]
+        );
+    }
 }
 
 fn link(s: &mut String, name: &str, mass: f64, com: [f64; 2], inertia: f64) {

@@ -278,6 +278,31 @@ pub fn lyapunov_ratio(
         steps: 1,
         ..opts.clone()
     };
+    let lyapunov = domain_constants(opts)?;
+    let durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
+    let nominal = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &walk);
+    let frame = ErrorFrame::new(gait, opts.modified_xd, &nominal.trace)
+        .ok_or(StabilityError::NoUnderactuatedPhase)?;
+    let mut lins = Vec::new();
+    for (k, c) in crossings(gait, &nominal)?.iter().enumerate() {
+        let (q, dq) = (&c.pre.0, &c.pre.1);
+        let step = ro.difference_step;
+        lins.push(SwitchLinearization::at(
+            &frame,
+            Domain::ALL[k],
+            c.time,
+            q,
+            dq,
+            step,
+        )?);
+    }
+    let worst = sample_maxima(gait, &frame, &lins, &walk, ro)?;
+    let switches = switch_estimates(lins, &worst, durations);
+    Ok(assemble(ro, lyapunov, durations, worst.k_f, switches))
+}
+
+/// The Lyapunov constants c₁, c₂, c₃ of each domain's gains (Eqs. 16, 20).
+fn domain_constants(opts: &SimOptions) -> Result<[LyapunovConstants; 3], StabilityError> {
     let mut lyapunov = Vec::new();
     for d in Domain::ALL {
         let g = opts.gains.get(d);
@@ -289,30 +314,22 @@ pub fn lyapunov_ratio(
             },
         )?);
     }
-    let lyapunov: [LyapunovConstants; 3] = lyapunov.try_into().expect("three domains");
-    let durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
+    Ok(lyapunov.try_into().expect("three domains"))
+}
 
-    let nominal = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &walk);
-    let frame = ErrorFrame::new(gait, opts.modified_xd, &nominal.trace)
-        .ok_or(StabilityError::NoUnderactuatedPhase)?;
-    let mut lins = Vec::new();
-    for (k, c) in crossings(gait, &nominal)?.iter().enumerate() {
-        let from = Domain::ALL[k];
-        lins.push(SwitchLinearization::at(
-            &frame,
-            from,
-            c.time,
-            &c.pre.0,
-            &c.pre.1,
-            ro.difference_step,
-        )?);
-    }
-
+/// The maxima over `ro.samples` perturbed one-step walks of each measured quantity. The
+/// directions come from one seeded sequence; the walks run in parallel and are folded in sample
+/// order (maxima, and the first failing sample's error), so the report's bytes do not depend on
+/// the thread count.
+fn sample_maxima(
+    gait: &Gait,
+    frame: &ErrorFrame,
+    lins: &[SwitchLinearization],
+    walk: &SimOptions,
+    ro: &RatioOptions,
+) -> Result<SampleMeasure, StabilityError> {
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
-    // The directions come from one seeded sequence; the walks run in parallel and are folded
-    // in sample order (maxima, and the first failing sample's error), so the report's bytes
-    // do not depend on the thread count.
     let mut rng = ChaCha8Rng::seed_from_u64(ro.seed);
     let directions: Vec<DVector<f64>> = (0..ro.samples)
         .map(|_| {
@@ -322,39 +339,59 @@ pub fn lyapunov_ratio(
     let measured: Vec<Result<SampleMeasure, StabilityError>> = directions
         .par_iter()
         .enumerate()
-        .map(|(sample, z)| measure_sample(gait, &frame, &lins, &basis, &walk, sample, z))
+        .map(|(sample, z)| measure_sample(gait, frame, lins, &basis, walk, sample, z))
         .collect();
-    let mut ratio = [0.0f64; 3];
-    let mut time_error = [0.0f64; 3];
-    let mut foothold = 0.0f64;
-    let mut k_f = 0.0f64;
+    let mut worst = SampleMeasure {
+        ratio: [0.0; 3],
+        time_error: [0.0; 3],
+        foothold: 0.0,
+        k_f: 0.0,
+    };
     for m in measured {
         let m = m?;
         for k in 0..3 {
-            ratio[k] = ratio[k].max(m.ratio[k]);
-            time_error[k] = time_error[k].max(m.time_error[k]);
+            worst.ratio[k] = worst.ratio[k].max(m.ratio[k]);
+            worst.time_error[k] = worst.time_error[k].max(m.time_error[k]);
         }
-        foothold = foothold.max(m.foothold);
-        k_f = k_f.max(m.k_f);
+        worst.foothold = worst.foothold.max(m.foothold);
+        worst.k_f = worst.k_f.max(m.k_f);
     }
+    Ok(worst)
+}
 
-    let switches: Vec<SwitchEstimate> = lins
-        .into_iter()
+/// Each switch's Lipschitz estimates, scaled up by the largest sample-to-bound ratio where the
+/// samples exceed the linearization, and its ε = max |T − τ| / Δτ.
+fn switch_estimates(
+    lins: Vec<SwitchLinearization>,
+    worst: &SampleMeasure,
+    durations: [f64; 3],
+) -> Vec<SwitchEstimate> {
+    lins.into_iter()
         .enumerate()
         .map(|(k, lin)| {
-            let factor = ratio[k].max(1.0);
+            let factor = worst.ratio[k].max(1.0);
             SwitchEstimate {
                 switch: format!("{} → {}", Domain::ALL[k], Domain::ALL[k].next()),
-                sample_bound_ratio: ratio[k],
+                sample_bound_ratio: worst.ratio[k],
                 l_x: lin.l_x * factor,
                 l_t: lin.l_t * factor,
-                epsilon: time_error[k] / durations[k],
-                max_time_error: time_error[k],
-                max_foothold_offset: lin.heel_foothold.map(|_| foothold),
+                epsilon: worst.time_error[k] / durations[k],
+                max_time_error: worst.time_error[k],
+                max_foothold_offset: lin.heel_foothold.map(|_| worst.foothold),
                 linearization: lin,
             }
         })
-        .collect();
+        .collect()
+}
+
+/// ρ = 2c₂F L̄²/c₁F of Eq. (44) from the per-domain decays and the switch estimates.
+fn assemble(
+    ro: &RatioOptions,
+    lyapunov: [LyapunovConstants; 3],
+    durations: [f64; 3],
+    k_f: f64,
+    switches: Vec<SwitchEstimate>,
+) -> RatioReport {
     let [f, u, o] = [&switches[0], &switches[1], &switches[2]];
     let [df, du, dd] = durations;
     let a_f = decay(&lyapunov[0], f.epsilon, df);
@@ -370,7 +407,7 @@ pub fn lyapunov_ratio(
     let l_bar = chain(gain_ua);
     let rho_of = |l: f64| 2.0 * lyapunov[0].c2 * l * l / lyapunov[0].c1;
     let rho = rho_of(l_bar);
-    Ok(RatioReport {
+    RatioReport {
         options: ro.clone(),
         lyapunov,
         durations,
@@ -385,5 +422,5 @@ pub fn lyapunov_ratio(
         a3_holds: rho < 1.0,
         corrections: CORRECTIONS.to_vec(),
         switches,
-    })
+    }
 }

@@ -218,6 +218,65 @@ pub struct SwitchLinearization {
     pub nominal_post: f64,
 }
 
+/// A chart of the constrained state of `from` around the nominal pre-switch state (q, q̇):
+/// z = (position part, velocity part) ↦ (q + B_p z_p, q̇ + B_v z_v) with the velocity projected
+/// onto the held rows at the perturbed configuration (see `poincare::start`), and the error
+/// coordinates before (`pre`) and after (`post`) the switch.
+struct SwitchChart<'a> {
+    frame: &'a ErrorFrame<'a>,
+    from: Domain,
+    q: &'a VectorQ,
+    dq: &'a VectorQ,
+    position_basis: DMatrix<f64>,
+    velocity_basis: DMatrix<f64>,
+    /// OA → FA: the swing heel may slide, so its x is a coordinate of its own.
+    sliding: bool,
+    heel0: f64,
+}
+
+impl SwitchChart<'_> {
+    fn dims(&self) -> (usize, usize) {
+        (self.position_basis.ncols(), self.velocity_basis.ncols())
+    }
+
+    fn state(&self, z: &DVector<f64>) -> Result<(VectorQ, VectorQ), StabilityError> {
+        let (np, nv) = self.dims();
+        let dqp = &self.position_basis * z.rows(0, np);
+        let dqv = &self.velocity_basis * z.rows(np, nv);
+        let qz = self.q + VectorQ::from_column_slice(dqp.as_slice());
+        let dqz = self.dq + VectorQ::from_column_slice(dqv.as_slice());
+        let dqz = project_onto_held(&self.frame.gait.robot, self.from, &qz, &dqz)
+            .ok_or(StabilityError::SingularContacts { domain: self.from })?;
+        Ok((qz, dqz))
+    }
+
+    fn pre(&self, t: f64, z: &DVector<f64>) -> Result<DVector<f64>, StabilityError> {
+        let (qz, dqz) = self.state(z)?;
+        let x = error_coordinates(self.frame, self.from, t, &qz, &dqz, false);
+        Ok(if self.sliding {
+            let n = x.len();
+            x.insert_row(n, swing_heel_x(self.frame.gait, &qz) - self.heel0)
+        } else {
+            x
+        })
+    }
+
+    fn post(&self, t: f64, z: &DVector<f64>) -> Result<DVector<f64>, StabilityError> {
+        let (qz, dqz) = self.state(z)?;
+        let from = self.from;
+        let (qp, dqp, _) = switch_state(&self.frame.gait.robot, from, &qz, &dqz, 0.0)
+            .map_err(|source| StabilityError::Switch { from, source })?;
+        Ok(error_coordinates(
+            self.frame,
+            from.next(),
+            t,
+            &qp,
+            &dqp,
+            true,
+        ))
+    }
+}
+
 impl SwitchLinearization {
     /// At the nominal pre-switch state (q, q̇) at time t, with central differences of step h.
     pub fn at(
@@ -229,7 +288,6 @@ impl SwitchLinearization {
         h: f64,
     ) -> Result<Self, StabilityError> {
         let gait = frame.gait;
-        let to = from.next();
         let sliding = from == Domain::OA;
         let velocity_basis = tangent_basis(gait, from, q);
         let position_basis = if sliding {
@@ -237,35 +295,20 @@ impl SwitchLinearization {
         } else {
             velocity_basis.clone()
         };
-        let (np, nv) = (position_basis.ncols(), velocity_basis.ncols());
-        let heel0 = swing_heel_x(gait, q);
-        // The velocity is projected onto the held rows at the perturbed configuration (see
-        // `poincare::start`): a chart of the constrained state space to first order.
-        let state = |z: &DVector<f64>| -> Result<(VectorQ, VectorQ), StabilityError> {
-            let dqp = &position_basis * z.rows(0, np);
-            let dqv = &velocity_basis * z.rows(np, nv);
-            let qz = q + VectorQ::from_column_slice(dqp.as_slice());
-            let dqz = dq + VectorQ::from_column_slice(dqv.as_slice());
-            let dqz = project_onto_held(&gait.robot, from, &qz, &dqz)
-                .ok_or(StabilityError::SingularContacts { domain: from })?;
-            Ok((qz, dqz))
+        let chart = SwitchChart {
+            frame,
+            from,
+            q,
+            dq,
+            position_basis,
+            velocity_basis,
+            sliding,
+            heel0: swing_heel_x(gait, q),
         };
-        let pre = |t: f64, z: &DVector<f64>| -> Result<DVector<f64>, StabilityError> {
-            let (qz, dqz) = state(z)?;
-            let x = error_coordinates(frame, from, t, &qz, &dqz, false);
-            Ok(if sliding {
-                let n = x.len();
-                x.insert_row(n, swing_heel_x(gait, &qz) - heel0)
-            } else {
-                x
-            })
-        };
-        let post = |t: f64, z: &DVector<f64>| -> Result<DVector<f64>, StabilityError> {
-            let (qz, dqz) = state(z)?;
-            let (qp, dqp, _) = switch_state(&gait.robot, from, &qz, &dqz, 0.0)
-                .map_err(|source| StabilityError::Switch { from, source })?;
-            Ok(error_coordinates(frame, to, t, &qp, &dqp, true))
-        };
+        let (np, nv) = chart.dims();
+        let pre = |t: f64, z: &DVector<f64>| chart.pre(t, z);
+        let post = |t: f64, z: &DVector<f64>| chart.post(t, z);
+        let heel0 = chart.heel0;
         let zero = DVector::zeros(np + nv);
         let (g0, f0) = (pre(t, &zero)?, post(t, &zero)?);
         let mut gz = DMatrix::zeros(g0.len(), np + nv);
