@@ -1,8 +1,10 @@
 //! Small dense linear solves on the stack, for the simulator's hot path.
 //!
-//! Why not nalgebra's `LU`: with it, 40 steps of P1 took 38.5 ms against 33.3 ms with this
-//! Gaussian elimination with partial pivoting on a row-major array (one 9×9 system alone: 270
-//! against 222 ns; measured).
+//! Against nalgebra's `LU` (`cargo bench --bench model -- "dense LU"`, the 9×9 system of FA and
+//! OA and the 11×11 of UA, on 2 shared cores): 9×9 416 ns here against 424 ns, 11×11 633 ns
+//! against 530 ns. Whole walks (40 steps of P1) measured 33.3 ms with this elimination against
+//! 38.5 ms with nalgebra's `LU`. The isolated solves do not show that margin, so the kernel's case
+//! rests on the whole-walk figure alone: re-measure it on an idle machine before keeping it.
 
 /// Solves A x = b (N×N) by Gaussian elimination with partial (row) pivoting, in place: `a` is
 /// destroyed and `b` becomes x. Returns `false` when a pivot is zero or not finite (A singular
