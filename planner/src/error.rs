@@ -1,7 +1,7 @@
 //! What can stop the planner before or after its solve (a solve itself always ends with an
 //! [`crate::sqp::SqpStatus`] and its best iterate).
 
-use gaitlab_sim::hybrid::simulate::Termination;
+use gaitlab_sim::hybrid::Termination;
 use gaitlab_sim::topology::Domain;
 
 /// Why a seed or a warm start could not be built.

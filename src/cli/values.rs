@@ -4,7 +4,7 @@
 
 use std::str::FromStr;
 
-use gaitlab_sim::hybrid::simulate::Push;
+use gaitlab_sim::hybrid::Push;
 
 /// A whole number in `min..=max`: `-1` or `1e3` is refused with the range in the message.
 pub fn whole<T>(min: u64, max: u64) -> impl Fn(&str) -> Result<T, String> + Clone + Send + Sync

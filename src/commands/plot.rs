@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use gaitlab_sim::files::trace::parse_trace_csv;
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
 
 use super::{load_gait, with_path};

@@ -6,7 +6,7 @@ use std::path::Path;
 use gaitlab_sim::control::controller::{Gains, TorqueSolver};
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::trace_csv;
-use gaitlab_sim::hybrid::simulate::{
+use gaitlab_sim::hybrid::{
     simulate, InitialCondition, SimOptions, SimResult, StepRecord, Termination,
 };
 use gaitlab_sim::topology::PerDomain;
@@ -304,7 +304,7 @@ pub fn report_json(r: &SimResult, steps: usize) -> serde_json::Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use gaitlab_sim::hybrid::simulate::{Violation, ViolationKind};
+    use gaitlab_sim::hybrid::{Violation, ViolationKind};
     use gaitlab_sim::Domain;
 
     /// A run that fell in its first step of 40, with 23 violations.
@@ -333,8 +333,12 @@ mod tests {
             termination: Termination::Fell {
                 step: 0,
                 t: 0.5,
-                reason: "the torso touched the ground".into(),
+                reason: gaitlab_sim::hybrid::FallReason::HipTooLow {
+                    height: 0.3,
+                    limit: 0.45,
+                },
             },
+            steps_requested: 40,
             final_position_error: 1e-2,
             final_modified_position_error: 1e-2,
         }

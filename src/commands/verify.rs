@@ -3,13 +3,12 @@
 
 use gaitlab_sim::analysis::stability::{
     lyapunov_constants, lyapunov_ratio, measured_contraction, poincare, RatioOptions, RatioReport,
-    StabilityError,
 };
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::control::controller::Gains;
 use gaitlab_sim::control::outputs::output_kinds;
 use gaitlab_sim::files::gait::Gait;
-use gaitlab_sim::hybrid::simulate::SimOptions;
+use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 use serde_json::json;
@@ -107,13 +106,13 @@ pub fn stability_report(
             serde_json::to_value(&r).expect("a report serializes")
         }
         Err(e) => {
-            println!("Lyapunov ratio: not estimated: {}", message(&e));
-            json!({ "error": message(&e) })
+            println!("Lyapunov ratio: not estimated: {e}");
+            json!({ "error": e.to_string() })
         }
     };
     let walk = walk_options(base);
     let p = poincare(gait, &walk, POINCARE_STEP)
-        .map_err(|e| CliError::Failed(format!("step-to-step map: {}", message(&e))))?;
+        .map_err(|e| CliError::Failed(format!("step-to-step map: {e}")))?;
     println!(
         "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
         p.perturbation,
@@ -130,7 +129,7 @@ pub fn stability_report(
     }
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
-        .map_err(|e| CliError::Failed(format!("measured contraction: {}", message(&e))))?;
+        .map_err(|e| CliError::Failed(format!("measured contraction: {e}")))?;
     let ratios: Vec<f64> = contraction
         .deviations
         .windows(2)
@@ -177,11 +176,6 @@ pub fn print_conditions(report: &VerifyReport) {
             if c.holds { "holds" } else { "FAILS" }
         );
     }
-}
-
-/// Why a stability quantity was not computed, as a sentence.
-fn message(e: &StabilityError) -> String {
-    e.0.clone()
 }
 
 impl StabilityArgs {

@@ -1,7 +1,7 @@
 //! What every figure shares: colours, the domains' shading, axis spans, a time chart with its
 //! mesh, labelled lines and legends.
 
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::Domain;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::CoordTranslate;

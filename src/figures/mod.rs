@@ -10,7 +10,7 @@ mod family;
 mod series;
 mod stick;
 
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
 
 pub use animation::animation_html;

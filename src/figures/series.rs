@@ -2,7 +2,7 @@
 //! x̄_d, domains shaded) and Fig. 4 (joint phase portraits), torques with their limits, contact
 //! forces with the friction margin, tracking errors per domain.
 
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::Domain;
 use plotters::prelude::*;
 

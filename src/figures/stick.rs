@@ -1,6 +1,6 @@
 //! Stick figures: the robot's links at one state, and a strip of them through one step.
 
-use gaitlab_sim::hybrid::simulate::TraceRow;
+use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::topology::{Body, ContactPoint, Leg};
 use gaitlab_sim::{Domain, RobotModel};
