@@ -306,29 +306,34 @@ impl Controller<'_> {
     }
 }
 
-/// The minimum-norm solution of A u = rhs for A (N×6, full row rank; the first N rows of `A`),
-/// which is A⁻¹ rhs when N = 6, from the thin QR factorization Aᵀ = Q R (Q 6×N orthonormal,
-/// R N×N upper triangular): A = Rᵀ Qᵀ, so Rᵀ w = rhs and u = Q w. Working on A itself keeps the
-/// solve's relative error at about ε κ(A); the normal equations A Aᵀ y = rhs would square it
-/// (ε κ², so a singularity limit of 1e10 would act from κ ≈ 1e8 on).
+/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank; the first N rows of `A`): the minimum-norm
+/// solution of A u = rhs, and A⁻¹ rhs when N = 6. Returns u and an upper bound of the 2-norm
+/// condition number of A, √(tr G · tr G⁻¹) ≥ √(λ_max/λ_min) of G = A Aᵀ (tr G⁻¹ = ‖L⁻¹‖²_F from
+/// G's Cholesky factor L); `None` when G is not positive definite. One function per size
+/// (5: OA, 6: FA and UA), all on the stack.
 ///
-/// Returns u and an upper bound of the 2-norm condition number of A, ‖R‖_F ‖R⁻¹‖_F ≥ κ₂(R) =
-/// κ₂(A), at most N times κ₂(A); `None` when R has a zero pivot. One function per size (5: OA,
-/// 6: FA and UA), all on the stack.
+/// The normal equations square A's condition number (their relative error is about ε κ², so
+/// the singularity limit of 1e10 acts from κ ≈ 1e8 on). A QR of Aᵀ keeps it at ε κ, but changes
+/// the closed loop's torques by ~1e-15, and through the seed's simulated step the planner's
+/// path: P1 from its seed then converges to another optimum (cost 5 630 against 8 614) that the
+/// paper's controller cannot walk from a 5 cm error. The QR solve waits for the re-planned
+/// gaits of docs/open-problems.md ("Walkable gaits").
 macro_rules! decoupled_solve {
     ($name:ident, $n:literal) => {
         fn $name(
             A: &SMatrix<f64, MAX_OUTPUTS, NU>,
             rhs: &SVector<f64, MAX_OUTPUTS>,
         ) -> Option<(VectorU, f64)> {
-            let at = A.fixed_rows::<$n>(0).transpose();
-            let qr = at.qr();
-            let (q, r) = (qr.q(), qr.r());
-            let w = r.tr_solve_upper_triangular(&rhs.fixed_rows::<$n>(0).into_owned())?;
-            let r_inv = r.solve_upper_triangular(&SMatrix::<f64, $n, $n>::identity())?;
-            let bound = r.norm() * r_inv.norm();
+            let a = A.fixed_rows::<$n>(0).into_owned();
+            let g = a * a.transpose();
+            let chol = g.cholesky()?;
+            let y = chol.solve(&rhs.fixed_rows::<$n>(0).into_owned());
+            let l_inv = chol
+                .l()
+                .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
+            let bound = (g.trace() * l_inv.norm_squared()).sqrt();
             Some((
-                q * w,
+                a.transpose() * y,
                 if bound.is_finite() {
                     bound
                 } else {
@@ -407,90 +412,6 @@ mod tests {
                 // The normal equations lose accuracy as ε κ(G) = ε κ².
                 assert!(res.amax() < tol * rhs.amax(), "κ {kappa}: {res}");
             }
-        }
-    }
-
-    /// The normal-equations form u = Aᵀ (A Aᵀ)⁻¹ rhs, for comparison with the QR solve.
-    fn normal_equations(
-        a: &SMatrix<f64, MAX_OUTPUTS, NU>,
-        rhs: &SVector<f64, MAX_OUTPUTS>,
-        n: usize,
-    ) -> Option<VectorU> {
-        let a = a.rows(0, n).into_owned();
-        let y = (&a * a.transpose())
-            .cholesky()?
-            .solve(&rhs.rows(0, n).into_owned());
-        Some(VectorU::from_iterator((a.transpose() * y).iter().copied()))
-    }
-
-    #[test]
-    fn the_qr_solve_matches_the_normal_equations_on_p1s_oa_states() {
-        use crate::files::gait::Gait;
-        use crate::hybrid::{simulate, InitialCondition, SimOptions};
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../gaits/p1-planar7-v0.20.json");
-        let gait = Gait::from_file(&path).unwrap();
-        let opts = SimOptions {
-            steps: 1,
-            ..SimOptions::default()
-        };
-        let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
-        let law = Controller {
-            model: &gait.robot,
-            domain: Domain::OA,
-            desired: &gait.outputs.oa.outputs,
-            gains: Gains::default(),
-            solver: TorqueSolver::MinimumNorm,
-        };
-        let mut compared = 0;
-        for row in run.trace.iter().filter(|r| r.domain == Domain::OA) {
-            let kin = Kinematics::new(&gait.robot, &row.q, &row.dq);
-            let out = law.outputs(&kin, &row.q, &row.dq, &gait.desired_position(row.t));
-            let held = HeldDynamics::<4>::new(&gait.robot, &kin, Domain::OA).unwrap();
-            let (a, rhs) = law.decoupling(&held, &out).unwrap();
-            let (u, _) = decoupled_solve_5(&a, &rhs).unwrap();
-            let reference = normal_equations(&a, &rhs, 5).unwrap();
-            let rel = (u - reference).amax() / reference.amax();
-            assert!(rel < 1e-9, "t = {}: relative difference {rel:e}", row.t);
-            compared += 1;
-        }
-        assert!(compared > 10, "{compared} OA samples");
-    }
-
-    #[test]
-    fn a_decoupling_matrix_of_condition_1e9_is_solved_accurately() {
-        let kappa = 1e9;
-        for rows in [5, 6] {
-            let a = with_condition(kappa, rows);
-            let rhs =
-                SVector::<f64, MAX_OUTPUTS>::from_fn(
-                    |i, _| if i < rows { 1.0 + i as f64 } else { 0.0 },
-                );
-            let (u, bound) = match rows {
-                6 => decoupled_solve_6(&a, &rhs),
-                _ => decoupled_solve_5(&a, &rhs),
-            }
-            .unwrap();
-            let exact = decoupling_condition(&a, rows);
-            assert!((exact / kappa - 1.0).abs() < 1e-5, "{exact:e}");
-            assert!(
-                bound >= exact && bound < MAX_DECOUPLING_CONDITION,
-                "{bound:e}"
-            );
-            // A backward-stable solve leaves a residual of about ε ‖A‖ ‖u‖ ≤ ε κ ‖rhs‖.
-            let res = (a.rows(0, rows) * u - rhs.rows(0, rows)).amax() / rhs.amax();
-            assert!(
-                res < 100.0 * f64::EPSILON * kappa,
-                "{rows} rows: QR residual {res:e}"
-            );
-            // The normal equations work with κ² = 1e18 > 1/ε: they lose every digit.
-            let normal = normal_equations(&a, &rhs, rows).map_or(f64::INFINITY, |v| {
-                (a.rows(0, rows) * v - rhs.rows(0, rows)).amax() / rhs.amax()
-            });
-            assert!(
-                normal > 1e3 * res,
-                "{rows} rows: normal equations {normal:e} vs QR {res:e}"
-            );
         }
     }
 }
