@@ -16,12 +16,18 @@
 //! leftovers (their PID no longer alive) are removed by the next write into that folder.
 //!
 //! Sets of outputs: [`write_set`] writes and syncs every member before the first rename, so a
-//! failure while writing (a full disk) leaves every old file in place; the renames then follow
-//! back to back. POSIX has no rename of two files at once, so a SIGKILL between those renames is
-//! the one window left for sets of loose files (concurrent runs are serialised over their
-//! renames by a `flock` on the folder, so two runs leave one run's set); a set that is a folder (a gait library) is built
-//! whole in a temporary sibling folder and swapped in by one `renameat2(RENAME_EXCHANGE)`
-//! ([`StagedDir`]), which has no such window.
+//! failure while writing (a full disk) leaves every old file in place. A set that is a folder (a
+//! gait library) is built whole in a temporary sibling folder and swapped in by one
+//! `renameat2(RENAME_EXCHANGE)` ([`StagedDir`]), so it appears at once. POSIX has no rename of
+//! two loose files at once (`batch --out P` writes `P.csv` and `P.jsonl`; `simulate` a trace and
+//! a report), so a SIGKILL between their renames cannot be prevented; it is made detectable
+//! instead (decision 031). Each member `NAME.EXT` gets a manifest `NAME.set.json` naming every
+//! member's size and SHA-256, renamed in *before* the members: after a kill at any rename the
+//! files are all old (old manifest or none), all new (new manifest), or do not match their
+//! manifest, and every reader of a set member ([`verify_set`]: `batch merge`, `plot`) refuses
+//! the last case with exit 2 naming the files. A member replaced on its own drops the manifest
+//! beside it that names it. Concurrent runs are serialised over their renames by a `flock` on
+//! the folders, so two runs leave one run's whole set.
 //!
 //! For tests, `GAITLAB_TEST_KILL_AT_RENAME=N` sends the process SIGKILL just before its N-th
 //! rename (1-based), to check what a killed run leaves behind.
@@ -32,6 +38,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::error::CliError;
 
+mod set;
+pub use set::verify_set;
+
 /// The suffix of temporary files and folders, before the PID.
 const TMP_TAG: &str = ".gaitlab-tmp.";
 
@@ -40,12 +49,22 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), CliError> {
     write_set(&[(path, contents)])
 }
 
-/// Writes each `(path, contents)`: all temporary files written and synced, then renamed in
-/// order (the module doc says what a kill between renames leaves).
+/// Writes each `(path, contents)` of a set: its manifests (more than one file) and every member
+/// written and synced, then the manifests renamed in, then the members in order (module doc).
 pub fn write_set(files: &[(&Path, &[u8])]) -> Result<(), CliError> {
+    let manifests = if files.len() > 1 {
+        set::manifests(files)?
+    } else {
+        Vec::new()
+    };
+    let all: Vec<(&Path, &[u8])> = manifests
+        .iter()
+        .map(|(p, b)| (p.as_path(), b.as_slice()))
+        .chain(files.iter().copied())
+        .collect();
     let mut staged: Vec<(PathBuf, PathBuf, &Path)> = Vec::new();
     let result = (|| {
-        for (path, contents) in files {
+        for (path, contents) in &all {
             let target = resolve_output(path)?;
             let tmp = stage_file(&target, contents).map_err(|e| write_error(path, e))?;
             staged.push((tmp, target, path));
@@ -65,6 +84,9 @@ pub fn write_set(files: &[(&Path, &[u8])]) -> Result<(), CliError> {
     } else {
         Vec::new()
     };
+    if let [(path, _)] = files {
+        set::drop_manifest_naming(path);
+    }
     for (i, (tmp, target, path)) in staged.iter().enumerate() {
         before_rename();
         if let Err(e) = std::fs::rename(tmp, target) {

@@ -14,7 +14,7 @@ use crate::batch::{
 };
 use crate::cli::{BatchArgs, BatchCommand, BatchRunArgs, MergeArgs};
 use crate::error::CliError;
-use crate::files::{refuse_output_equal_input, write_set};
+use crate::files::{refuse_output_equal_input, verify_set, write_set};
 use crate::library::LibraryIndex;
 
 /// `gaitlab batch …`.
@@ -74,15 +74,16 @@ fn write_outputs(prefix: &Path, rows: &[BatchRow]) -> Result<(), CliError> {
     ])
 }
 
-/// Refuses an output prefix whose `.csv` or `.jsonl` is one of the `inputs`.
+/// Refuses an output prefix whose `.csv`, `.jsonl` or `.set.json` (the set's manifest) is one
+/// of the `inputs`.
 fn refuse_prefix_equal_input(prefix: &Path, inputs: &[&Path]) -> Result<(), CliError> {
     let with = |ext: &str| -> PathBuf {
         let mut name = prefix.as_os_str().to_owned();
         name.push(ext);
         PathBuf::from(name)
     };
-    let (csv, jsonl) = (with(".csv"), with(".jsonl"));
-    refuse_output_equal_input(&[&csv, &jsonl], inputs)
+    let (csv, jsonl, set) = (with(".csv"), with(".jsonl"), with(".set.json"));
+    refuse_output_equal_input(&[&csv, &jsonl, &set], inputs)
 }
 
 /// One line per gait: scenarios, how they ended, the largest final error, ρ.
@@ -191,6 +192,7 @@ fn merge_command(args: &MergeArgs) -> Result<i32, CliError> {
     refuse_prefix_equal_input(&args.out, &inputs)?;
     let mut rows = Vec::new();
     for path in &args.shards {
+        verify_set(path)?;
         let text = schema::read_text(path)
             .map_err(|e| CliError::BadInput(format!("{}: {e}", path.display())))?;
         for (i, line) in text

@@ -63,6 +63,7 @@ fn fit_desired(rows: &[TraceRow]) -> Option<(f64, f64)> {
 /// `gaitlab plot`.
 pub fn run(model: RobotModel, args: &PlotArgs) -> Result<i32, CliError> {
     let bad = |m: String| CliError::BadInput(with_path(&args.trace, m));
+    crate::files::verify_set(&args.trace)?;
     let text =
         gaitlab_sim::files::schema::read_text(&args.trace).map_err(|e| bad(e.to_string()))?;
     let rows = parse_trace_csv(&text).map_err(bad)?;

@@ -7,12 +7,14 @@
 //! that nothing was written outside the case's folder. Run with `cargo test --test hostile`.
 #![cfg(unix)]
 
+#[path = "../common/mod.rs"]
 mod common;
+mod sets;
 
 use std::os::unix::fs::PermissionsExt;
 
 use common::p1;
-use common::sandbox::{run_bounded, Sandbox};
+use common::sandbox::Sandbox;
 use serde_json::Value;
 
 fn robot_json() -> Value {
@@ -456,138 +458,4 @@ fn huge_requested_work_is_refused_with_its_count() {
         let (_, err) = sb.run(&cmd, 2);
         assert!(err.contains("expected"), "{err}");
     }
-}
-
-/// Kills `args` before each of its renames in turn and checks that `files` are all as `old`
-/// or all as the complete run left them; `loose` says the set is loose files, whose two renames
-/// follow back to back (files.rs: each file is whole, old or new, never a mix of old and new
-/// within one file, and no temporary file survives the next run).
-fn kill_at_every_rename(
-    sb: &Sandbox,
-    (args, code): (&[&str], i32),
-    files: &[&str],
-    old: &[&str],
-    loose: bool,
-) {
-    let reset = || {
-        for (f, o) in files.iter().zip(old) {
-            std::fs::write(sb.path(f), o).unwrap();
-        }
-    };
-    let read = || -> Vec<String> {
-        files
-            .iter()
-            .map(|f| std::fs::read_to_string(sb.path(f)).unwrap())
-            .collect()
-    };
-    reset();
-    sb.run(args, code);
-    let new = read();
-    assert!(
-        new.iter().zip(old).all(|(n, o)| n != o),
-        "the run writes every file"
-    );
-    for n in 1.. {
-        reset();
-        let at = n.to_string();
-        let (status, _, err) = run_bounded(&sb.work, args, &[("GAITLAB_TEST_KILL_AT_RENAME", &at)]);
-        assert!(!err.contains("panicked at"), "{err}");
-        let now = read();
-        if status == Some(code) {
-            assert_eq!(now, new, "no kill at rename {n}: the run completes");
-            break;
-        }
-        assert_eq!(status, None, "killed at rename {n}");
-        let each_whole = now
-            .iter()
-            .zip(old.iter().zip(&new))
-            .all(|(x, (o, w))| x == o || x == w);
-        assert!(each_whole, "rename {n}: every file old or new");
-        let all_old = now.iter().zip(old).all(|(x, o)| x == o);
-        if !loose {
-            assert!(
-                all_old || now == new,
-                "rename {n}: the set is all old or all new"
-            );
-        }
-        assert!(n < 50, "a bounded number of renames");
-    }
-    let leftovers: Vec<_> = std::fs::read_dir(&sb.work)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.contains("gaitlab-tmp"))
-        .collect();
-    assert!(
-        leftovers.is_empty(),
-        "a killed run's temporary files are removed: {leftovers:?}"
-    );
-}
-
-#[test]
-fn sigkill_at_every_rename_leaves_whole_sets() {
-    let sb = Sandbox::new();
-    let g = sb.write("g.json", &gait_text());
-    kill_at_every_rename(
-        &sb,
-        // P1 under the default controller leaves its friction cone in OA: exit 1 (a failed check).
-        (
-            &[
-                "simulate",
-                &g,
-                "--steps",
-                "1",
-                "--no-stability",
-                "--trace",
-                "t.csv",
-                "--json",
-                "s.json",
-            ],
-            1,
-        ),
-        &["t.csv", "s.json"],
-        &["old trace", "old report"],
-        true,
-    );
-    kill_at_every_rename(
-        &sb,
-        (&["batch", &g, "--steps", "1", "--no-rho", "--out", "b"], 0),
-        &["b.csv", "b.jsonl"],
-        &["old csv", "old jsonl"],
-        true,
-    );
-    let shard = std::fs::read_to_string(sb.path("b.jsonl")).unwrap();
-    sb.write("shard.jsonl", &shard);
-    kill_at_every_rename(
-        &sb,
-        (&["batch", "merge", "shard.jsonl", "--out", "m"], 0),
-        &["m.csv", "m.jsonl"],
-        &["old", "old"],
-        true,
-    );
-    std::fs::create_dir(sb.path("lib")).unwrap();
-    kill_at_every_rename(
-        &sb,
-        (
-            &[
-                "library",
-                "build",
-                "--init",
-                &g,
-                "--speeds",
-                "0.2:0.2:0.1",
-                "--no-stability",
-                "--out",
-                "lib",
-            ],
-            0,
-        ),
-        &["lib/index.json", "lib/planar7-v0.20.json"],
-        &["old index", "old member"],
-        false,
-    );
-    let lib_left: Vec<_> = std::fs::read_dir(sb.path("lib"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    assert_eq!(lib_left.len(), 2, "{lib_left:?}");
 }
