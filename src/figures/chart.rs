@@ -41,7 +41,7 @@ pub fn err<E: std::fmt::Display>(e: E) -> String {
     format!("drawing failed: {e}")
 }
 
-/// [min, max] of values, widened by 5 % (and made non-empty).
+/// [min, max] of values, widened by 5 % (and made non-empty), finite for finite values.
 pub fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
         (a.min(v), b.max(v))
@@ -49,8 +49,10 @@ pub fn span(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (-1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-9 * (1.0 + hi.abs()));
-    (lo - pad, hi + pad)
+    // Scaled before subtracting, and kept finite: values near ±f64::MAX must not widen to ∞,
+    // on which plotters' axes do not end.
+    let pad = (0.05 * hi - 0.05 * lo).max(1e-9 * (1.0 + hi.abs()));
+    ((lo - pad).max(f64::MIN), (hi + pad).min(f64::MAX))
 }
 
 /// A chart of f64 × f64 on the SVG backend.

@@ -96,20 +96,44 @@ fn linear_panel(
     legend(&mut chart, SeriesLabelPosition::MiddleRight)
 }
 
-/// ρ against speed on a log scale spanning a decade beyond the members' values.
-fn rho_panel(area: &Area, points: &[FamilyPoint], (v0, v1): (f64, f64)) -> Result<(), String> {
-    let rho: Vec<(f64, f64)> = points
+/// The ρ a log axis draws. Plotters' log axis does not end on ranges reaching 0, ∞ or the ends
+/// of f64 (ρ = 5e-324 or 1e308), and no physical ratio of Eq. 44 lies beyond 10^±100, so a ρ
+/// outside is drawn as a triangle at the axis edge, labelled out of range, and logged.
+const RHO_RANGE: (f64, f64) = (1e-100, 1e100);
+
+/// The members' ρ split into (drawable, out of range), each as (speed, ρ).
+fn split_rho(points: &[FamilyPoint]) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+    let all = points
         .iter()
-        .filter_map(|p| p.rho.filter(|r| *r > 0.0).map(|r| (p.speed, r)))
-        .collect();
+        .filter_map(|p| p.rho.filter(|r| *r > 0.0).map(|r| (p.speed, r)));
+    all.partition(|(_, r)| (RHO_RANGE.0..=RHO_RANGE.1).contains(r))
+}
+
+/// ρ against speed on a log scale spanning a decade beyond the members' values (within
+/// [`RHO_RANGE`]).
+fn rho_panel(area: &Area, points: &[FamilyPoint], (v0, v1): (f64, f64)) -> Result<(), String> {
+    let (rho, outside) = split_rho(points);
     let (lo, hi) = rho.iter().fold((f64::INFINITY, 0.0f64), |(a, b), p| {
         (a.min(p.1), b.max(p.1))
     });
-    let (lo, hi) = if rho.is_empty() {
+    let (mut lo, mut hi) = if rho.is_empty() {
         (0.1, 10.0)
     } else {
         (lo / 10.0, hi * 10.0)
     };
+    for (v, r) in &outside {
+        tracing::warn!(
+            "library plot: ρ = {r:e} at v = {v} m/s is out of range for the log axis \
+             [{:e}, {:e}]; drawn as a triangle at its edge",
+            RHO_RANGE.0,
+            RHO_RANGE.1
+        );
+        if *r > 1.0 {
+            hi = hi.max(10.0);
+        } else {
+            lo = lo.min(0.1);
+        }
+    }
     let mut chart = ChartBuilder::on(area)
         .caption(
             "Lyapunov ratio ρ (Eq. 44; (A3) needs ρ < 1)",
@@ -136,5 +160,19 @@ fn rho_panel(area: &Area, points: &[FamilyPoint], (v0, v1): (f64, f64)) -> Resul
                 .map(|p| Circle::new(p, 4, colour(3).filled())),
         )
         .map_err(err)?;
-    Ok(())
+    if outside.is_empty() {
+        return Ok(());
+    }
+    let edge = |(v, r): (f64, f64)| (v, if r > 1.0 { hi } else { lo });
+    let c = colour(1);
+    chart
+        .draw_series(
+            outside
+                .into_iter()
+                .map(|p| TriangleMarker::new(edge(p), 7, c.filled())),
+        )
+        .map_err(err)?
+        .label("ρ out of range, at the edge")
+        .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, c.filled()));
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }

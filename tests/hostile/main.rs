@@ -9,6 +9,7 @@
 
 #[path = "../common/mod.rs"]
 mod common;
+mod plot;
 mod sets;
 
 use std::os::unix::fs::PermissionsExt;
