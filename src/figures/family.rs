@@ -101,8 +101,11 @@ fn linear_panel(
 /// outside is drawn as a triangle at the axis edge, labelled out of range, and logged.
 const RHO_RANGE: (f64, f64) = (1e-100, 1e100);
 
-/// The members' ρ split into (drawable, out of range), each as (speed, ρ).
-fn split_rho(points: &[FamilyPoint]) -> (Vec<(f64, f64)>, Vec<(f64, f64)>) {
+/// Members' (speed (m/s), ρ) pairs.
+type RhoPoints = Vec<(f64, f64)>;
+
+/// The members' ρ split into (drawable, out of range).
+fn split_rho(points: &[FamilyPoint]) -> (RhoPoints, RhoPoints) {
     let all = points
         .iter()
         .filter_map(|p| p.rho.filter(|r| *r > 0.0).map(|r| (p.speed, r)));
