@@ -147,9 +147,9 @@ pub struct BatchRow {
     pub mass_scale: f64,
     pub inertia_scale: f64,
     pub ground_offset: f64,
-    /// "ok" (every step walked, no violation), "violations" (walked, with violations),
-    /// "stopped" (fell, a guard not reached, a model failure) or "error" (no walk: the gait
-    /// could not be read).
+    /// "ok" (every step walked, no violation), "violations" (walked, with violations) or
+    /// "stopped" (fell, a guard not reached, a model failure). A gait that cannot be read is no
+    /// row: [`run`] refuses the batch (exit 2).
     pub status: String,
     pub steps: usize,
     pub steps_walked: usize,
@@ -161,11 +161,10 @@ pub struct BatchRow {
     pub first_violation: Option<String>,
     /// ρ = 2c₂F L̄²/c₁F of the gait (Eq. 44) under the batch's controller.
     pub rho: Option<f64>,
-    pub error: Option<String>,
 }
 
 /// The CSV header of [`BatchRow`], in field order.
-pub const CSV_HEADER: &str = "task,tasks,gait,scenario,initial_error,push,mass_scale,inertia_scale,ground_offset,status,steps,steps_walked,termination,max_position_error,final_position_error,final_modified_position_error,violations,first_violation,rho,error";
+pub const CSV_HEADER: &str = "task,tasks,gait,scenario,initial_error,push,mass_scale,inertia_scale,ground_offset,status,steps,steps_walked,termination,max_position_error,final_position_error,final_modified_position_error,violations,first_violation,rho";
 
 fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
@@ -203,7 +202,6 @@ impl BatchRow {
             self.violations.to_string(),
             csv_field(self.first_violation.as_deref().unwrap_or("")),
             opt(self.rho),
-            csv_field(self.error.as_deref().unwrap_or("")),
         ]
         .join(",")
     }
@@ -242,19 +240,21 @@ pub fn plant(gait: &Gait, s: &Scenario) -> Gait {
     g
 }
 
-/// A loaded gait and its ρ.
+/// A member's gait and its ρ (when the shard walks it and ρ is asked for).
 struct Loaded {
-    gait: Result<Gait, String>,
+    gait: Gait,
     rho: Option<f64>,
 }
 
-fn load(member: &Member, opts: &BatchOptions) -> Loaded {
-    let gait = Gait::from_file(&member.path).map_err(|e| format!("{}: {e}", member.path.display()));
-    let rho = match (&gait, &opts.ratio) {
-        (Ok(g), Some(ro)) => lyapunov_ratio(g, &opts.sim, ro).ok().map(|r| r.rho),
+/// Reads `member`; a file that cannot be read or parsed is bad input, named in the message.
+fn load(member: &Member, opts: &BatchOptions, needed: bool) -> Result<Loaded, String> {
+    let gait = Gait::from_file(&member.path)
+        .map_err(|e| crate::commands::with_path(&member.path, e.to_string()))?;
+    let rho = match (&opts.ratio, needed) {
+        (Some(ro), true) => lyapunov_ratio(&gait, &opts.sim, ro).ok().map(|r| r.rho),
         _ => None,
     };
-    Loaded { gait, rho }
+    Ok(Loaded { gait, rho })
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -277,7 +277,7 @@ fn evaluate(
         mass_scale: scenario.mass_scale,
         inertia_scale: scenario.inertia_scale,
         ground_offset: scenario.ground_offset,
-        status: "error".into(),
+        status: String::new(),
         steps: opts.steps,
         steps_walked: 0,
         termination: String::new(),
@@ -287,15 +287,8 @@ fn evaluate(
         violations: 0,
         first_violation: None,
         rho: loaded.rho,
-        error: None,
     };
-    let gait = match &loaded.gait {
-        Ok(g) => plant(g, scenario),
-        Err(e) => {
-            row.error = Some(e.clone());
-            return row;
-        }
-    };
+    let gait = plant(&loaded.gait, scenario);
     let sim = SimOptions {
         steps: opts.steps,
         pushes: scenario.push.into_iter().collect(),
@@ -331,38 +324,37 @@ fn evaluate(
 }
 
 /// Runs the batch's shard on the current rayon pool; `progress` is called once per finished
-/// task (from any thread).
+/// task (from any thread). Every member is read first, in every shard (so each shard's exit
+/// code is the same): one that cannot be read is the error, naming its file, and nothing walks.
 pub fn run(
     members: &[Member],
     grid: &ScenarioGrid,
     opts: &BatchOptions,
     progress: &(dyn Fn() + Sync),
-) -> Vec<BatchRow> {
+) -> Result<Vec<BatchRow>, String> {
     let scenarios = grid.scenarios();
     let (k, n) = opts.shard;
     let tasks = members.len() * scenarios.len();
     let selected: Vec<usize> = (0..tasks).filter(|t| t % n == k - 1).collect();
-    let mut needed: Vec<usize> = selected.iter().map(|t| t / scenarios.len()).collect();
-    needed.dedup();
-    // Each needed member read (and its ρ computed) once, indexed by member.
-    let mut loaded: Vec<Option<Loaded>> = members.iter().map(|_| None).collect();
-    let read: Vec<(usize, Loaded)> = needed
-        .par_iter()
-        .map(|&m| (m, load(&members[m], opts)))
-        .collect();
-    for (m, l) in read {
-        loaded[m] = Some(l);
+    let mut needed = vec![false; members.len()];
+    for t in &selected {
+        needed[t / scenarios.len()] = true;
     }
-    selected
+    // Each member read (and its ρ computed when needed) once, in member order.
+    let loaded: Vec<Loaded> = members
+        .par_iter()
+        .zip(&needed)
+        .map(|(m, &need)| load(m, opts, need))
+        .collect::<Result<_, _>>()?;
+    Ok(selected
         .par_iter()
         .map(|&task| {
             let (m, s) = (task / scenarios.len(), task % scenarios.len());
-            let l = loaded[m].as_ref().expect("every needed member is loaded");
-            let row = evaluate(task, tasks, &members[m], l, s, &scenarios[s], opts);
+            let row = evaluate(task, tasks, &members[m], &loaded[m], s, &scenarios[s], opts);
             progress();
             row
         })
-        .collect()
+        .collect())
 }
 
 /// Why shards do not merge.

@@ -1,6 +1,6 @@
 //! `gaitlab batch` end to end on the shipped P1 gait: rows per (gait, scenario), the same bytes
-//! whatever the thread count, shards that merge into the unsharded run, a corrupt member that
-//! is a row with its error while the batch goes on, and bad options as exit 2.
+//! whatever the thread count, shards that merge into the unsharded run, and a member file that
+//! cannot be read or bad options as exit 2.
 
 use std::path::Path;
 
@@ -10,15 +10,15 @@ use gaitlab::sim::files::gait::Gait;
 mod common;
 use common::{gaitlab, p1};
 
-/// A batch of P1 and a corrupt member × 2 initial errors × 2 ground offsets, 2 steps.
+/// A batch of P1 and its copy `twin.json` × 2 initial errors × 2 ground offsets, 2 steps.
 fn batch(dir: &Path, prefix: &str, extra: &[&str]) -> (String, String) {
-    let corrupt = dir.join("corrupt.json");
-    std::fs::write(&corrupt, "{ \"schema\": \"gaitlab.gait/1\", ").unwrap();
+    let twin = dir.join("twin.json");
+    std::fs::copy(p1(), &twin).unwrap();
     let out = dir.join(prefix);
     let mut args = vec![
         "batch".to_string(),
         p1(),
-        corrupt.display().to_string(),
+        twin.display().to_string(),
         "--steps".into(),
         "2".into(),
         "--initial-error".into(),
@@ -43,7 +43,7 @@ fn batch(dir: &Path, prefix: &str, extra: &[&str]) -> (String, String) {
 }
 
 #[test]
-fn rows_are_the_same_bytes_on_one_and_two_threads_and_a_corrupt_member_is_a_row() {
+fn rows_are_the_same_bytes_on_one_and_two_threads() {
     let dir = tempfile::tempdir().unwrap();
     let (csv1, jsonl1) = batch(dir.path(), "one", &["--threads", "1"]);
     let (csv2, jsonl2) = batch(dir.path(), "two", &["--threads", "2"]);
@@ -71,9 +71,11 @@ fn rows_are_the_same_bytes_on_one_and_two_threads_and_a_corrupt_member_is_a_row(
             assert_eq!(r["status"], status, "{r}");
             assert!(r["final_position_error"].as_f64().unwrap().is_finite());
         } else {
-            assert_eq!(r["status"], "error", "{r}");
-            assert!(r["error"].as_str().unwrap().contains("corrupt.json"), "{r}");
-            assert_eq!(walked, 0);
+            // The twin walks as P1 does: the same row but for its name and task.
+            let mut same = rows[i - 4].clone();
+            same["task"] = i.into();
+            same["gait"] = r["gait"].clone();
+            assert_eq!(*r, same);
         }
     }
     // A 1 cm initial error shows in the largest position error (at the start itself when the
@@ -115,6 +117,34 @@ fn merged_shards_equal_the_unsharded_run() {
     let o = gaitlab(&["batch", "merge", &shards[0], &shards[2], "--out", &m]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("task 1 is missing"));
+}
+
+/// A member file that cannot be read is bad input named on the command line or in the index:
+/// the batch is refused before any walk (exit 2, the file named) rather than reported as rows of
+/// a batch that "ran", so a script cannot take a typo in a path for a result.
+#[test]
+fn a_member_that_cannot_be_read_is_exit_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let corrupt = dir.path().join("corrupt.json");
+    std::fs::write(&corrupt, "{ \"schema\": \"gaitlab.gait/1\", ").unwrap();
+    let missing = dir.path().join("missing.json");
+    let out = dir.path().join("b");
+    for bad in [&corrupt, &missing] {
+        let o = gaitlab(&[
+            "batch",
+            &p1(),
+            &bad.display().to_string(),
+            "--steps",
+            "1",
+            "--no-rho",
+            "--out",
+            &out.display().to_string(),
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains(&bad.display().to_string()), "{err}");
+        assert!(!dir.path().join("b.csv").exists(), "nothing written");
+    }
 }
 
 #[test]

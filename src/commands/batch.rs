@@ -89,8 +89,8 @@ fn refuse_prefix_equal_input(prefix: &Path, inputs: &[&Path]) -> Result<(), CliE
 /// One line per gait: scenarios, how they ended, the largest final error, ρ.
 fn print_summary(rows: &[BatchRow]) {
     println!(
-        "{:<40} {:>9} {:>5} {:>10} {:>8} {:>6} {:>13} {:>11}",
-        "gait", "scenarios", "ok", "violations", "stopped", "error", "max final |e|", "ρ"
+        "{:<40} {:>9} {:>5} {:>10} {:>8} {:>13} {:>11}",
+        "gait", "scenarios", "ok", "violations", "stopped", "max final |e|", "ρ"
     );
     let mut names: Vec<&str> = rows.iter().map(|r| r.gait.as_str()).collect();
     names.dedup();
@@ -102,19 +102,15 @@ fn print_summary(rows: &[BatchRow]) {
             .filter_map(|r| r.final_position_error)
             .fold(None, |a: Option<f64>, e| Some(a.map_or(e, |a| a.max(e))));
         println!(
-            "{:<40} {:>9} {:>5} {:>10} {:>8} {:>6} {:>13} {:>11}",
+            "{:<40} {:>9} {:>5} {:>10} {:>8} {:>13} {:>11}",
             name,
             mine.len(),
             count("ok"),
             count("violations"),
             count("stopped"),
-            count("error"),
             worst.map_or("—".into(), |e| format!("{e:.3e}")),
             mine[0].rho.map_or("—".into(), |r| format!("{r:.3e}"))
         );
-        if let Some(r) = mine.iter().find(|r| r.status == "error") {
-            println!("  error: {}", r.error.as_deref().unwrap_or(""));
-        }
     }
 }
 
@@ -163,7 +159,9 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
         .build()
         .map_err(|e| CliError::Failed(format!("thread pool: {e}")))?;
     let clock = std::time::Instant::now();
-    let rows = pool.install(|| run(&members, &grid, &opts, &|| bar.inc(1)));
+    let rows = pool
+        .install(|| run(&members, &grid, &opts, &|| bar.inc(1)))
+        .map_err(CliError::BadInput)?;
     bar.finish_and_clear();
     let seconds = clock.elapsed().as_secs_f64();
     print_summary(&rows);

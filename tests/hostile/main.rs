@@ -134,9 +134,19 @@ fn corrupt_gait_files_exit_2() {
             let (_, err) = sb.run(&cmd, 2);
             assert!(err.contains("gait.json"), "{label} {cmd:?}: {err}");
         }
-        // A batch member that cannot be read is a row with its error; the batch goes on.
-        let (out, _) = sb.run(&["batch", &g, "--steps", "1", "--no-rho"], 0);
-        assert!(out.contains("error"), "{label}: {out}");
+        // A batch member that cannot be read, named on the command line or in an index.
+        let index = library(&sb, serde_json::json!([member("a", "m.json")]));
+        std::fs::write(sb.path("lib/m.json"), &text).unwrap();
+        for (cmd, file) in [
+            (vec!["batch", &g, "--steps", "1", "--no-rho"], "gait.json"),
+            (
+                vec!["batch", "--index", &index, "--steps", "1", "--no-rho"],
+                "lib/m.json",
+            ),
+        ] {
+            let (_, err) = sb.run(&cmd, 2);
+            assert!(err.contains(file), "{label} {cmd:?}: {err}");
+        }
     }
     let dup = gait_text().replacen("\"speed\":", "\"speed\": 0.3, \"speed\":", 1);
     let (_, err) = sb.run(&["verify", &sb.write("gait.json", &dup)], 2);
@@ -167,8 +177,8 @@ fn special_files_are_refused_without_blocking() {
             let (_, err) = sb.run(&cmd, 2);
             assert!(err.contains("not a regular file"), "{cmd:?}: {err}");
         }
-        let (out, _) = sb.run(&["batch", s, "--steps", "1", "--no-rho"], 0);
-        assert!(out.contains("not a regular file"), "{out}");
+        let (_, err) = sb.run(&["batch", s, "--steps", "1", "--no-rho"], 2);
+        assert!(err.contains("not a regular file"), "{err}");
     }
     // As outputs: a FIFO and a device are refused, not written into or replaced.
     let fifo = sb.path("fifo").display().to_string();
