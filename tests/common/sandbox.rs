@@ -68,7 +68,13 @@ impl Sandbox {
     }
 }
 
-/// Runs the binary, killing it after 10 s (the test then fails). Exit code None: killed.
+/// The most resident memory one case may use (kB): the largest input (128 MiB) or walk (1000
+/// steps with a trace: 118 MB measured) stays below it.
+pub const MAX_RSS_KB: i64 = 400 << 10;
+
+/// Runs the binary, killing it after 10 s (the test then fails) and failing when its peak
+/// resident memory passes [`MAX_RSS_KB`]. Exit code None: killed.
+#[allow(clippy::zombie_processes)] // every path reaps the child: wait4, or kill then wait
 pub fn run_bounded(
     dir: &Path,
     args: &[&str],
@@ -86,9 +92,16 @@ pub fn run_bounded(
         .spawn()
         .unwrap();
     let start = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
+    let pid = child.id() as libc::pid_t;
+    let (status, usage) = loop {
+        let mut status = 0;
+        // SAFETY: an all-zero rusage is valid; wait4 fills it for our own child `pid`.
+        let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+        // SAFETY: valid pointers to locals; WNOHANG returns 0 while the child runs.
+        let r = unsafe { libc::wait4(pid, &mut status, libc::WNOHANG, &mut usage) };
+        assert!(r >= 0, "wait4: {}", std::io::Error::last_os_error());
+        if r == pid {
+            break (status, usage);
         }
         if start.elapsed() > Duration::from_secs(10) {
             child.kill().unwrap();
@@ -97,6 +110,12 @@ pub fn run_bounded(
         }
         std::thread::sleep(Duration::from_millis(10));
     };
+    assert!(
+        usage.ru_maxrss <= MAX_RSS_KB,
+        "{args:?} peaked at {} kB resident, over {MAX_RSS_KB} kB",
+        usage.ru_maxrss
+    );
+    let code = libc::WIFEXITED(status).then(|| libc::WEXITSTATUS(status));
     let read = |f: &tempfile::NamedTempFile| std::fs::read_to_string(f.path()).unwrap();
-    (status.code(), read(&out), read(&err))
+    (code, read(&out), read(&err))
 }

@@ -470,3 +470,18 @@ fn huge_requested_work_is_refused_with_its_count() {
         assert!(err.contains("expected"), "{err}");
     }
 }
+
+#[test]
+fn the_longest_walks_stay_within_the_memory_bound() {
+    // run() asserts the peak RSS of every case against MAX_RSS_KB (sandbox.rs); these are the
+    // largest walks allowed, 1000 steps (42 MB; 118 MB with the 72 MB trace, measured).
+    let sb = Sandbox::new();
+    let g = p1();
+    let sim = ["simulate", &g, "--steps", "1000", "--no-stability"];
+    sb.run(
+        &[&sim[..], &["--trace", "t.csv", "--json", "s.json"]].concat(),
+        1,
+    );
+    assert!(std::fs::metadata(sb.path("t.csv")).unwrap().len() > 50 << 20);
+    sb.run(&["reproduce", "--steps", "1000"], 0);
+}
