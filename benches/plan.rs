@@ -8,9 +8,9 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use gaitlab::sim::files::gait::Gait;
 use gaitlab::sim::RobotModel;
-use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{from_gait, simulated_seed, SeedShape};
-use gaitlab_planner::sqp::{solve, SqpSettings, SqpStatus, StepSpace};
+use gaitlab_planner::solver::sqp::{solve, SqpSettings, SqpStatus, StepSpace};
+use gaitlab_planner::transcription::problem::GaitProblem;
 
 fn bench_plan(c: &mut Criterion) {
     gaitlab::allocator::retain_freed_memory();

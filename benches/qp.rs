@@ -1,5 +1,5 @@
 //! Why the reduced SQP's QP has its own solver: the dual active-set method of
-//! `gaitlab_planner::dense_qp` against clarabel's interior-point method on a dense QP of the
+//! `gaitlab_planner::solver::dense_qp` against clarabel's interior-point method on a dense QP of the
 //! reduced space's shape for P1 (r = 80 variables, m = 2000 inequality rows, strictly convex,
 //! a few dozen rows active at the solution). Both must find the same x.
 
@@ -7,7 +7,7 @@ use std::hint::black_box;
 
 use clarabel::solver::DefaultSettings;
 use criterion::{criterion_group, criterion_main, Criterion};
-use gaitlab_planner::dense_qp::{solve, solve_by_clarabel, DenseQp};
+use gaitlab_planner::solver::dense_qp::{solve, solve_by_clarabel, DenseQp};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

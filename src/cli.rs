@@ -337,7 +337,7 @@ pub struct SolverArgs {
     /// singular leg (0: SPEC's P1 to the letter, whose optimum from the seed comes close to the
     /// straight knee and cannot be tracked from the paper's 5 cm initial error; README, "The
     /// planner").
-    #[arg(long, default_value_t = gaitlab_planner::problem::KNEE_MARGIN)]
+    #[arg(long, default_value_t = gaitlab_planner::transcription::problem::KNEE_MARGIN)]
     pub knee_margin: f64,
     /// The line search compares against the largest merit of the last N iterates (1: the
     /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum,

@@ -100,13 +100,13 @@ fn the_reduced_qp_option_reaches_the_sqp() {
 
 #[test]
 fn a_warm_start_from_a_walking_gait_is_accepted() {
-    use gaitlab::planner::problem::GaitProblem;
     use gaitlab::planner::seed::{seed, SeedShape};
+    use gaitlab::planner::transcription::problem::GaitProblem;
     let problem = GaitProblem::new(gaitlab::sim::RobotModel::planar7(), 0.2, -0.14, 4, 5);
     let x = seed(&problem, &SeedShape::for_speed(0.2, -0.14));
     let dir = tempfile::tempdir().unwrap();
     let init = dir.path().join("seed.json");
-    let gait = gaitlab::planner::solution::to_gait(&problem, &x);
+    let gait = gaitlab::planner::transcription::solution::to_gait(&problem, &x);
     std::fs::write(&init, gait.to_json()).unwrap();
     let out = dir.path().join("warm.json");
     let o = gaitlab(&[
@@ -330,6 +330,11 @@ fn margins_are_recorded() {
             record.joint_margin,
             record.knee_margin
         ),
-        (0.2, 0.1, 0.05, gaitlab::planner::problem::KNEE_MARGIN)
+        (
+            0.2,
+            0.1,
+            0.05,
+            gaitlab::planner::transcription::problem::KNEE_MARGIN
+        )
     );
 }

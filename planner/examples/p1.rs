@@ -2,10 +2,10 @@
 //! `cargo run --release -p gaitlab-planner --example p1 -- [ITERATIONS] [PROXIMAL] [qn|plain]
 //! [kinematic|simulated|init=GAIT.json] [merit|filter] [OUT.json] [OBJECTIVE_SCALE] [scaled|unscaled] [full|reduced] [TOL_OPTIMALITY]`
 
-use gaitlab_planner::nlp::Nlp;
-use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{seed, SeedShape};
-use gaitlab_planner::sqp::{solve, SqpSettings};
+use gaitlab_planner::solver::nlp::Nlp;
+use gaitlab_planner::solver::sqp::{solve, SqpSettings};
+use gaitlab_planner::transcription::problem::GaitProblem;
 use gaitlab_sim::RobotModel;
 
 fn main() {
@@ -55,16 +55,16 @@ fn main() {
         proximal: arg(2).map_or(1e-2, |s| s.parse().expect("PROXIMAL")),
         quasi_newton: arg(3).is_none_or(|s| s != "plain"),
         globalization: if arg(5).as_deref() == Some("filter") {
-            gaitlab_planner::sqp::Globalization::Filter
+            gaitlab_planner::solver::sqp::Globalization::Filter
         } else {
-            gaitlab_planner::sqp::Globalization::Merit
+            gaitlab_planner::solver::sqp::Globalization::Merit
         },
         objective_scale: arg(7).map_or(1.0, |s| s.parse().expect("SCALE")),
         scale_variables: arg(8).as_deref() == Some("scaled"),
         space: if arg(9).as_deref() == Some("reduced") {
-            gaitlab_planner::sqp::StepSpace::Reduced
+            gaitlab_planner::solver::sqp::StepSpace::Reduced
         } else {
-            gaitlab_planner::sqp::StepSpace::Full
+            gaitlab_planner::solver::sqp::StepSpace::Full
         },
         tol_optimality: arg(10).map_or(1e-4, |s| s.parse().expect("TOL")),
         ..SqpSettings::default()
@@ -93,7 +93,7 @@ fn main() {
         println!("violated: {:?} by {v:.3e}", p.row_label(i));
     }
     if let Some(out) = arg(6) {
-        let gait = gaitlab_planner::solution::to_gait(&p, &r.x);
+        let gait = gaitlab_planner::transcription::solution::to_gait(&p, &r.x);
         std::fs::write(&out, gait.to_json()).expect("writable");
     }
 }

@@ -1,8 +1,8 @@
 //! Writes the automatic seed of P1 as a gait file (to inspect it with `gaitlab simulate`).
 //! `cargo run --release -p gaitlab-planner --example seed_gait -- OUT.json [T_F T_U T_O]`
-use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{seed, SeedShape};
-use gaitlab_planner::solution::to_gait;
+use gaitlab_planner::transcription::problem::GaitProblem;
+use gaitlab_planner::transcription::solution::to_gait;
 use gaitlab_sim::RobotModel;
 
 fn main() {

@@ -1,5 +1,5 @@
 //! What can stop the planner before or after its solve (a solve itself always ends with an
-//! [`crate::sqp::SqpStatus`] and its best iterate).
+//! [`crate::solver::sqp::SqpStatus`] and its best iterate).
 
 use gaitlab_sim::hybrid::Termination;
 use gaitlab_sim::topology::Domain;

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{dense, random_jacobian, random_matrix};
-use gaitlab_planner::coordinate_basis::CoordinateBasis;
+use gaitlab_planner::solver::coordinate_basis::CoordinateBasis;
 use nalgebra::{DMatrix, DVector};
 
 /// The orthogonal projector onto null(J) and J⁺.

@@ -2,7 +2,7 @@
 //! QPs, degenerate rows, and infeasible rows.
 
 use clarabel::solver::DefaultSettings;
-use gaitlab_planner::dense_qp::{solve, solve_by_clarabel, DenseQp, DenseQpError};
+use gaitlab_planner::solver::dense_qp::{solve, solve_by_clarabel, DenseQp, DenseQpError};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -4,7 +4,7 @@
 mod common;
 
 use common::{dense, random_jacobian, random_matrix};
-use gaitlab_planner::nullspace::NullSpace;
+use gaitlab_planner::solver::nullspace::NullSpace;
 use nalgebra::{DMatrix, DVector};
 
 #[test]

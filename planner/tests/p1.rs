@@ -1,11 +1,11 @@
 //! Benchmark P1 end to end: from the automatic seed the SQP converges to SPEC §7's tolerances,
 //! and the simulator, code the solver never ran, walks that gait on its planned orbit.
 
-use gaitlab_planner::nlp::Nlp;
-use gaitlab_planner::problem::GaitProblem;
 use gaitlab_planner::seed::{simulated_seed, SeedShape};
-use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{solve, SqpStatus, StepSpace};
+use gaitlab_planner::solver::nlp::Nlp;
+use gaitlab_planner::solver::sqp::{solve, SqpStatus, StepSpace};
+use gaitlab_planner::transcription::problem::GaitProblem;
+use gaitlab_planner::transcription::solution::to_gait;
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};

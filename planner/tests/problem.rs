@@ -1,8 +1,8 @@
 //! The gait problem's derivatives against central differences, every row block at once.
 
-use gaitlab_planner::check::check_derivatives;
-use gaitlab_planner::nlp::Nlp;
-use gaitlab_planner::problem::GaitProblem;
+use gaitlab_planner::solver::check::check_derivatives;
+use gaitlab_planner::solver::nlp::Nlp;
+use gaitlab_planner::transcription::problem::GaitProblem;
 use gaitlab_sim::RobotModel;
 
 /// A point away from every singularity: joints mid-range, hip 0.8 m up, distinct phase bounds.
@@ -176,7 +176,7 @@ fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_bre
 /// bounds scale by 1 − m, the other rows (but the impact cones) and bounds stay.
 #[test]
 fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
-    use gaitlab_planner::problem::Margins;
+    use gaitlab_planner::transcription::problem::Margins;
     let literal = Margins {
         knee: 0.0,
         ..Margins::default()
@@ -263,7 +263,7 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
 /// `KNEE_MARGIN` and changes no other bound and no row; a joint margin above it takes over.
 #[test]
 fn the_knee_margin_raises_only_the_knees_lower_bounds() {
-    use gaitlab_planner::problem::{Margins, KNEE_MARGIN};
+    use gaitlab_planner::transcription::problem::{Margins, KNEE_MARGIN};
     let default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     assert_eq!(default.margins.knee, KNEE_MARGIN);
     const { assert!(KNEE_MARGIN > 0.0) };

@@ -1,8 +1,8 @@
 //! The SQP on problems with known optima, each problem's derivatives checked first.
 
-use gaitlab_planner::check::check_derivatives;
-use gaitlab_planner::nlp::{HessianBlock, Nlp};
-use gaitlab_planner::sqp::{solve, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace};
+use gaitlab_planner::solver::check::check_derivatives;
+use gaitlab_planner::solver::nlp::{HessianBlock, Nlp};
+use gaitlab_planner::solver::sqp::{solve, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace};
 use nalgebra::DMatrix;
 
 /// Hock–Schittkowski 71: min x₁x₄(x₁+x₂+x₃) + x₃ s.t. x₁x₂x₃x₄ ≥ 25, Σx² = 40, 1 ≤ x ≤ 5.
@@ -389,7 +389,7 @@ fn an_infeasible_problem_is_reported_as_such() {
 
 #[test]
 fn the_filter_line_search_solves_the_same_problems() {
-    use gaitlab_planner::sqp::Globalization;
+    use gaitlab_planner::solver::sqp::Globalization;
     let settings = SqpSettings {
         globalization: Globalization::Filter,
         ..SqpSettings::default()
@@ -409,8 +409,8 @@ fn the_filter_line_search_solves_the_same_problems() {
 /// one thread and on three.
 #[test]
 fn the_iterates_do_not_depend_on_the_thread_count() {
-    use gaitlab_planner::problem::GaitProblem;
     use gaitlab_planner::seed::{simulated_seed, SeedShape};
+    use gaitlab_planner::transcription::problem::GaitProblem;
     use gaitlab_sim::RobotModel;
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 4, 5);
     let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
@@ -426,7 +426,7 @@ fn the_iterates_do_not_depend_on_the_thread_count() {
     assert_eq!(one.log.len(), 6, "six iterations taken");
     assert!(one.x != x0, "the iterates moved");
     assert_eq!(one.x, three.x);
-    let objectives = |r: &gaitlab_planner::sqp::SqpResult| -> Vec<f64> {
+    let objectives = |r: &gaitlab_planner::solver::sqp::SqpResult| -> Vec<f64> {
         r.log.iter().map(|l| l.objective).collect()
     };
     assert_eq!(objectives(&one), objectives(&three));

@@ -1,14 +1,14 @@
 //! `gaitlab plan`: plan a gait by direct collocation and write it with the planner's record.
 
-use gaitlab_planner::continuation::{self, StagePlanner, MAX_STAGES};
-pub use gaitlab_planner::continuation::{Planned, SeedContinuation, Stage};
 use gaitlab_planner::error::PlannerError;
-use gaitlab_planner::problem::{GaitProblem, Margins};
+use gaitlab_planner::seed::continuation::{self, StagePlanner, MAX_STAGES};
+pub use gaitlab_planner::seed::continuation::{Planned, SeedContinuation, Stage};
 use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
-use gaitlab_planner::solution::to_gait;
-use gaitlab_planner::sqp::{
+use gaitlab_planner::solver::sqp::{
     solve, Globalization, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
 };
+use gaitlab_planner::transcription::problem::{GaitProblem, Margins};
+use gaitlab_planner::transcription::solution::to_gait;
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, PlannerRecord};
 use gaitlab_sim::hybrid::SimOptions;
@@ -261,7 +261,7 @@ impl StagePlanner for RequestPlanner<'_> {
 }
 
 /// Plans `req` from the automatic seed by continuation in speed
-/// ([`gaitlab_planner::continuation::plan_from_seed`]).
+/// ([`gaitlab_planner::seed::continuation::plan_from_seed`]).
 pub fn plan_from_seed(
     model: &RobotModel,
     req: &PlanRequest,

@@ -1,7 +1,7 @@
 //! The problem in scaled variables and objective: what the SQP iterates on when
 //! [`super::SqpSettings::objective_scale`] or [`super::SqpSettings::scale_variables`] is set.
 
-use crate::nlp::{HessianBlock, Nlp};
+use crate::solver::nlp::{HessianBlock, Nlp};
 
 /// `nlp` seen through scaled variables x = D x̃ (D = `columns`) with its objective multiplied
 /// by `objective`.

@@ -8,6 +8,8 @@
 //! dynamics, α by a least-squares Bézier fit of h_c against the phase, impulses by the reset maps.
 #![allow(non_snake_case)]
 
+pub mod continuation;
+
 use gaitlab_sim::control::bezier::bernstein_basis;
 use gaitlab_sim::control::outputs::{
     evaluate_outputs, phase_variable, tracks_global_position, DesiredPosition, DomainOutputs,
@@ -19,8 +21,8 @@ use gaitlab_sim::{Domain, Kinematics, RobotModel};
 use nalgebra::{DMatrix, DVector, Vector2};
 
 use crate::error::PlannerError;
-use crate::layout::point;
-use crate::problem::GaitProblem;
+use crate::transcription::layout::point;
+use crate::transcription::problem::GaitProblem;
 
 /// Shape parameters of the seed walk.
 #[derive(Clone, Copy, Debug)]
@@ -340,7 +342,7 @@ fn fit_alpha(
 /// not be walked (a fall, a guard not reached or a model failure).
 pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f64>, PlannerError> {
     let x = seed(problem, shape);
-    let gait = crate::solution::to_gait(problem, &x);
+    let gait = crate::transcription::solution::to_gait(problem, &x);
     from_gait(problem, &gait)
 }
 

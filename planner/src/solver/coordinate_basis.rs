@@ -42,7 +42,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
-use crate::nullspace::NullSpace;
+use crate::solver::nullspace::NullSpace;
 
 /// Largest |X| entry kept before the split is chosen anew. κ(G) grows as its square, and the
 /// projections lose about κ(G)ε of accuracy.

@@ -2,7 +2,7 @@
 //! Jacobian and Lagrangian Hessian (as the sum of its blocks), for tests and for users who
 //! write their own problems.
 
-use crate::nlp::{HessianBlock, Nlp};
+use crate::solver::nlp::{HessianBlock, Nlp};
 
 /// Largest discrepancy of each derivative, relative to 1 + |exact entry|, and the largest
 /// exact entry (to see that the derivative is not zero).

@@ -6,7 +6,7 @@
 use gaitlab_sim::files::gait::Gait;
 
 use crate::error::PlannerError;
-use crate::sqp::{IterationLog, SqpStatus};
+use crate::solver::sqp::{IterationLog, SqpStatus};
 
 /// A planned gait (with its planner record) and how the solve went.
 pub struct Planned {

@@ -1,5 +1,5 @@
 //! A rough projection onto the equality Jacobian's null space, through one sparse factorization
-//! of the augmented matrix: what [`crate::coordinate_basis`] chooses its basic and nonbasic
+//! of the augmented matrix: what [`crate::solver::coordinate_basis`] chooses its basic and nonbasic
 //! variables from (at the first iterate, and whenever it chooses them anew).
 //!
 //! With J = J_E (m_E × n) the augmented matrix

@@ -15,7 +15,7 @@ pub struct HessianBlock {
     pub values: DMatrix<f64>,
 }
 
-/// A problem for [`crate::sqp::solve`] (`Sync`: the solver runs on rayon's threads).
+/// A problem for [`crate::solver::sqp::solve`] (`Sync`: the solver runs on rayon's threads).
 pub trait Nlp: Sync {
     /// Number of variables.
     fn n(&self) -> usize;

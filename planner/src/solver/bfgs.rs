@@ -11,7 +11,7 @@ use std::collections::BTreeSet;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::nlp::HessianBlock;
+use crate::solver::nlp::HessianBlock;
 
 /// The quasi-Newton state of every element.
 #[derive(Clone, Debug)]

@@ -9,7 +9,7 @@
 //!       L, δF_heel (4: st toe x, z, sw heel x, z) ]
 //!
 //! The toe strike has no impulse variables: impact invariance makes it impulse-free (see
-//! [`crate::problem`]).
+//! [`crate::transcription::problem`]).
 
 use std::ops::Range;
 

@@ -1,5 +1,5 @@
 //! Sparse SQP with an ℓ1 merit (or filter) line search and a second-order correction; its QP
-//! subproblems go to clarabel, or in the reduced space to [`crate::dense_qp`].
+//! subproblems go to clarabel, or in the reduced space to [`crate::solver::dense_qp`].
 //!
 //! At x_k the QP is
 //! min_d ½ dᵀ H d + ∇fᵀ d  s.t.  g_E + J_E d = 0,  g_I + J_I d ≥ 0,  lo ≤ x + d ≤ hi.
@@ -16,7 +16,7 @@ use clarabel::solver::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::nlp::Nlp;
+use crate::solver::nlp::Nlp;
 
 mod full_space;
 mod line_search;
@@ -103,7 +103,7 @@ pub enum StepSpace {
 /// The solver of the reduced space's dense QP (r variables, every inequality and bound row).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ReducedQpMethod {
-    /// The dual active-set method of Goldfarb and Idnani ([`crate::dense_qp`]): O(r²) per change
+    /// The dual active-set method of Goldfarb and Idnani ([`crate::solver::dense_qp`]): O(r²) per change
     /// of the active set, all rows at once. When it fails (it needs a positive definite B and
     /// stops at a bound on the changes), the step falls back to clarabel.
     ActiveSet,

@@ -6,7 +6,7 @@ use super::{
     evaluate_values, inf_norm, infeasibility_l1, within, Bounds, Globalization, Point, SqpSettings,
     Step, StepModel, Values,
 };
-use crate::nlp::Nlp;
+use crate::solver::nlp::Nlp;
 
 /// Margin of the filter entries and the sufficient-decrease tests.
 const FILTER_GAMMA: f64 = 1e-5;

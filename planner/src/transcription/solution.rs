@@ -5,8 +5,8 @@ use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
 
-use crate::layout::point;
-use crate::problem::GaitProblem;
+use crate::transcription::layout::point;
+use crate::transcription::problem::GaitProblem;
 
 /// The gait that decision vector `x` of `problem` describes: durations, step length, phase
 /// ranges, Bézier coefficients and the state at the start of FA.

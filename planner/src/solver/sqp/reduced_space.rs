@@ -2,14 +2,14 @@
 //!
 //! At x the step is d = p_y + Z p_z. p_y is the minimum-norm solution of J_E p = −g_E and Z
 //! (n × r, r = n − m_E) an orthonormal basis of null(J_E), both from one sparse LU of a square
-//! block of J_E ([`crate::coordinate_basis`]); where p_y would leave a variable's bounds it is
+//! block of J_E ([`crate::solver::coordinate_basis`]); where p_y would leave a variable's bounds it is
 //! moved back onto them within null(J_E) ([`within_bounds`]). p_z solves the dense QP
 //!
 //! min ½ p_zᵀ B p_z + (Zᵀ∇f)ᵀ p_z + ρ Σ t
 //! s.t. g_I + J_I p_y + J_I Z p_z + t ≥ 0,  lo − t ≤ x + p_y + Z p_z ≤ hi + t,  t ≥ 0,
 //!
 //! with B ≈ ZᵀWZ the reduced Hessian of the Lagrangian, by the dual active-set method of
-//! [`crate::dense_qp`] over every row (or clarabel's interior point on screened rows, also the
+//! [`crate::solver::dense_qp`] over every row (or clarabel's interior point on screened rows, also the
 //! fallback). Every inequality and bound row is elastic where p_z = 0 violates it, since p_y
 //! ignores the bounds and the rows may then contradict each other. The
 //! multipliers of the inequalities and bounds come from the QP; those of the equalities are the
@@ -33,9 +33,9 @@ use rand_chacha::ChaCha8Rng;
 use super::{Bounds, FullTrial, Point, QpStatus, ReducedQpMethod, Step, StepModel};
 use qp::ReducedQp;
 
-use crate::bfgs::{clip_eigenvalues, damped_update};
-use crate::coordinate_basis::CoordinateBasis;
-use crate::nlp::{HessianBlock, Nlp};
+use crate::solver::bfgs::{clip_eigenvalues, damped_update};
+use crate::solver::coordinate_basis::CoordinateBasis;
+use crate::solver::nlp::{HessianBlock, Nlp};
 
 mod qp;
 

@@ -22,7 +22,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT};
 use nalgebra::{DMatrix, DVector};
 
-use crate::sqp::QpStatus;
+use crate::solver::sqp::QpStatus;
 
 /// A row holds when N_iᵀx − b_i ≥ −`FEASIBILITY` · (1 + |b_i| + ‖N_i‖ ‖x‖).
 const FEASIBILITY: f64 = 1e-12;

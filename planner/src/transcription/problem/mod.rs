@@ -65,9 +65,9 @@ use nalgebra::DMatrix;
 use num_dual::DualSVec64;
 use rayon::prelude::*;
 
-use crate::layout::{DomainLayout, Layout};
-use crate::nlp::{HessianBlock, Nlp};
-use crate::sqp::{Globalization, SqpSettings, StepSpace};
+use crate::solver::nlp::{HessianBlock, Nlp};
+use crate::solver::sqp::{Globalization, SqpSettings, StepSpace};
+use crate::transcription::layout::{DomainLayout, Layout};
 
 /// Problem data of one gait optimization (immutable).
 #[derive(Clone, Debug)]

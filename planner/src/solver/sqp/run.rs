@@ -10,7 +10,7 @@ use super::{
     evaluate, inf_norm, infeasibility_l1, lagrangian_gradient, violation, Bounds, Globalization,
     IterationLog, Point, QpStatus, SqpResult, SqpSettings, SqpStatus, Step, StepModel, StepSpace,
 };
-use crate::nlp::Nlp;
+use crate::solver::nlp::Nlp;
 
 /// The state of one solve between iterations.
 struct Run<'a> {

@@ -12,8 +12,8 @@ use clarabel::solver::{
 };
 
 use super::{Bounds, Point, QpStatus, Step, StepModel};
-use crate::bfgs::{clip_eigenvalues, PartitionedBfgs};
-use crate::nlp::{HessianBlock, Nlp};
+use crate::solver::bfgs::{clip_eigenvalues, PartitionedBfgs};
+use crate::solver::nlp::{HessianBlock, Nlp};
 
 /// The full-space model's state across iterations.
 pub(super) struct FullSpaceQp {

@@ -10,8 +10,8 @@ use nalgebra::{DMatrix, DVector, DVectorViewMut};
 
 use super::super::{Bounds, Point, QpStatus};
 use super::ABSOLUTE_FLOOR;
-use crate::dense_qp::{self, DenseQp};
-use crate::nlp::Nlp;
+use crate::solver::dense_qp::{self, DenseQp};
+use crate::solver::nlp::Nlp;
 
 /// One inequality-type row of the reduced QP: `a_kᵀ p_z + slack ≥ 0`.
 #[derive(Clone, Copy, Debug)]
