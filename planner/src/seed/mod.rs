@@ -21,7 +21,7 @@ use gaitlab_sim::{Domain, Kinematics, RobotModel};
 use nalgebra::{DMatrix, DVector, Vector2};
 
 use crate::error::PlannerError;
-use crate::transcription::layout::point;
+use crate::transcription::layout::{point, DomainLayout};
 use crate::transcription::problem::GaitProblem;
 
 /// Shape parameters of the seed walk.
@@ -346,6 +346,38 @@ pub fn simulated_seed(problem: &GaitProblem, shape: &SeedShape) -> Result<Vec<f6
     from_gait(problem, &gait)
 }
 
+/// Writes q, q̇, q̈, u and λ of point p of domain d from the trace, linearly interpolated at
+/// time t between the two rows that bracket it (`rows`: the domain's rows of one step, sorted
+/// by t, at least two).
+fn resample_point(
+    x: &mut [f64],
+    d: &DomainLayout,
+    p: usize,
+    rows: &[&gaitlab_sim::hybrid::report::TraceRow],
+    t: f64,
+) {
+    let k = rows.partition_point(|r| r.t < t).clamp(1, rows.len() - 1);
+    let (a, b) = (rows[k - 1], rows[k]);
+    let w = if b.t > a.t {
+        ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let lerp = |u: f64, v: f64| u + w * (v - u);
+    for i in 0..9 {
+        x[d.q(p, i)] = lerp(a.q[i], b.q[i]);
+        x[d.dq(p, i)] = lerp(a.dq[i], b.dq[i]);
+        x[d.ddq(p, i)] = lerp(a.ddq[i], b.ddq[i]);
+    }
+    for i in 0..6 {
+        x[d.u(p, i)] = lerp(a.u[i], b.u[i]);
+    }
+    for (r, row) in d.domain.contacts().rows.iter().enumerate() {
+        let c = 2 * row.point as usize + (row.axis == gaitlab_sim::topology::Axis::Z) as usize;
+        x[d.lambda(p, r)] = lerp(a.lambda[c], b.lambda[c]);
+    }
+}
+
 /// A warm start from an existing gait (`gaitlab plan --init`): the gait walked for one step and
 /// resampled at the collocation times of `problem`, α refitted to the problem's Bézier order.
 /// The gait may have been planned at another speed, interval count or order.
@@ -384,27 +416,7 @@ pub fn from_gait(
         x[d.duration] = t1 - t0;
         for p in 0..d.points.len() {
             let t = t0 + (t1 - t0) * p as f64 / (2.0 * n);
-            let k = rows.partition_point(|r| r.t < t).clamp(1, rows.len() - 1);
-            let (a, b) = (rows[k - 1], rows[k]);
-            let w = if b.t > a.t {
-                ((t - a.t) / (b.t - a.t)).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            let lerp = |u: f64, v: f64| u + w * (v - u);
-            for i in 0..9 {
-                x[d.q(p, i)] = lerp(a.q[i], b.q[i]);
-                x[d.dq(p, i)] = lerp(a.dq[i], b.dq[i]);
-                x[d.ddq(p, i)] = lerp(a.ddq[i], b.ddq[i]);
-            }
-            for i in 0..6 {
-                x[d.u(p, i)] = lerp(a.u[i], b.u[i]);
-            }
-            for (r, row) in d.domain.contacts().rows.iter().enumerate() {
-                let c =
-                    2 * row.point as usize + (row.axis == gaitlab_sim::topology::Axis::Z) as usize;
-                x[d.lambda(p, r)] = lerp(a.lambda[c], b.lambda[c]);
-            }
+            resample_point(&mut x, d, p, &rows, t);
         }
         let states: Vec<(VectorQ, VectorQ, VectorQ)> = d
             .points

@@ -152,11 +152,10 @@ fn rotate_columns(m: &mut DMatrix<f64>, i: usize, k: usize, c: f64, s: f64) {
     }
 }
 
-/// Solves the QP; `max_changes` bounds the active-set changes (the method is finite, so the
-/// bound only catches numerical cycling).
-pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQpError> {
+/// The unconstrained minimum x = −G⁻¹ g and the empty active set with J = L⁻ᵀ (G = L Lᵀ), where
+/// the dual method starts. `Err(NotConvex)` when G is not positive definite.
+fn unconstrained_start(qp: &DenseQp) -> Result<(DVector<f64>, ActiveSet), DenseQpError> {
     let n = qp.hessian.nrows();
-    let m = qp.normals.ncols();
     let cholesky = qp
         .hessian
         .clone()
@@ -166,13 +165,35 @@ pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQ
     let j = lt
         .solve_upper_triangular(&DMatrix::identity(n, n))
         .ok_or(DenseQpError::NotConvex)?;
-    let mut x = -cholesky.solve(qp.gradient);
-    let mut active = ActiveSet {
+    let x = -cholesky.solve(qp.gradient);
+    let active = ActiveSet {
         j,
         r: DMatrix::zeros(n, n),
         rows: Vec::new(),
         multipliers: Vec::new(),
     };
+    Ok((x, active))
+}
+
+/// Partial step: the largest t for which every active multiplier u_k − t r_k stays ≥ 0, and the
+/// first one to reach zero (`None`, t = ∞, when no r_k is positive).
+fn partial_step(rr: &[f64], multipliers: &[f64]) -> (f64, Option<usize>) {
+    let (mut t1, mut block) = (f64::INFINITY, None);
+    for (k, (&rk, &uk)) in rr.iter().zip(multipliers).enumerate() {
+        if rk > 0.0 && uk / rk < t1 {
+            t1 = uk / rk;
+            block = Some(k);
+        }
+    }
+    (t1, block)
+}
+
+/// Solves the QP; `max_changes` bounds the active-set changes (the method is finite, so the
+/// bound only catches numerical cycling).
+pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQpError> {
+    let n = qp.hessian.nrows();
+    let m = qp.normals.ncols();
+    let (mut x, mut active) = unconstrained_start(qp)?;
     let norms: Vec<f64> = (0..m).map(|i| qp.normals.column(i).norm()).collect();
     let mut changes = 0;
     let mut reference = None;
@@ -192,14 +213,7 @@ pub fn solve(qp: &DenseQp, max_changes: usize) -> Result<DenseQpSolution, DenseQ
                 DVector::zeros(n)
             };
             let rr = active.dual_direction(&d);
-            // Partial step: the first active multiplier to reach zero.
-            let (mut t1, mut block) = (f64::INFINITY, None);
-            for (k, (&rk, &uk)) in rr.iter().zip(&active.multipliers).enumerate() {
-                if rk > 0.0 && uk / rk < t1 {
-                    t1 = uk / rk;
-                    block = Some(k);
-                }
-            }
+            let (t1, block) = partial_step(&rr, &active.multipliers);
             // Full step: row p holds with equality.
             let zn = z.dot(&np);
             let t2 = if zn > 0.0 {

@@ -3,6 +3,9 @@
 
 use super::*;
 
+/// (y, ẏ, ÿ) of every output of a domain.
+type OutputTriple = (OutputVector, OutputVector, OutputVector);
+
 impl GaitProblem {
     /// Time of point p of domain d: t = Σ_{d' < d} T_d' + p/(2N) T_d.
     pub(super) fn time_coefficients(&self, d: Domain, p: usize) -> Vec<(usize, f64)> {
@@ -85,22 +88,7 @@ impl GaitProblem {
         };
         let out = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
         let ddy = out.H * ddq + out.drift;
-        // ∂/∂α_{i,k}: the outputs are affine in α, so differences with unit α are exact.
-        let f64_out = |a: &[Vec<f64>]| self.output_values_at(x, d, p, t, a);
-        let zero = vec![vec![0.0; d.alpha_len]; d.alpha_rows];
-        let base = f64_out(&zero);
-        let unit: Vec<_> = (0..d.alpha_len)
-            .map(|k| {
-                let a: Vec<Vec<f64>> = (0..d.alpha_rows)
-                    .map(|_| {
-                        (0..d.alpha_len)
-                            .map(|j| if j == k { 1.0 } else { 0.0 })
-                            .collect()
-                    })
-                    .collect();
-                f64_out(&a)
-            })
-            .collect();
+        let (base, unit) = self.unit_alpha_outputs(x, d, p, t);
         let mut point_rows = Vec::with_capacity(3 * n_out);
         // (kind 0: y, 1: ẏ, 2: ÿ)
         for kind in 0..3 {
@@ -143,6 +131,34 @@ impl GaitProblem {
             }
         }
         point_rows
+    }
+
+    /// The outputs (y, ẏ, ÿ) at point p (time t) with α = 0 and, for each coefficient k, with
+    /// α_{i,k} = 1 for every row i: the outputs are affine in α, so the differences give
+    /// ∂/∂α_{i,k} exactly.
+    fn unit_alpha_outputs(
+        &self,
+        x: &[f64],
+        d: &DomainLayout,
+        p: usize,
+        t: f64,
+    ) -> (OutputTriple, Vec<OutputTriple>) {
+        let f64_out = |a: &[Vec<f64>]| self.output_values_at(x, d, p, t, a);
+        let zero = vec![vec![0.0; d.alpha_len]; d.alpha_rows];
+        let base = f64_out(&zero);
+        let unit: Vec<_> = (0..d.alpha_len)
+            .map(|k| {
+                let a: Vec<Vec<f64>> = (0..d.alpha_rows)
+                    .map(|_| {
+                        (0..d.alpha_len)
+                            .map(|j| if j == k { 1.0 } else { 0.0 })
+                            .collect()
+                    })
+                    .collect();
+                f64_out(&a)
+            })
+            .collect();
+        (base, unit)
     }
 
     /// (y, ẏ, ÿ) of the outputs at point p (time t) with coefficients α, in f64.
