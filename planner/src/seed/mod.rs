@@ -16,7 +16,7 @@ use gaitlab_sim::control::outputs::{
 };
 use gaitlab_sim::model::dynamics::{actuation_matrix, held_rows, mass_matrix_and_bias};
 use gaitlab_sim::model::reset::{reset_map, Impact};
-use gaitlab_sim::topology::VectorQ;
+use gaitlab_sim::topology::{PerDomain, VectorQ};
 use gaitlab_sim::{Domain, Kinematics, RobotModel};
 use nalgebra::{DMatrix, DVector, Vector2};
 
@@ -30,7 +30,7 @@ pub struct SeedShape {
     /// Nominal durations of FA, UA, OA (s). FA should last about as long as the hip needs to
     /// come over the stance toe: at constant speed the centre of pressure stays under the centre
     /// of mass, so the heel unloads (the FA → UA guard) only then. See [`SeedShape::for_speed`].
-    pub durations: [f64; 3],
+    pub durations: PerDomain<f64>,
     /// Hip height (m).
     pub hip_height: f64,
     /// Stance-foot pitch at the end of the step (rad, heel up) and the swing foot's pitch at heel
@@ -47,7 +47,7 @@ impl SeedShape {
     /// 0.62 s; simulated, that seed walks a whole step (T_F 0.611 s, T_U 0.159 s, T_O 0.120 s).
     pub fn for_speed(speed: f64, x0: f64) -> SeedShape {
         let mut s = SeedShape::default();
-        s.durations[0] = (0.88 * (-x0 / speed)).clamp(0.2, 1.5);
+        s.durations.fa = (0.88 * (-x0 / speed)).clamp(0.2, 1.5);
         s
     }
 }
@@ -55,7 +55,11 @@ impl SeedShape {
 impl Default for SeedShape {
     fn default() -> Self {
         SeedShape {
-            durations: [0.62, 0.15, 0.15],
+            durations: PerDomain {
+                fa: 0.62,
+                ua: 0.15,
+                oa: 0.15,
+            },
             hip_height: 0.80,
             toe_off_pitch: 0.45,
             landing_pitch: -0.25,
@@ -101,7 +105,7 @@ struct Walk<'a> {
 
 impl Walk<'_> {
     fn period(&self) -> f64 {
-        self.shape.durations.iter().sum()
+        self.shape.durations.iter().map(|(_, t)| t).sum()
     }
 
     /// Stance-foot pitch: 0 in FA, rising as σ² over UA + OA to the toe-off pitch.
@@ -109,7 +113,11 @@ impl Walk<'_> {
         if domain == Domain::FA {
             return 0.0;
         }
-        let [tf, tu, to] = self.shape.durations;
+        let PerDomain {
+            fa: tf,
+            ua: tu,
+            oa: to,
+        } = self.shape.durations;
         let s = (t - tf) / (tu + to);
         self.shape.toe_off_pitch * s * s
     }
@@ -125,7 +133,7 @@ impl Walk<'_> {
     /// The swing foot in `domain` (each domain's formula, extended past its ends so that
     /// differences at a domain's first and last points stay inside it).
     fn swing(&self, t: f64, domain: Domain) -> FootPose {
-        let [tf, tu, _] = self.shape.durations;
+        let PerDomain { fa: tf, ua: tu, .. } = self.shape.durations;
         let heel_world = Vector2::new(
             self.step - (self.model.foot.toe[0] - self.model.foot.heel[0]),
             0.0,
@@ -133,7 +141,7 @@ impl Walk<'_> {
         let landing = pose_about(heel_world, self.model.foot.heel, self.shape.landing_pitch);
         if domain == Domain::OA {
             // OA: rotate flat about the heel.
-            let s = smoothstep((t - tf - tu) / self.shape.durations[2]);
+            let s = smoothstep((t - tf - tu) / self.shape.durations.oa);
             return pose_about(
                 heel_world,
                 self.model.foot.heel,
@@ -248,7 +256,7 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
     let n = l.intervals as f64;
     let mut t0 = 0.0;
     for d in &l.domains {
-        let duration = shape.durations[d.domain as usize];
+        let duration = shape.durations[d.domain];
         let times: Vec<f64> = (0..d.points.len())
             .map(|p| t0 + duration * p as f64 / (2.0 * n))
             .collect();
@@ -387,7 +395,7 @@ pub fn from_gait(
 ) -> Result<Vec<f64>, PlannerError> {
     use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
     let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
-    shape.durations = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
+    shape.durations = gait.durations;
     let mut x = seed(problem, &shape);
     let opts = SimOptions {
         steps: 1,

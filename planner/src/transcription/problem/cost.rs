@@ -60,7 +60,7 @@ impl Nlp for GaitProblem {
                     }
                 }
             }
-            let [a, b] = self.duration_bounds[d.domain as usize];
+            let [a, b] = self.duration_bounds[d.domain];
             lo[d.duration] = a;
             hi[d.duration] = b;
         }

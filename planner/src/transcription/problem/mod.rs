@@ -59,7 +59,7 @@ use gaitlab_sim::model::derivatives::{
 };
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::topology::ContactPoint;
-use gaitlab_sim::topology::ContactSet;
+use gaitlab_sim::topology::{ContactSet, PerDomain};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
 use nalgebra::DMatrix;
 use num_dual::DualSVec64;
@@ -78,7 +78,7 @@ pub struct GaitProblem {
     pub x0: f64,
     pub layout: Layout,
     /// [lower, upper] of T_F, T_U, T_O (s) and of L (m).
-    pub duration_bounds: [[f64; 2]; 3],
+    pub duration_bounds: PerDomain<[f64; 2]>,
     pub step_length_bounds: [f64; 2],
     /// Swing-toe height at the end of FA (m).
     pub toe_clearance: f64,
@@ -254,7 +254,11 @@ impl GaitProblem {
             speed,
             x0,
             layout: Layout::new(intervals, order),
-            duration_bounds: [[0.2, 1.5], [0.05, 0.6], [0.05, 0.6]],
+            duration_bounds: PerDomain {
+                fa: [0.2, 1.5],
+                ua: [0.05, 0.6],
+                oa: [0.05, 0.6],
+            },
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
             landing_speed: 0.01,
