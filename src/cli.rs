@@ -9,8 +9,9 @@ use clap::{ArgAction, Args, Parser, Subcommand};
 
 use values::{finite, positive, whole, HipPush, Shard, SpeedRange};
 
-/// Most steps one walk may take: a bound on the run's time and on its per-step records.
-pub const MAX_STEPS: u64 = 100_000;
+/// Most steps of one walk: its per-step summaries and trace are kept in memory (see
+/// `batch::MAX_WALK_STEPS`, which the commands check with the same bound).
+pub const MAX_STEPS: u64 = crate::batch::MAX_WALK_STEPS as u64;
 /// Most perturbed walks of a stability report.
 pub const MAX_SAMPLES: u64 = 10_000;
 /// Most worker threads of a batch.
@@ -204,7 +205,7 @@ pub struct BatchRunArgs {
     /// A library index (from `gaitlab library build`) whose members to evaluate.
     #[arg(long, value_name = "DIR/index.json", conflicts_with = "gaits")]
     pub index: Option<PathBuf>,
-    /// Steps per walk (1 to 100000).
+    /// Steps per walk (1 to 1000).
     #[arg(long, default_value_t = 40, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(1, MAX_STEPS))]
     pub steps: usize,
@@ -258,7 +259,7 @@ pub struct ReproduceArgs {
     /// Global-position error at the start (m): the robot starts this far ahead of x_d.
     #[arg(long, default_value_t = 0.05, allow_hyphen_values = true, value_parser = finite)]
     pub initial_error: f64,
-    /// Steps to walk (1 to 100000).
+    /// Steps to walk (1 to 1000).
     #[arg(long, default_value_t = 40, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(1, MAX_STEPS))]
     pub steps: usize,
@@ -423,7 +424,7 @@ pub struct PlanArgs {
 pub struct SimulateArgs {
     /// Gait file (gaitlab.gait/1).
     pub gait: PathBuf,
-    /// Steps to walk (1 to 100000).
+    /// Steps to walk (1 to 1000).
     #[arg(long, default_value_t = 40, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(1, MAX_STEPS))]
     pub steps: usize,

@@ -248,12 +248,13 @@ impl<'a> Run<'a> {
         self.have_multipliers = true;
     }
 
-    /// Appends a line to the log and emits it as a `tracing` event (target `gaitlab::sqp`).
+    /// Appends a line to the log and emits it as a `tracing` event (target `gaitlab::sqp`), its
+    /// objective in the problem's own units (the solver works on `objective_scale · f`).
     fn push_log(&mut self, l: IterationLog) {
         tracing::info!(
             target: "gaitlab::sqp",
             iteration = l.iteration,
-            objective = l.objective,
+            objective = l.objective / self.settings.objective_scale,
             violation = l.violation,
             optimality = l.optimality,
             step = l.step,
