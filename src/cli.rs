@@ -336,8 +336,8 @@ pub struct SolverArgs {
     pub joint_margin: f64,
     /// Plan with both knees this far (rad) above their lower limit, planar7's straight and
     /// singular leg (0: SPEC's P1 to the letter, whose optimum from the seed comes close to the
-    /// straight knee and cannot be tracked from the paper's 5 cm initial error; README, "The
-    /// planner").
+    /// straight knee and cannot be tracked from the paper's 5 cm initial error;
+    /// docs/decisions/014-knee-margin.md).
     #[arg(long, default_value_t = gaitlab_planner::transcription::problem::KNEE_MARGIN)]
     pub knee_margin: f64,
     /// The line search compares against the largest merit of the last N iterates (1: the
@@ -349,7 +349,7 @@ pub struct SolverArgs {
     /// The proximal term p·I added to the first reduced Hessian (reduced space; default 1e-3)
     /// or to every full-space Hessian (default 1e-2); dimensionless, ≥ 0. Larger keeps a warm
     /// start on its neighbour's branch of optima, converging in fewer iterations to a
-    /// costlier gait (README, "The planner").
+    /// costlier gait (docs/decisions/020-first-hessian-proximal-term.md).
     #[arg(long)]
     pub proximal: Option<f64>,
     /// How the reduced space's dense QP is solved: the dual active-set method, or clarabel's

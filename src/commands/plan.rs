@@ -103,7 +103,7 @@ pub struct PlanRequest {
 ///
 /// A gait planned for another robot (other parameters of the same 7-link topology) is walked on
 /// its own robot and resampled as it is: its motion, not its dynamics, is the warm start, which
-/// the SQP then makes the plan's robot's. Measured (README, "The planner"): torso 30 % heavier,
+/// the SQP then makes the plan's robot's. Measured (docs/decisions/022-init-from-another-robot.md): torso 30 % heavier,
 /// whose own seed fails, converged from P1 in 15 iterations; legs 15 % longer or shorter in 18
 /// and 19, at 46 % and 43 % of the cost their own seeds reach.
 fn initial_guess(
@@ -339,8 +339,8 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     let seed_failed = stages[0].from.is_none() && stages[0].planned.status != SqpStatus::Converged;
     if seed_failed && stages[0].planned.gait.robot != RobotModel::planar7() {
         println!(
-            "the automatic seed did not converge for this robot; a gait of a similar robot, e.g. \
-             the shipped P1, may as --init (README, \"The planner\")"
+            "the automatic seed did not converge for this robot; a gait of a similar robot (e.g. \
+             the shipped P1) may serve as --init (docs/decisions/022-init-from-another-robot.md)"
         );
     }
     Ok(if planned.status == SqpStatus::Converged {
