@@ -87,20 +87,6 @@ pub const MAX_WALK_STEPS: usize = 1000;
 /// and 100 000 walks are already hours of work on a laptop.
 pub const MAX_BATCH_WALKS: u128 = 100_000;
 
-/// Most perturbed walks of one Lyapunov-ratio sampling (`--samples`): each is a walk of a few
-/// steps, so 10 000 are already minutes; the directions are allocated up front.
-pub const MAX_STABILITY_SAMPLES: usize = 10_000;
-
-/// Refuses a walk of more than [`MAX_WALK_STEPS`] steps (or none), naming the option.
-pub fn check_steps(option: &str, steps: usize) -> Result<(), String> {
-    if steps == 0 || steps > MAX_WALK_STEPS {
-        return Err(format!(
-            "{option} {steps}: expected 1 to {MAX_WALK_STEPS} steps (a walk's summaries and trace are kept in memory)"
-        ));
-    }
-    Ok(())
-}
-
 /// The number of walks of `gaits` gaits over `grid`, refused above [`MAX_BATCH_WALKS`] with the
 /// count in the message, before anything is built.
 pub fn check_work(gaits: usize, grid: &ScenarioGrid) -> Result<usize, String> {

@@ -9,8 +9,8 @@ use clap::{ArgAction, Args, Parser, Subcommand};
 
 use values::{finite, positive, whole, HipPush, Shard, SpeedRange};
 
-/// Most steps of one walk: its per-step summaries and trace are kept in memory (see
-/// `batch::MAX_WALK_STEPS`, which the commands check with the same bound).
+/// Most steps of one walk (clap refuses more): its per-step summaries and trace are kept in
+/// memory, so this bounds a run's memory (see `batch::MAX_WALK_STEPS`).
 pub const MAX_STEPS: u64 = crate::batch::MAX_WALK_STEPS as u64;
 /// Most perturbed walks of a stability report.
 pub const MAX_SAMPLES: u64 = 10_000;

@@ -254,15 +254,6 @@ pub struct PerDomain<T> {
 }
 
 impl<T> PerDomain<T> {
-    /// The value of each domain from a function of the domain.
-    pub fn from_fn(mut f: impl FnMut(Domain) -> T) -> Self {
-        PerDomain {
-            fa: f(Domain::FA),
-            ua: f(Domain::UA),
-            oa: f(Domain::OA),
-        }
-    }
-
     pub fn get(&self, d: Domain) -> &T {
         match d {
             Domain::FA => &self.fa,
@@ -277,11 +268,6 @@ impl<T> PerDomain<T> {
             Domain::UA => &mut self.ua,
             Domain::OA => &mut self.oa,
         }
-    }
-
-    /// The values mapped domain by domain.
-    pub fn map<U>(&self, mut f: impl FnMut(Domain, &T) -> U) -> PerDomain<U> {
-        PerDomain::from_fn(|d| f(d, self.get(d)))
     }
 
     /// `(domain, value)` in step order FA, UA, OA.

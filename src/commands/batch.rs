@@ -9,9 +9,7 @@ use gaitlab_sim::files::schema;
 use gaitlab_sim::hybrid::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::batch::{
-    check_steps, check_work, merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid,
-};
+use crate::batch::{check_work, merge, render, run, BatchOptions, BatchRow, Member, ScenarioGrid};
 use crate::cli::{BatchArgs, BatchCommand, BatchRunArgs, MergeArgs};
 use crate::error::CliError;
 use crate::files::{refuse_output_equal_input, verify_set, write_set};
@@ -118,7 +116,6 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
     let members = members(args)?;
     let grid = grid(args);
     let shard = (args.shard.k, args.shard.n);
-    check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     check_work(members.len(), &grid).map_err(CliError::BadInput)?;
     if let Some(prefix) = &args.out {
         let inputs: Vec<&Path> = members

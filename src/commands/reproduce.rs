@@ -28,7 +28,6 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
         None => Gait::from_json(SHIPPED_P1)
             .map_err(|e| CliError::BadInput(format!("the built-in P1 gait: {e}")))?,
     };
-    crate::batch::check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     let ratio_options = args.sampling.ratio_options();
     let base = SimOptions::default();
     println!(

@@ -121,7 +121,6 @@ fn sim_options(args: &SimulateArgs) -> SimOptions {
 /// `gaitlab simulate`.
 pub fn run(robot: Option<&RobotModel>, args: &SimulateArgs) -> Result<i32, CliError> {
     refuse_inputs_as_outputs(args)?;
-    crate::batch::check_steps("--steps", args.steps).map_err(CliError::BadInput)?;
     let Walked { gait, planned_for } = walked_gait(robot, args)?;
     let mut init = InitialCondition::from_gait(&gait, args.initial_error);
     if let Some(p) = &args.state_offset {
