@@ -117,6 +117,7 @@ fn bench_controller(c: &mut Criterion) {
             theta_plus: theta - 0.05,
             theta_minus: theta + 0.2,
             alpha: vec![vec![0.0; 6]; rows],
+            planned_torques: None,
         };
         let hc = evaluate_outputs(&m, domain, &o, &q, &dq, &xd).y;
         let skip = tracks_global_position(domain) as usize;

@@ -230,9 +230,11 @@ pub struct BatchRunArgs {
     #[arg(long, default_value = "0", value_name = "H1,H2,..", value_delimiter = ',',
           allow_hyphen_values = true, value_parser = finite)]
     pub ground_offset: Vec<f64>,
-    /// In OA, torques by the QP (default: the minimum-norm solution).
-    #[arg(long)]
-    pub torque_qp: bool,
+    /// How OA's torques are chosen among those that give ÿ = v: nearest the gait's planned
+    /// torques (the plan itself on the orbit), minimum norm (the paper), or a QP within limits
+    /// and friction cones.
+    #[arg(long, value_enum, default_value_t = OaTorques::Planned)]
+    pub oa_torques: OaTorques,
     /// Skip each gait's Lyapunov ratio ρ, the costliest part of a short walk.
     #[arg(long)]
     pub no_rho: bool,
@@ -263,13 +265,17 @@ pub struct ReproduceArgs {
     #[arg(long, default_value_t = 40, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(1, MAX_STEPS))]
     pub steps: usize,
-    /// Blend the reference from the initial state over the first FA (beyond the paper, which
-    /// modifies x_d in OA only).
-    #[arg(long)]
-    pub blend_start: bool,
-    /// OA's torques by the QP that keeps limits and friction cones (the paper: minimum norm).
-    #[arg(long)]
-    pub torque_qp: bool,
+    /// The paper's settings to the letter: no blend of the reference from the initial state
+    /// (the paper modifies x_d in OA only) and minimum-norm OA torques. The default blends over
+    /// the first FA and follows the planned OA torques, which walks the 5 cm start with no
+    /// violation (docs/decisions/005-blend-start.md).
+    #[arg(long, conflicts_with = "oa_torques")]
+    pub paper_literal: bool,
+    /// How OA's torques are chosen among those that give ÿ = v: nearest the gait's planned
+    /// torques (the plan itself on the orbit), minimum norm (the paper), or a QP within limits
+    /// and friction cones.
+    #[arg(long, value_enum, default_value_t = OaTorques::Planned)]
+    pub oa_torques: OaTorques,
     #[command(flatten)]
     pub sampling: StabilityArgs,
 }
@@ -324,15 +330,16 @@ pub struct SolverArgs {
     #[arg(long, value_enum, default_value_t = StepSpaceArg::Reduced)]
     pub step_space: StepSpaceArg,
     /// Plan with the friction coefficient reduced by this fraction m, 0 ≤ m < 1 (cones
-    /// μ(1 − m)), so the closed loop has friction to spare away from the orbit.
-    #[arg(long, default_value_t = 0.0)]
+    /// μ(1 − m)), so the closed loop has friction to spare away from the orbit (0 with the
+    /// torque, joint and knee margins 0: SPEC's P1 to the letter; docs/decisions/037).
+    #[arg(long, default_value_t = gaitlab_planner::transcription::problem::FRICTION_MARGIN)]
     pub friction_margin: f64,
     /// Plan with the torque limits reduced by this fraction, 0 ≤ m < 1.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = gaitlab_planner::transcription::problem::TORQUE_MARGIN)]
     pub torque_margin: f64,
     /// Plan with every joint this far (rad) inside its limits: away from the straight knee,
     /// where the decoupling matrix is singular.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = gaitlab_planner::transcription::problem::JOINT_MARGIN)]
     pub joint_margin: f64,
     /// Plan with both knees this far (rad) above their lower limit, planar7's straight and
     /// singular leg (0: SPEC's P1 to the letter, whose optimum from the seed comes close to the
@@ -340,13 +347,20 @@ pub struct SolverArgs {
     /// docs/decisions/014-knee-margin.md).
     #[arg(long, default_value_t = gaitlab_planner::transcription::problem::KNEE_MARGIN)]
     pub knee_margin: f64,
+    /// Plan every touch-down transversal: the landing point (the swing heel at UA → OA, the
+    /// swing toe at OA → FA) moves down at least this fast (m/s, SPEC §3; 0 allows grazing
+    /// strikes, which the simulator's height guards cannot walk robustly; at most the robot's
+    /// free-fall speed from its hip height).
+    #[arg(long, default_value_t = gaitlab_sim::files::gait::TOUCHDOWN_SPEED,
+          allow_hyphen_values = true)]
+    pub touchdown_speed: f64,
     /// The line search compares against the largest merit of the last N iterates (1: the
     /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum,
     /// at the price of more iterations (README).
     #[arg(long, default_value_t = 1, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(0, LARGE))]
     pub nonmonotone: usize,
-    /// The proximal term p·I added to the first reduced Hessian (reduced space; default 1e-3)
+    /// The proximal term p·I added to the first reduced Hessian (reduced space; default 1e-2)
     /// or to every full-space Hessian (default 1e-2); dimensionless, ≥ 0. Larger keeps a warm
     /// start on its neighbour's branch of optima, converging in fewer iterations to a
     /// costlier gait (docs/decisions/020-first-hessian-proximal-term.md).
@@ -363,6 +377,29 @@ pub struct SolverArgs {
 pub enum ReducedQpArg {
     ActiveSet,
     InteriorPoint,
+}
+
+/// `--oa-torques`: how the controller picks OA's torques among those that give ÿ = v (SPEC §5;
+/// FA and UA have one solution).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OaTorques {
+    /// Nearest the gait's planned torques: the plan itself on the orbit (the default).
+    Planned,
+    /// Minimum norm, the paper's rule (which need not keep the planned cones and limits).
+    MinimumNorm,
+    /// A QP that keeps torque limits and friction cones (clarabel).
+    Qp,
+}
+
+impl OaTorques {
+    pub fn solver(self) -> gaitlab_sim::control::controller::TorqueSolver {
+        use gaitlab_sim::control::controller::TorqueSolver;
+        match self {
+            OaTorques::Planned => TorqueSolver::Planned,
+            OaTorques::MinimumNorm => TorqueSolver::MinimumNorm,
+            OaTorques::Qp => TorqueSolver::Qp,
+        }
+    }
 }
 
 /// `gaitlab plan --step-space`.
@@ -444,10 +481,11 @@ pub struct SimulateArgs {
     /// so that an initial error is taken out smoothly.
     #[arg(long)]
     pub blend_start: bool,
-    /// In OA, choose torques by a QP that also keeps them within limits and the contact forces
-    /// in their friction cones (default: the minimum-norm solution).
-    #[arg(long)]
-    pub torque_qp: bool,
+    /// How OA's torques are chosen among those that give ÿ = v: nearest the gait's planned
+    /// torques (the plan itself on the orbit), minimum norm (the paper), or a QP within limits
+    /// and friction cones.
+    #[arg(long, value_enum, default_value_t = OaTorques::Planned)]
+    pub oa_torques: OaTorques,
     /// Proportional gain K_p of every domain (1/s², > 0).
     #[arg(long, default_value_t = 225.0, allow_negative_numbers = true, value_parser = positive)]
     pub kp: f64,

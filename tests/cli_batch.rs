@@ -60,14 +60,13 @@ fn rows_are_the_same_bytes_on_one_and_two_threads() {
         let walked = r["steps_walked"].as_u64().unwrap();
         if i < 4 {
             // Scenarios (initial error, ground offset): (0, 0), (0, −1 mm), (1 cm, 0),
-            // (1 cm, −1 mm). On level ground P1 walks both steps, with violations: under the
-            // minimum-norm torques every OA ends outside its friction cone by 17 N (the torque
-            // QP keeps it inside), and from 1 cm impacts land just outside their cones. On a ground
-            // 1 mm lower its heel lands late and its first OA ends in a model failure, the
-            // decoupling matrix nearly singular (measured; the plan has no margins for it).
-            let level = r["ground_offset"].as_f64().unwrap() == 0.0;
-            let status = if level { "violations" } else { "stopped" };
-            assert_eq!(walked, if level { 2 } else { 0 }, "{r}");
+            // (1 cm, −1 mm). On its orbit P1 walks both steps with no violation. Every other
+            // scenario walks both steps too, but its first heel strike lands a few 1e-5 N·s
+            // outside the impulse's friction cone (measured 2026-12-19): the planned heel impulse
+            // is small (a 0.05 m/s touch-down), and so is its friction margin.
+            let on_orbit = i == 0;
+            let status = if on_orbit { "ok" } else { "violations" };
+            assert_eq!(walked, 2, "{r}");
             assert_eq!(r["status"], status, "{r}");
             assert!(r["final_position_error"].as_f64().unwrap().is_finite());
         } else {

@@ -170,6 +170,11 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
             "--seed-speed",
         ),
         (vec!["--init", missing.to_str().unwrap()], "missing.json"),
+        (vec!["--touchdown-speed=-0.01"], "--touchdown-speed -0.01"),
+        (vec!["--touchdown-speed", "NaN"], "--touchdown-speed NaN"),
+        (vec!["--touchdown-speed", "inf"], "--touchdown-speed inf"),
+        // Faster than a free fall from planar7's standing hip height (√(2 g h) ≈ 4.0 m/s).
+        (vec!["--touchdown-speed", "5"], "--touchdown-speed 5"),
     ] {
         let mut all = vec!["plan"];
         all.extend(args);
@@ -226,8 +231,8 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
 }
 
 /// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s stays on P1's branch:
-/// fewer iterations (measured 8 against the default's 15) to another gait, which verifies; the
-/// term goes into the record.
+/// fewer iterations (measured 14 against the default's 16, which F1's v0.25 records) to another
+/// gait, which verifies; the term goes into the record.
 #[test]
 fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
     let dir = tempfile::tempdir().unwrap();
@@ -250,8 +255,17 @@ fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
     let gait = Gait::from_file(&out).unwrap();
     let record = gait.planner.as_ref().unwrap();
     assert_eq!(record.proximal, Some(0.1));
-    assert!(record.iterations <= 10, "{} iterations", record.iterations);
     let default = f1("v0.25");
+    let default_iterations = Gait::from_file(std::path::Path::new(&default))
+        .unwrap()
+        .planner
+        .unwrap()
+        .iterations;
+    assert!(
+        record.iterations < default_iterations,
+        "{} iterations against the default's {default_iterations}",
+        record.iterations
+    );
     assert_ne!(
         gait,
         Gait::from_file(std::path::Path::new(&default)).unwrap()
@@ -336,5 +350,28 @@ fn margins_are_recorded() {
             0.05,
             gaitlab::planner::transcription::problem::KNEE_MARGIN
         )
+    );
+}
+
+/// The touch-down speed a plan was asked for is recorded in its file (SPEC §3), and a plan that
+/// converges to a gait that fails `verify` exits 1 naming the failed condition: with v_td = 0 the
+/// optimum of the coarse problem's few iterations is not asked to land transversally.
+#[test]
+fn the_touchdown_speed_is_recorded_and_plan_exits_as_verify_says() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("coarse.json");
+    let o = coarse_run(&out, &["--touchdown-speed", "0.07"], &[]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let gait = Gait::from_file(&out).unwrap();
+    let record = gait.planner.as_ref().unwrap();
+    assert_eq!(record.touchdown_speed, Some(0.07));
+    // An unconverged plan exits 1 and prints verify's verdict beside the solver's status.
+    assert!(stdout.contains("iteration_limit"), "{stdout}");
+    assert!(stdout.contains("verify: "), "{stdout}");
+    let verified = gait.verification.as_ref().unwrap().verified;
+    assert_eq!(
+        stdout.contains("verify: every condition holds"),
+        verified,
+        "{stdout}"
     );
 }

@@ -30,6 +30,7 @@ fn posed_gait(joints: [f64; 6]) -> Gait {
             theta_plus: theta,
             theta_minus: theta + 0.2,
             alpha: vec![vec![0.0; 6]; rows],
+            planned_torques: None,
         };
         let hc = evaluate_outputs(
             &m,
@@ -195,6 +196,7 @@ fn a_gait_file_round_trips() {
         torque_margin: 0.0,
         joint_margin: 0.05,
         knee_margin: 0.05,
+        touchdown_speed: Some(0.05),
         proximal: Some(0.1),
         continuation: vec![0.2, 0.25],
     });

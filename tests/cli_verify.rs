@@ -13,8 +13,8 @@ fn the_shipped_gait_verifies() {
     assert!(out.contains("verified: every condition holds"), "{out}");
     assert_eq!(
         out.matches("holds").count(),
-        18,
-        "17 conditions and the verdict: {out}"
+        21,
+        "20 conditions and the verdict: {out}"
     );
 }
 
@@ -79,13 +79,17 @@ fn the_step_to_step_map_is_stable_at_the_papers_gains_and_not_at_tiny_ones() {
     assert!(out.contains("c2 = 7.566667e0"), "{out}");
     assert!(out.contains("measured contraction"), "{out}");
     assert!(!out.contains("perturbed walk stopped"), "{out}");
-    // At 9/3 the orbit is unstable and the perturbed walk turns singular in its fourth step
-    // (measured on the shipped P1): the contraction is reported up to there, with the reason,
-    // and the gait still verifies.
+    // At 9/3 the orbit is unstable and the perturbed walk stops within a few steps (measured on
+    // the shipped P1): the contraction is reported up to there, with the reason, and `verify`
+    // fails on the stable-orbit condition alone.
     let (weak, out, code) = report(&["--kp", "9", "--kd", "3"]);
     assert!(weak > 1.0, "{weak}");
-    assert_eq!(code, Some(0), "{out}");
+    assert_eq!(code, Some(1), "{out}");
     assert!(out.contains("then the perturbed walk stopped"), "{out}");
+    assert!(
+        out.contains("NOT verified: stable orbit: Poincaré spectral radius (< 1)\n"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -109,7 +113,8 @@ fn simulate_ends_with_the_stability_report() {
         &p1(),
         "--steps",
         "2",
-        "--torque-qp",
+        "--oa-torques",
+        "qp",
         "--json",
         json.to_str().unwrap(),
     ]);
@@ -198,4 +203,31 @@ fn the_stability_report_is_the_same_on_one_and_two_threads() {
     let one = report("1");
     assert!(String::from_utf8_lossy(&one).contains("spectral_radius"));
     assert_eq!(one, report("2"));
+}
+
+/// A gait file written before transversal touch-downs and planned torques (the P1 shipped until
+/// 2026-12-18, kept as `tests/data/p1-grazing-toe-strike.json`) still reads. `verify` fails it
+/// and names why: its toe strikes at zero speed (grazing), the height guard never fires, so the
+/// walk runs past its planned OA; and it stores no planned OA torques.
+#[test]
+fn an_older_gait_with_a_grazing_toe_strike_reads_and_fails_verify_naming_it() {
+    let path = format!(
+        "{}/tests/data/p1-grazing-toe-strike.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let o = gaitlab(&["verify", &path]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    let row = |name: &str| {
+        out.lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("no row {name}: {out}"))
+            .to_string()
+    };
+    assert!(row("transversal toe strike").ends_with("FAILS"), "{out}");
+    assert!(
+        row("OA torques reproduce the plan").contains("inf"),
+        "{out}"
+    );
+    assert!(out.contains("NOT verified:"), "{out}");
 }

@@ -35,11 +35,9 @@ fn every_shipped_gait_is_feasible_and_walks_its_orbit() {
     for (name, gait) in shipped() {
         let record = gait.planner.clone().expect("a planner record");
         assert!(record.violation <= 1e-6, "{name}: {record:?}");
-        // The paper's gains (225/15); OA's torques by the QP, because the minimum-norm ones of
-        // P1 leave OA's friction cone at the end of every OA, by 17 N (README).
+        // The default options: the paper's gains (225/15), OA's torques following the plan.
         let opts = SimOptions {
             steps: 40,
-            torque_solver: TorqueSolver::Qp,
             ..SimOptions::default()
         };
         let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
@@ -62,10 +60,11 @@ fn every_shipped_gait_is_feasible_and_walks_its_orbit() {
 }
 
 /// Issue 3's experiment on the shipped P1 gait: from a 0.05 m initial global-position error the
-/// robot converges to the desired trajectory and walks 40 steps. With the reference blended from
-/// the start over the first FA (as x̄_d does in OA) and OA's torques by the QP, no violation
-/// occurs; with the paper's controller alone (x̄_d in OA only, minimum-norm torques) it still
-/// converges, but the first step's ÿ = −K_p e₀ asks more of the feet than friction gives.
+/// robot converges to the desired trajectory and walks 40 steps. With `reproduce`'s defaults
+/// (the reference blended from the start over the first FA, as x̄_d does in OA, and OA's
+/// torques following the plan) no violation occurs; with the paper's controller to the letter
+/// (x̄_d in OA only, minimum-norm torques) it still converges, but the first step's
+/// ÿ = −K_p e₀ asks more of the feet and joints than the limits give.
 #[test]
 fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
     let (_, gait) = shipped()
@@ -76,7 +75,6 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
     let blended = SimOptions {
         steps: 40,
         blend_start: true,
-        torque_solver: TorqueSolver::Qp,
         ..SimOptions::default()
     };
     let run = simulate(&gait, &init, &blended);
@@ -94,20 +92,18 @@ fn p1_converges_from_a_5_cm_error_and_with_a_blended_start_violates_nothing() {
         &init,
         &SimOptions {
             steps: 40,
+            torque_solver: TorqueSolver::MinimumNorm,
             ..SimOptions::default()
         },
     );
     assert_eq!(paper.steps_completed(), 40);
     assert!(paper.final_position_error < 1e-8);
-    assert!(paper.steps[0]
-        .violations
-        .iter()
-        .any(|v| v.kind == gaitlab::sim::hybrid::ViolationKind::FrictionCone));
+    assert!(!paper.steps[0].violations.is_empty());
 }
 
-/// The shipped family F1 (`gaits/f1`, built by `gaitlab library build`): its index is true to
-/// its files (each member's `verified` is what `verify` finds now), and every verified member
-/// is feasible by its record and walks 40 steps on its orbit with no violation.
+/// The shipped family F1 (`gaits/f1`, built by `gaitlab library build`): every member is verified
+/// by its index and by `verify` now, has a stable orbit (Poincaré spectral radius < 1), is
+/// feasible by its record and walks 40 steps on its orbit with no violation on the defaults.
 #[test]
 fn the_shipped_family_f1_is_what_its_index_says() {
     use gaitlab::library::LibraryIndex;
@@ -124,19 +120,17 @@ fn the_shipped_family_f1_is_what_its_index_says() {
         let gait = Gait::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         assert!((gait.speed - member.speed).abs() < 1e-12, "{name}");
         let report = verify(&gait, &SimOptions::default(), &VerifyTolerances::default());
-        let holds = report.conditions.iter().all(|c| c.holds);
-        assert_eq!(
-            holds, member.verified,
-            "{name}: the index says verified = {}",
-            member.verified
-        );
-        if !holds {
-            continue;
-        }
+        let failed = report.record().failed;
+        assert!(failed.is_empty(), "{name}: {failed:?}");
+        assert!(member.verified, "{name}: the index says not verified");
+        let walk = gaitlab::sim::analysis::verify::walk_options(&SimOptions::default());
+        let radius = gaitlab::sim::analysis::stability::poincare(&gait, &walk, 1e-6)
+            .expect("the step-to-step map")
+            .spectral_radius;
+        assert!(radius < 1.0, "{name}: spectral radius {radius}");
         assert!(member.violation <= 1e-6, "{name}");
         let opts = SimOptions {
             steps: 40,
-            torque_solver: TorqueSolver::Qp,
             ..SimOptions::default()
         };
         let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);

@@ -7,8 +7,9 @@ use gaitlab_planner::solver::sqp::{solve, SqpStatus, StepSpace};
 use gaitlab_planner::transcription::problem::GaitProblem;
 use gaitlab_planner::transcription::solution::to_gait;
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
-use gaitlab_sim::control::controller::TorqueSolver;
+use gaitlab_sim::control::controller::{control_with, Gains, TorqueSolver};
 use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
+use gaitlab_sim::Domain;
 use gaitlab_sim::RobotModel;
 
 #[test]
@@ -29,10 +30,10 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
         "violation {eq:e} / {ineq:e} ({:?})",
         r.status
     );
-    // Walk three steps: every switch comes at its planned time, the outputs stay on their
-    // virtual constraints, no check fails. (OA's torques by the QP: the minimum-norm solution
-    // of an unconverged plan leaves OA's friction cone by ~14 N late in OA.)
+    // Walk three steps with the default controller: every switch comes at its planned time, the
+    // outputs stay on their virtual constraints, no check fails.
     let gait = to_gait(&p, &r.x);
+    controller_reproduces_the_planned_oa_torques(&p, &r.x, &gait);
     // Regression against the shipped P1 (SPEC §7): the same local optimum, to the solver's
     // accuracy rather than to the bit, so that sums may be reordered and kernels swapped. The
     // objective is flat at a minimum (first order in x is zero), so 1e-6 relative separates
@@ -51,7 +52,6 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     assert!(report.holds(), "{:?}", report.record().failed);
     let opts = SimOptions {
         steps: 3,
-        torque_solver: TorqueSolver::Qp,
         ..SimOptions::default()
     };
     let run = simulate(&gait, &InitialCondition::from_gait(&gait, 0.0), &opts);
@@ -63,4 +63,55 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
         }
         assert!(s.peak_error.iter().all(|&e| e < 1e-5), "{:?}", s.peak_error);
     }
+}
+
+/// SPEC §5 at the planner's own points: the default controller evaluated at each OA collocation
+/// state (q_k, q̇_k) at its time t_k, on the orbit (y = ẏ = 0 there, x̄_d = x_d), returns the
+/// planned u_k. The residual is A⁺ times the point's constraint residuals (≤ 1e-6), so 1e-4 N·m
+/// allows ‖A⁺‖ up to 100; the minimum-norm rule differs from u_k by 10–30 N·m.
+fn controller_reproduces_the_planned_oa_torques(
+    p: &GaitProblem,
+    x: &[f64],
+    gait: &gaitlab_sim::files::gait::Gait,
+) {
+    let l = &p.layout;
+    let oa = l.domain(Domain::OA);
+    let t0 = x[l.domain(Domain::FA).duration] + x[l.domain(Domain::UA).duration];
+    let outputs = &gait.outputs.get(Domain::OA).outputs;
+    let mut worst = 0.0f64;
+    let mut worst_min_norm = 0.0f64;
+    for k in 0..oa.points.len() {
+        let q = gaitlab_sim::VectorQ::from_fn(|i, _| x[oa.q(k, i)]);
+        let dq = gaitlab_sim::VectorQ::from_fn(|i, _| x[oa.dq(k, i)]);
+        let t = t0 + x[oa.duration] * k as f64 / (2.0 * oa.intervals as f64);
+        let xd = gait.desired_position(t);
+        for (solver, worst) in [
+            (TorqueSolver::Planned, &mut worst),
+            (TorqueSolver::MinimumNorm, &mut worst_min_norm),
+        ] {
+            let c = control_with(
+                &gait.robot,
+                Domain::OA,
+                outputs,
+                Gains::default(),
+                solver,
+                &q,
+                &dq,
+                &xd,
+            )
+            .expect("the controller is defined on the plan");
+            for i in 0..6 {
+                *worst = worst.max((c.u[i] - x[oa.u(k, i)]).abs());
+            }
+        }
+    }
+    assert!(
+        worst_min_norm > 1.0,
+        "minimum norm differs by {worst_min_norm:e} N·m only"
+    );
+    assert!(
+        worst <= 1e-4,
+        "the planned rule differs from the plan by {worst:e} N·m"
+    );
+    eprintln!("OA torques at the collocation points: planned rule {worst:e}, minimum norm {worst_min_norm:e} N·m");
 }

@@ -71,17 +71,23 @@ fn p1_has_the_expected_size_and_few_degrees_of_freedom() {
 }
 
 /// FA and OA are fixed by their outputs (as many outputs plus held rows as coordinates), so
-/// only UA has collocation defects: 4 per interval, on x_b and ẋ_b.
+/// only UA has collocation defects: 4 per interval, on x_b and ẋ_b, over its N·UA_REFINEMENT
+/// intervals.
 #[test]
 fn only_the_underactuated_domain_carries_collocation_defects() {
+    use gaitlab_planner::transcription::layout::UA_REFINEMENT;
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let count = |name: &str| (0..p.n_eq()).filter(|&r| p.row_label(r).0 == name).count();
-    assert_eq!(count("UA x_b defects"), 4 * 10);
-    // Held contacts: position and velocity of every held row at points 1..=2N.
-    assert_eq!(count("held contacts"), 2 * 20 * (3 + 2 + 4));
-    // y, ẏ, ÿ of every output at every point (FA 6, UA 6, OA 5 outputs), but FA's ẋ_b at its
-    // start, which repeats OA's at its end.
-    assert_eq!(count("virtual constraints"), 3 * 21 * (6 + 6 + 5) - 1);
+    let ua = 10 * UA_REFINEMENT;
+    assert_eq!(count("UA x_b defects"), 4 * ua);
+    // Held contacts: position and velocity of every held row at points 1..=2N of each domain.
+    assert_eq!(count("held contacts"), 2 * (20 * 3 + 2 * ua * 2 + 20 * 4));
+    // y, ẏ, ÿ of every output at every point (FA 6, UA 6, OA 5 outputs). FA's ẋ_b at its start
+    // is kept: the toe strike's impulse may change ẋ_b, so OA's end no longer implies it.
+    assert_eq!(
+        count("virtual constraints"),
+        3 * (21 * 6 + (2 * ua + 1) * 6 + 21 * 5)
+    );
 }
 
 #[test]
@@ -178,8 +184,10 @@ fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_bre
 fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
     use gaitlab_planner::transcription::problem::Margins;
     let literal = Margins {
+        friction: 0.0,
+        torque: 0.0,
+        joint: 0.0,
         knee: 0.0,
-        ..Margins::default()
     };
     let mut plain = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     plain.margins = literal;
@@ -263,12 +271,24 @@ fn margins_shrink_exactly_the_friction_cones_and_torque_bounds() {
 /// `KNEE_MARGIN` and changes no other bound and no row; a joint margin above it takes over.
 #[test]
 fn the_knee_margin_raises_only_the_knees_lower_bounds() {
+    use gaitlab_planner::transcription::layout::UA_REFINEMENT;
     use gaitlab_planner::transcription::problem::{Margins, KNEE_MARGIN};
-    let default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
+    let mut default = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
     assert_eq!(default.margins.knee, KNEE_MARGIN);
     const { assert!(KNEE_MARGIN > 0.0) };
+    let none = Margins {
+        friction: 0.0,
+        torque: 0.0,
+        joint: 0.0,
+        knee: 0.0,
+    };
+    // The knee margin alone against none at all.
+    default.margins = Margins {
+        knee: KNEE_MARGIN,
+        ..none
+    };
     let mut literal = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 2, 3);
-    literal.margins.knee = 0.0;
+    literal.margins = none;
     let ((lo0, hi0), (lo1, hi1)) = (literal.bounds(), default.bounds());
     let knees: Vec<usize> = literal
         .layout
@@ -276,7 +296,7 @@ fn the_knee_margin_raises_only_the_knees_lower_bounds() {
         .iter()
         .flat_map(|d| (0..d.points.len()).flat_map(move |p| [d.q(p, 4), d.q(p, 7)]))
         .collect();
-    assert_eq!(knees.len(), 2 * 3 * 5);
+    assert_eq!(knees.len(), 2 * (5 + (4 * UA_REFINEMENT + 1) + 5));
     for j in 0..lo0.len() {
         if knees.contains(&j) {
             assert!(

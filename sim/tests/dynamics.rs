@@ -366,31 +366,3 @@ fn other(l: Leg) -> Leg {
         Leg::Swing => Leg::Stance,
     }
 }
-
-/// The soft touch-down's placement: a swing foot 0.1 mm off the ground is put on it with its
-/// heel's x kept, by a change of q of the same order.
-#[test]
-fn place_on_ground_puts_the_landing_foot_on_the_ground() {
-    use gaitlab_sim::model::reset::place_on_ground;
-    use gaitlab_sim::topology::ContactPoint;
-    use gaitlab_sim::topology::TOE_STRIKE_CONTACTS;
-    let m = RobotModel::planar7();
-    let mut q = gaitlab_sim::model::kinematics::standing_configuration(&m);
-    q[1] += 1e-4;
-    let before = Kinematics::new(&m, &q, &VectorQ::zeros());
-    let heel_x = before.contact(&m, ContactPoint::SwHeel).p.x;
-    assert!(before.contact(&m, ContactPoint::SwToe).p.y > 9e-5);
-    let placed = place_on_ground(&m, &TOE_STRIKE_CONTACTS, &q, 0.0).expect("regular rows");
-    let after = Kinematics::new(&m, &placed, &VectorQ::zeros());
-    let (heel, toe) = (
-        after.contact(&m, ContactPoint::SwHeel).p,
-        after.contact(&m, ContactPoint::SwToe).p,
-    );
-    assert!(
-        heel.y.abs() < 1e-13 && toe.y.abs() < 1e-13,
-        "{heel:?} {toe:?}"
-    );
-    assert!((heel.x - heel_x).abs() < 1e-13);
-    let change = (placed - q).amax();
-    assert!(change > 1e-6 && change < 1e-3, "|Δq| = {change}");
-}

@@ -43,6 +43,7 @@ fn outputs_near(m: &RobotModel, d: Domain, q0: &VectorQ, offset: f64, slope: f64
         theta_plus: theta - 0.02,
         theta_minus: theta + 0.3,
         alpha: vec![vec![0.0; 6]; rows],
+        planned_torques: None,
     };
     let xd = DesiredPosition {
         x: 0.0,

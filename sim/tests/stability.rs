@@ -139,7 +139,7 @@ fn the_switching_linearization_predicts_a_perturbed_walk() {
             .find(|row| row.domain == from && row.t == t)
             .unwrap();
         let (q, dq) = if from == Domain::OA {
-            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq, 0.0).unwrap();
+            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq).unwrap();
             (q, dq)
         } else {
             let row = run

@@ -4,7 +4,6 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use gaitlab_sim::analysis::stability::RatioOptions;
-use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::files::schema;
 use gaitlab_sim::hybrid::{Push, SimOptions};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -128,11 +127,7 @@ fn batch(args: &BatchRunArgs) -> Result<i32, CliError> {
     let opts = BatchOptions {
         steps: args.steps,
         sim: SimOptions {
-            torque_solver: if args.torque_qp {
-                TorqueSolver::Qp
-            } else {
-                TorqueSolver::MinimumNorm
-            },
+            torque_solver: args.oa_torques.solver(),
             ..SimOptions::default()
         },
         ratio: (!args.no_rho).then(RatioOptions::default),

@@ -1,7 +1,7 @@
 //! `gaitlab library build`: a gait family by continuation over speed, each member verified.
 
 use gaitlab_sim::analysis::stability::{lyapunov_ratio, poincare, RatioOptions};
-use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::analysis::verify::{verify, walk_options, ConditionKind, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, VerificationRecord};
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
@@ -240,11 +240,13 @@ impl Context<'_> {
                             r.torque_margin,
                             r.joint_margin,
                             r.knee_margin,
+                            r.touchdown_speed.unwrap_or(-1.0),
                         ] == [
                             req.solver.friction_margin,
                             req.solver.torque_margin,
                             req.solver.joint_margin,
                             req.solver.knee_margin,
+                            req.solver.touchdown_speed,
                         ]
                 })
         };
@@ -280,6 +282,10 @@ impl Context<'_> {
         let (verified, failed) = (verification.verified, verification.failed.first().cloned());
         let name = member_name(speeds[i]);
         let file = format!("{}-{name}.json", gait.robot.name);
+        let gait = &Gait {
+            verification: Some(verification),
+            ..gait.clone()
+        };
         write_atomic(&self.dir.join(&file), gait.to_json().as_bytes())?;
         let rec = gait.planner.clone().expect("a planned gait has its record");
         let line = format!(
@@ -399,7 +405,20 @@ fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>
     Ok((last.planned.gait, chain))
 }
 
-/// The verification, ρ and Poincaré spectral radius of a member.
+/// `verification` with the stable-orbit condition: a member whose step-to-step map has a
+/// spectral radius ≥ 1 (or none that could be computed) is not verified.
+fn with_stability(mut verification: VerificationRecord, radius: Option<f64>) -> VerificationRecord {
+    if !radius.is_some_and(|r| r < 1.0) {
+        verification.verified = false;
+        verification
+            .failed
+            .push(ConditionKind::StableOrbit.label().to_string());
+    }
+    verification
+}
+
+/// The verification (with the stable-orbit condition unless `no_stability`), ρ and Poincaré
+/// spectral radius of a member.
 fn describe(gait: &Gait, no_stability: bool) -> (VerificationRecord, Option<f64>, Option<f64>) {
     let base = SimOptions::default();
     let verification = verification_of(gait);
@@ -412,5 +431,5 @@ fn describe(gait: &Gait, no_stability: bool) -> (VerificationRecord, Option<f64>
     let radius = poincare(gait, &walk_options(&base), 1e-6)
         .ok()
         .map(|p| p.spectral_radius);
-    (verification, rho, radius)
+    (with_stability(verification, radius), rho, radius)
 }

@@ -71,6 +71,15 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
             return bad(name, v.to_string(), "a fraction in [0, 1)");
         }
     }
+    let v_td = args.solver.touchdown_speed;
+    let v_max = model.max_touchdown_speed();
+    if !(v_td.is_finite() && (0.0..=v_max).contains(&v_td)) {
+        return bad(
+            "touchdown-speed",
+            v_td.to_string(),
+            &format!("m/s in [0, {v_max:.3}] (up to the free-fall speed from the hip height)"),
+        );
+    }
     let half_range = 0.5 * model.narrowest_joint_range();
     for (name, v) in [
         ("joint-margin", args.solver.joint_margin),
@@ -143,6 +152,7 @@ fn plan_gait_from(
         joint: req.solver.joint_margin,
         knee: req.solver.knee_margin,
     };
+    problem.touchdown_speed = req.solver.touchdown_speed;
     let x = match initial_guess(&problem, req, init) {
         Ok(x) => x,
         Err(e) => return Ok(Err(e)),
@@ -182,6 +192,7 @@ fn plan_gait_from(
         torque_margin: req.solver.torque_margin,
         joint_margin: req.solver.joint_margin,
         knee_margin: req.solver.knee_margin,
+        touchdown_speed: Some(req.solver.touchdown_speed),
         proximal: req.solver.proximal,
         continuation: Vec::new(),
     });
@@ -343,11 +354,26 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
              the shipped P1) may serve as --init (docs/decisions/022-init-from-another-robot.md)"
         );
     }
-    Ok(if planned.status == SqpStatus::Converged {
+    let verified = print_verdict(&planned.gait);
+    Ok(if planned.status == SqpStatus::Converged && verified {
         0
     } else {
         1
     })
+}
+
+/// Prints `gaitlab verify`'s verdict recorded in a planned gait; whether it verified.
+fn print_verdict(gait: &Gait) -> bool {
+    let Some(v) = gait.verification.as_ref() else {
+        println!("verify: NOT verified: no verification recorded");
+        return false;
+    };
+    if v.verified {
+        println!("verify: every condition holds");
+    } else {
+        println!("verify: NOT verified: {}", v.failed.join("; "));
+    }
+    v.verified
 }
 
 fn print_stage_header(stage: &Stage) {

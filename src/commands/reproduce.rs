@@ -1,16 +1,17 @@
 //! `gaitlab reproduce`: the paper's experiment (§4) end to end on the defaults. Verify the shipped
 //! P1 gait, walk it 40 steps from an initial global-position error under K_p = 225, K_d = 15
-//! with the modified x̄_d in OA, and print the tracking and stability report.
+//! with the modified x̄_d in OA (and, by default, the reference blended from the initial state
+//! and the planned OA torques; `--paper-literal` drops both), and print the tracking and
+//! stability report.
 
 use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
-use gaitlab_sim::control::controller::TorqueSolver;
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 
 use super::load_gait;
 use super::simulate::report_text;
 use super::verify::{print_conditions, stability_report};
-use crate::cli::ReproduceArgs;
+use crate::cli::{OaTorques, ReproduceArgs};
 use crate::error::CliError;
 
 /// The shipped P1 gait, built into the binary so that `reproduce` runs from any directory.
@@ -19,9 +20,9 @@ const SHIPPED_P1: &str = include_str!("../../gaits/p1-planar7-v0.20.json");
 /// The global-position error (m) below which the walk has converged to the desired trajectory.
 const CONVERGED: f64 = 1e-3;
 
-/// `gaitlab reproduce`: exit 0 when the gait verifies, every step is walked and the final
-/// global-position error is below 1 mm (the paper's claim: convergence to x̄_d, hence to x_d);
-/// limit violations on the way are reported, not hidden, and do not change the exit code.
+/// `gaitlab reproduce`: exit 0 when the gait verifies, every step is walked with no limit
+/// violation and the final global-position error is below 1 mm (the paper's claim:
+/// convergence to x̄_d, hence to x_d); otherwise 1, with the failing part printed.
 pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
     let gait = match &args.gait {
         Some(path) => load_gait(path)?,
@@ -51,21 +52,25 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
             .collect();
         println!("NOT verified: {}", failed.join("; "));
     }
+    let (blend_start, oa_torques) = match args.paper_literal {
+        true => (false, OaTorques::MinimumNorm),
+        false => (true, args.oa_torques),
+    };
     println!(
-        "\n== 2. walk {} steps from a {} m global-position error (K_p = 225, K_d = 15, modified x̄_d in OA{}{})",
+        "\n== 2. walk {} steps from a {} m global-position error (K_p = 225, K_d = 15, modified x̄_d in OA{}, OA torques {})",
         args.steps,
         args.initial_error,
-        if args.blend_start { " and from the start" } else { "" },
-        if args.torque_qp { ", OA torques by the QP" } else { "" }
+        if blend_start { " and blended from the start" } else { "" },
+        match oa_torques {
+            OaTorques::Planned => "following the plan",
+            OaTorques::MinimumNorm => "of minimum norm (the paper)",
+            OaTorques::Qp => "by the QP",
+        }
     );
     let opts = SimOptions {
         steps: args.steps,
-        blend_start: args.blend_start,
-        torque_solver: if args.torque_qp {
-            TorqueSolver::Qp
-        } else {
-            TorqueSolver::MinimumNorm
-        },
+        blend_start,
+        torque_solver: oa_torques.solver(),
         ..base.clone()
     };
     let walk = simulate(
@@ -78,6 +83,7 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
     stability_report(&gait, &base, &ratio_options)?;
     let walked = walk.termination == Termination::Completed;
     let converged = walk.final_position_error < CONVERGED;
+    let violations = walk.violations().count();
     println!(
         "\nreproduced: gait verified {}, {} of {} steps walked, final global-position error {:.3e} m ({} 1 mm), {} limit violations on the way",
         if verified { "yes" } else { "NO" },
@@ -85,9 +91,9 @@ pub fn run(args: &ReproduceArgs) -> Result<i32, CliError> {
         args.steps,
         walk.final_position_error,
         if converged { "below" } else { "NOT below" },
-        walk.violations().count()
+        violations
     );
-    Ok(if verified && walked && converged {
+    Ok(if verified && walked && converged && violations == 0 {
         0
     } else {
         1

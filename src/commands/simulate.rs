@@ -3,7 +3,7 @@
 use std::fmt::Write;
 use std::path::Path;
 
-use gaitlab_sim::control::controller::{Gains, TorqueSolver};
+use gaitlab_sim::control::controller::Gains;
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::files::trace::trace_csv;
 use gaitlab_sim::hybrid::{
@@ -108,11 +108,7 @@ fn sim_options(args: &SimulateArgs) -> SimOptions {
         },
         modified_xd: !args.no_modified_xd,
         blend_start: args.blend_start,
-        torque_solver: if args.torque_qp {
-            TorqueSolver::Qp
-        } else {
-            TorqueSolver::MinimumNorm
-        },
+        torque_solver: args.oa_torques.solver(),
         pushes: args.push.iter().map(|p| p.0).collect(),
         ..SimOptions::default()
     }

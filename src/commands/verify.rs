@@ -47,13 +47,15 @@ pub fn run(args: &VerifyArgs) -> Result<i32, CliError> {
         ..SimOptions::default()
     };
     let ratio_options = args.sampling.ratio_options();
-    let report = verify(&gait, &base, &VerifyTolerances::default());
-    print_conditions(&report);
+    let mut report = verify(&gait, &base, &VerifyTolerances::default());
     let stability = if args.stability {
-        Some(stability_report(&gait, &base, &ratio_options)?)
+        let value = stability_report(&gait, &base, &ratio_options)?;
+        report.add_stability(spectral_radius(&value));
+        Some(value)
     } else {
         None
     };
+    print_conditions(&report);
     let failed: Vec<&str> = report
         .conditions
         .iter()
@@ -159,6 +161,13 @@ pub fn stability_report(
             "stopped": contraction.stopped,
         },
     }))
+}
+
+/// The Poincaré map's spectral radius of a [`stability_report`].
+pub fn spectral_radius(report: &serde_json::Value) -> f64 {
+    report["poincare"]["spectral_radius"]
+        .as_f64()
+        .expect("a stability report has a spectral radius")
 }
 
 /// One row per condition: residual, tolerance, verdict.

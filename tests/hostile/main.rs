@@ -480,7 +480,7 @@ fn the_longest_walks_stay_within_the_memory_bound() {
     let sim = ["simulate", &g, "--steps", "1000", "--no-stability"];
     sb.run(
         &[&sim[..], &["--trace", "t.csv", "--json", "s.json"]].concat(),
-        1,
+        0,
     );
     assert!(std::fs::metadata(sb.path("t.csv")).unwrap().len() > 50 << 20);
     sb.run(&["reproduce", "--steps", "1000"], 0);

@@ -111,7 +111,7 @@ fn strings(v: &[&str]) -> State {
 fn sigkill_at_every_rename_leaves_whole_or_detected_sets() {
     let sb = Sandbox::new();
     let g = sb.write("g.json", &gait_text());
-    // P1 under the default controller leaves its friction cone in OA: exit 1 (a failed check).
+    // P1 walks its orbit with no violation under the default controller: exit 0.
     let sim = |steps| {
         [
             "simulate",
@@ -135,14 +135,14 @@ fn sigkill_at_every_rename_leaves_whole_or_detected_sets() {
     let mut old = strings(&["old trace", "old report"]);
     old.extend([None, None]);
     let mut case = Case {
-        run: (&sim1, 1),
+        run: (&sim1, 0),
         files: &files,
         old,
         reader: Some(plot),
     };
     kill_at_every_rename(&sb, &case);
     restore(&sb, &files, &vec![None; 4]);
-    sb.run(&sim2, 1);
+    sb.run(&sim2, 0);
     case.old = snapshot(&sb, &files);
     kill_at_every_rename(&sb, &case);
 
@@ -223,9 +223,9 @@ fn a_set_member_changed_alone_is_refused_or_read_as_a_lone_file() {
         "t.csv",
         "--steps",
     ];
-    sb.run(&[&sim[..], &["1", "--json", "s.json"]].concat(), 1);
+    sb.run(&[&sim[..], &["1", "--json", "s.json"]].concat(), 0);
     assert!(sb.path("t.set.json").exists());
-    sb.run(&[&sim[..], &["2"]].concat(), 1);
+    sb.run(&[&sim[..], &["2"]].concat(), 0);
     assert!(!sb.path("t.set.json").exists());
     sb.run(&["plot", "t.csv", "--gait", &g, "--out", "figs"], 0);
     // A file of the user's where a manifest would go is not replaced.

@@ -253,9 +253,9 @@ pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
     let step = problem.speed * walk.period();
     let walk = Walk { step, ..walk };
     let mut x = vec![0.0; l.n];
-    let n = l.intervals as f64;
     let mut t0 = 0.0;
     for d in &l.domains {
+        let n = d.intervals as f64;
         let duration = shape.durations[d.domain];
         let times: Vec<f64> = (0..d.points.len())
             .map(|p| t0 + duration * p as f64 / (2.0 * n))
@@ -295,6 +295,14 @@ fn set_impulses(problem: &GaitProblem, x: &mut [f64]) {
         let at = l.impulse_heel;
         x[at..at + 4].copy_from_slice(r.impulse.as_slice());
     }
+    let dl = l.domain(Domain::OA);
+    let o = dl.points[dl.last()];
+    let q = VectorQ::from_column_slice(&x[o..o + 9]);
+    let dq = VectorQ::from_column_slice(&x[o + 9..o + 18]);
+    if let Ok(r) = reset_map(&problem.model, Impact::ToeStrike, &q, &dq) {
+        let at = l.impulse_toe;
+        x[at..at + 3].copy_from_slice(&r.impulse.as_slice()[..3]);
+    }
 }
 
 /// Least-squares Bézier coefficients of each phase-based output over the domain's points.
@@ -312,6 +320,7 @@ fn fit_alpha(
         theta_plus: tp,
         theta_minus: tm,
         alpha: vec![vec![0.0; dl.alpha_len]; dl.alpha_rows],
+        planned_torques: None,
     };
     let xd = DesiredPosition {
         x: 0.0,
@@ -386,6 +395,17 @@ fn resample_point(
     }
 }
 
+/// Whether a walk that did not complete its step still walked OA to the gait's planned end
+/// `planned_end` (s): a gait whose toe strike grazes (older files, planned without a
+/// touch-down speed) never crosses the toe-height guard, yet its first step up to the planned
+/// strike is a warm start as good as any.
+fn reaches_planned_end(trace: &[gaitlab_sim::hybrid::report::TraceRow], planned_end: f64) -> bool {
+    let mut oa = trace
+        .iter()
+        .filter(|r| r.step == 0 && r.domain == Domain::OA);
+    oa.clone().next().is_some() && oa.any(|r| r.t >= planned_end)
+}
+
 /// A warm start from an existing gait (`gaitlab plan --init`): the gait walked for one step and
 /// resampled at the collocation times of `problem`, α refitted to the problem's Bézier order.
 /// The gait may have been planned at another speed, interval count or order.
@@ -403,19 +423,21 @@ pub fn from_gait(
         ..SimOptions::default()
     };
     let run = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &opts);
-    if run.termination != Termination::Completed {
+    let planned_end: f64 = gait.durations.iter().map(|(_, t)| t).sum();
+    if run.termination != Termination::Completed && !reaches_planned_end(&run.trace, planned_end) {
         return Err(PlannerError::DoesNotWalk {
             rows: run.trace.len(),
             termination: run.termination,
         });
     }
     let l = &problem.layout;
-    let n = l.intervals as f64;
     for d in &l.domains {
+        let n = d.intervals as f64;
         let rows: Vec<_> = run
             .trace
             .iter()
             .filter(|r| r.step == 0 && r.domain == d.domain)
+            .filter(|r| d.domain != Domain::OA || r.t <= planned_end + 1e-12)
             .collect();
         let (t0, t1) = match (rows.first(), rows.last()) {
             (Some(a), Some(b)) => (a.t, b.t),

@@ -6,10 +6,9 @@
 //!           order)], laid out as the model's derivatives lay out one point ([`point`]), λ cut
 //!           to the domain's n_h rows
 //!         α_d (rows_d × (M+1), row-major: output i, coefficient k), θ_d⁺, θ_d⁻, T_d
-//!       L, δF_heel (4: st toe x, z, sw heel x, z) ]
+//!       L, δF_heel (4: st toe x, z, sw heel x, z), δF_toe (3: sw heel x, z, sw toe z) ]
 //!
-//! The toe strike has no impulse variables: impact invariance makes it impulse-free (see
-//! [`crate::transcription::problem`]).
+//! FA and OA have N intervals, UA [`UA_REFINEMENT`] N.
 
 use std::ops::Range;
 
@@ -32,6 +31,8 @@ pub struct DomainLayout {
     pub theta_plus: usize,
     pub theta_minus: usize,
     pub duration: usize,
+    /// Hermite–Simpson intervals N_d of the domain: 2 N_d + 1 points.
+    pub intervals: usize,
 }
 
 impl DomainLayout {
@@ -72,25 +73,41 @@ impl DomainLayout {
     }
 }
 
+/// How many times the layout's interval count UA gets. FA and OA need no integration (their
+/// outputs and held rows fix (q, q̇, q̈) at every point), so the plan's only discretization error
+/// is UA's Hermite–Simpson integration of the zero dynamics, which the walk inherits: with 10
+/// intervals in UA, P1's walked heel strike came 2.4e-5 s late with ẋ_b 4e-4 m/s off the plan,
+/// and OA's blend then moved the torques up to 10 N·m from the planned ones
+/// (docs/decisions/036-ua-refinement.md).
+pub const UA_REFINEMENT: usize = 2;
+
 /// The whole index map.
 #[derive(Clone, Debug)]
 pub struct Layout {
+    /// Intervals of FA and OA (UA has [`UA_REFINEMENT`] times as many).
     pub intervals: usize,
     pub order: usize,
     pub domains: Vec<DomainLayout>,
     pub step_length: usize,
     pub impulse_heel: usize,
+    /// The toe strike's impulses (sw heel x, z; sw toe z), N·s.
+    pub impulse_toe: usize,
     pub n: usize,
 }
 
 impl Layout {
-    /// The layout for `intervals` Hermite–Simpson intervals per domain and Bézier order `order`.
+    /// The layout for `intervals` Hermite–Simpson intervals in FA and OA, [`UA_REFINEMENT`]
+    /// times as many in UA, and Bézier order `order`.
     pub fn new(intervals: usize, order: usize) -> Layout {
         let mut next = 0;
         let mut domains = Vec::new();
         for domain in Domain::ALL {
             let n_rows = domain.n_rows();
-            let points = (0..=2 * intervals)
+            let n_d = match domain {
+                Domain::UA => UA_REFINEMENT * intervals,
+                _ => intervals,
+            };
+            let points = (0..=2 * n_d)
                 .map(|_| {
                     let at = next;
                     next += point::LAMBDA.start + n_rows;
@@ -110,18 +127,21 @@ impl Layout {
                 theta_plus: next,
                 theta_minus: next + 1,
                 duration: next + 2,
+                intervals: n_d,
             });
             next += 3;
         }
         let step_length = next;
         let impulse_heel = next + 1;
+        let impulse_toe = next + 5;
         Layout {
             intervals,
             order,
             domains,
             step_length,
             impulse_heel,
-            n: next + 5,
+            impulse_toe,
+            n: next + 8,
         }
     }
 
@@ -157,7 +177,12 @@ mod tests {
         for i in 0..4 {
             seen[l.impulse_heel + i] += 1;
         }
+        for i in 0..3 {
+            seen[l.impulse_toe + i] += 1;
+        }
         assert!(seen.iter().all(|&c| c == 1));
+        assert_eq!(l.domain(Domain::FA).points.len(), 7);
+        assert_eq!(l.domain(Domain::UA).points.len(), 2 * 3 * UA_REFINEMENT + 1);
         assert_eq!(l.domain(Domain::UA).alpha_rows, 6);
         assert_eq!(l.domain(Domain::OA).alpha_rows, 4);
     }

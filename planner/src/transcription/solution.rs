@@ -1,9 +1,12 @@
 //! From a decision vector to a gait file (SPEC §8).
 
-use gaitlab_sim::control::outputs::{output_names, tracks_global_position, DomainOutputs};
+use gaitlab_sim::control::outputs::{
+    output_names, phase_variable, tracks_global_position, DomainOutputs, PlannedTorques,
+};
 use gaitlab_sim::files::gait::{Gait, StoredOutputs, StoredState, GAIT_SCHEMA};
 use gaitlab_sim::topology::PerDomain;
 use gaitlab_sim::Domain;
+use gaitlab_sim::VectorQ;
 
 use crate::transcription::layout::point;
 use crate::transcription::problem::GaitProblem;
@@ -25,6 +28,7 @@ pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
                 alpha: (0..dl.alpha_rows)
                     .map(|r| (0..dl.alpha_len).map(|k| x[dl.alpha_index(r, k)]).collect())
                     .collect(),
+                planned_torques: (d == Domain::OA).then(|| planned_torques(problem, x, d)),
             },
         }
     };
@@ -52,4 +56,19 @@ pub fn to_gait(problem: &GaitProblem, x: &[f64]) -> Gait {
         planner: None,
         verification: None,
     }
+}
+
+/// The planned torques of domain `d` at its collocation points, against their phase
+/// s = (θ(q_p) − θ⁺)/(θ⁻ − θ⁺) (SPEC §4–5).
+fn planned_torques(problem: &GaitProblem, x: &[f64], d: Domain) -> PlannedTorques {
+    let dl = problem.layout.domain(d);
+    let (tp, tm) = (x[dl.theta_plus], x[dl.theta_minus]);
+    let mut s = Vec::new();
+    let mut u = Vec::new();
+    for p in 0..dl.points.len() {
+        let q = VectorQ::from_fn(|i, _| x[dl.q(p, i)]);
+        s.push((phase_variable(&problem.model, &q) - tp) / (tm - tp));
+        u.push(std::array::from_fn(|i| x[dl.u(p, i)]));
+    }
+    PlannedTorques { s, u }
 }

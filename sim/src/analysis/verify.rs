@@ -10,12 +10,19 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::control::controller::control_with;
 use crate::control::controller::TorqueSolver;
-use crate::files::gait::{Gait, VerificationRecord};
+use crate::control::outputs::phase_variable;
+use crate::files::gait::{Gait, VerificationRecord, TOUCHDOWN_SPEED};
+use crate::hybrid::reference::{blend_for, desired_at};
+use crate::hybrid::TraceRow;
 use crate::hybrid::{
     simulate, InitialCondition, SimOptions, SimResult, Termination, ViolationKind,
 };
+use crate::model::kinematics::Kinematics;
+use crate::topology::ContactPoint;
 use crate::topology::Domain;
+use crate::topology::VectorQ;
 
 /// Tolerances of the conditions.
 #[derive(Clone, Copy, Debug)]
@@ -27,6 +34,13 @@ pub struct VerifyTolerances {
     pub switching_time: f64,
     /// Periodicity of q and q̇ (m, rad; m/s, rad/s).
     pub periodicity: f64,
+    /// How far the walked landing speed may fall short of the planned v_td (m/s): the walk
+    /// crosses the guard where the collocation's last point is, up to the periodicity error.
+    pub touchdown_speed: f64,
+    /// |u − u_p(s)| over OA of the orbit (N·m): the plan-following rule's correction of the
+    /// planned torque, nonzero only by the collocation error and the linear interpolation of
+    /// u_p between collocation points.
+    pub planned_torques: f64,
 }
 
 impl Default for VerifyTolerances {
@@ -35,6 +49,8 @@ impl Default for VerifyTolerances {
             invariance: 1e-6,
             switching_time: 1e-4,
             periodicity: 1e-5,
+            touchdown_speed: 1e-4,
+            planned_torques: 1e-2,
         }
     }
 }
@@ -60,6 +76,10 @@ pub enum ConditionKind {
     Clearance,
     PhaseRange,
     AdmissibleImpacts,
+    TransversalHeelStrike,
+    TransversalToeStrike,
+    PlannedTorques,
+    StableOrbit,
     StepWalked,
 }
 
@@ -84,6 +104,10 @@ impl ConditionKind {
             Clearance => "clearance: foot points above ground (m)",
             PhaseRange => "phase within its domain's range",
             AdmissibleImpacts => "admissible impacts",
+            TransversalHeelStrike => "transversal heel strike: v_td − (−ż) of the sw heel (m/s)",
+            TransversalToeStrike => "transversal toe strike: v_td − (−ż) of the sw toe (m/s)",
+            PlannedTorques => "OA torques reproduce the plan: |u − u_p(s)| (N·m)",
+            StableOrbit => "stable orbit: Poincaré spectral radius (< 1)",
             StepWalked => "the step is walked to its end",
         }
     }
@@ -130,6 +154,14 @@ impl VerifyReport {
         self.conditions.iter().all(|c| c.holds)
     }
 
+    /// Adds the stability condition (`verify --stability`, `library build`): the Poincaré
+    /// map's spectral radius at the fixed point is below 1.
+    pub fn add_stability(&mut self, spectral_radius: f64) {
+        let mut c = condition(ConditionKind::StableOrbit, spectral_radius, 1.0);
+        c.holds = spectral_radius < 1.0;
+        self.conditions.push(c);
+    }
+
     /// The verdict as a gait file records it.
     pub fn record(&self) -> VerificationRecord {
         VerificationRecord {
@@ -164,7 +196,7 @@ fn inf_norm(v: &[f64]) -> f64 {
 pub fn walk_options(base: &SimOptions) -> SimOptions {
     SimOptions {
         steps: 1,
-        torque_solver: TorqueSolver::Qp,
+        torque_solver: TorqueSolver::Planned,
         ..base.clone()
     }
 }
@@ -182,6 +214,8 @@ pub fn verify(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> VerifyR
     conditions.extend(switching_times(&run, tol));
     conditions.extend(periodicity(gait, &run, tol));
     conditions.extend(step_violations(&run));
+    conditions.extend(touchdowns(gait, &run, tol));
+    conditions.push(planned_torques(gait, base, tol));
     let walked = matches!(run.termination, Termination::Completed);
     let residual = if walked { 0.0 } else { 1.0 };
     conditions.push(condition(ConditionKind::StepWalked, residual, 0.0));
@@ -282,3 +316,155 @@ fn step_violations(run: &SimResult) -> Vec<Condition> {
         })
         .collect()
 }
+
+/// The last trace row of `domain` in step `step`: at a guard, the pre-impact state.
+fn last_row(run: &SimResult, step: usize, d: Domain) -> Option<&crate::hybrid::TraceRow> {
+    run.trace
+        .iter()
+        .rev()
+        .find(|r| r.step == step && r.domain == d)
+}
+
+/// The least landing speed (m/s) that is not grazing, whatever v_td a gait was planned with: a
+/// plan with `--touchdown-speed 0` may touch down at zero speed, which the height guards cannot
+/// resolve robustly (SPEC §3).
+pub const GRAZING_SPEED: f64 = 1e-3;
+
+/// SPEC §3: the landing point's downward speed just before each planned impact of the first
+/// step, against the v_td the gait was planned with ([`TOUCHDOWN_SPEED`] for older files), and
+/// never below [`GRAZING_SPEED`].
+fn touchdowns(gait: &Gait, run: &SimResult, tol: &VerifyTolerances) -> [Condition; 2] {
+    let v_td = gait
+        .planner
+        .as_ref()
+        .and_then(|p| p.touchdown_speed)
+        .unwrap_or(TOUCHDOWN_SPEED)
+        .max(GRAZING_SPEED);
+    let shortfall = |d: Domain, point: ContactPoint| {
+        last_row(run, 0, d).map_or(f64::INFINITY, |r| {
+            let kin = Kinematics::new(&gait.robot, &r.q, &r.dq);
+            let dz = (kin.contact(&gait.robot, point).J * r.dq)[1];
+            (v_td + dz).max(0.0)
+        })
+    };
+    [
+        condition(
+            ConditionKind::TransversalHeelStrike,
+            shortfall(Domain::UA, ContactPoint::SwHeel),
+            tol.touchdown_speed,
+        ),
+        condition(
+            ConditionKind::TransversalToeStrike,
+            shortfall(Domain::OA, ContactPoint::SwToe),
+            tol.touchdown_speed,
+        ),
+    ]
+}
+
+/// The integrator's largest step in the walk that samples OA (s): the walked state at a planned
+/// phase is interpolated linearly between two samples, exact to ~Δt² q̈/8 ≈ 5e-8 rad.
+const TORQUE_SAMPLING_STEP: f64 = 2e-4;
+
+/// SPEC §5: the default controller's OA torques on the walked orbit at the phases s_k of the
+/// gait's collocation points against the planned u_p(s_k) (∞ when the file stores none: no plan
+/// for the controller to follow). The walked state at s_k is interpolated between the two trace
+/// samples that bracket it (the state is smooth; u_p has kinks at the s_k) and the controller
+/// evaluated there, with OA's blend of x̄_d anchored where the walk entered OA.
+fn planned_torques(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> Condition {
+    let oa = &gait.outputs.get(Domain::OA).outputs;
+    let Some(plan) = oa.planned_torques.as_ref() else {
+        return condition(
+            ConditionKind::PlannedTorques,
+            f64::INFINITY,
+            tol.planned_torques,
+        );
+    };
+    let opts = SimOptions {
+        steps: 1,
+        max_step: TORQUE_SAMPLING_STEP,
+        ..walk_options(base)
+    };
+    let run = simulate(gait, &InitialCondition::from_gait(gait, 0.0), &opts);
+    let rows: Vec<&TraceRow> = run
+        .trace
+        .iter()
+        .filter(|r| r.step == 0 && r.domain == Domain::OA)
+        .collect();
+    let Some(first) = rows.first() else {
+        return condition(
+            ConditionKind::PlannedTorques,
+            f64::INFINITY,
+            tol.planned_torques,
+        );
+    };
+    let blend = blend_for(
+        gait,
+        (opts.modified_xd, false),
+        Domain::OA,
+        first.t,
+        (&first.q, &first.dq),
+    );
+    let span = oa.theta_minus - oa.theta_plus;
+    let phases: Vec<f64> = rows
+        .iter()
+        .map(|r| (phase_variable(&gait.robot, &r.q) - oa.theta_plus) / span)
+        .collect();
+    let residual = plan
+        .s
+        .iter()
+        .zip(&plan.u)
+        .map(|(&s, u_p)| {
+            let Some((t, q, dq)) = state_at_phase(&rows, &phases, s) else {
+                return f64::INFINITY;
+            };
+            let xd = desired_at(gait, t, blend);
+            let law = control_with(
+                &gait.robot,
+                Domain::OA,
+                oa,
+                *opts.gains.get(Domain::OA),
+                opts.torque_solver,
+                &q,
+                &dq,
+                &xd,
+            );
+            law.map_or(f64::INFINITY, |c| {
+                (0..6).fold(0.0, |m: f64, i| m.max((c.u[i] - u_p[i]).abs()))
+            })
+        })
+        .fold(0.0, f64::max);
+    condition(ConditionKind::PlannedTorques, residual, tol.planned_torques)
+}
+
+/// (t, q, q̇) of the walk at phase `s`, linear between the two samples whose phases bracket it;
+/// a phase up to [`PHASE_REACH`] outside the walked range takes the nearest pair's line.
+fn state_at_phase(rows: &[&TraceRow], phases: &[f64], s: f64) -> Option<(f64, VectorQ, VectorQ)> {
+    let k = phases
+        .windows(2)
+        .position(|w| w[0] <= s && s <= w[1])
+        .or_else(|| {
+            let n = phases.len();
+            if n >= 2 && s < phases[0] && phases[0] - s <= PHASE_REACH {
+                Some(0)
+            } else if n >= 2 && s > phases[n - 1] && s - phases[n - 1] <= PHASE_REACH {
+                Some(n - 2)
+            } else {
+                None
+            }
+        })?;
+    let (a, b) = (rows[k], rows[k + 1]);
+    let ds = phases[k + 1] - phases[k];
+    if ds.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let w = (s - phases[k]) / ds;
+    Some((
+        a.t + w * (b.t - a.t),
+        a.q + (b.q - a.q) * w,
+        a.dq + (b.dq - a.dq) * w,
+    ))
+}
+
+/// How far (in OA's normalized phase) a planned phase may lie outside the walked OA: the walked
+/// guard crossings differ from the plan's by the switching-time tolerance.
+const PHASE_REACH: f64 = 1e-3;

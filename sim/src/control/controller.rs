@@ -54,8 +54,13 @@ pub struct ControlOutput {
 /// How the torques are chosen among those that give ÿ = v.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum TorqueSolver {
-    /// Minimum-norm solution of A u = rhs (the paper's choice; unique in FA and UA).
+    /// In OA, the solution of A u = rhs nearest the gait's planned torque u_p(s),
+    /// u = u_p + A⁺ (rhs − A u_p): u_p itself on the planned orbit, so every limit and cone the
+    /// planner kept holds in the walk (SPEC §5). Minimum norm where the gait stores no planned
+    /// torques (files planned before they were stored). FA and UA have a square A: u is unique.
     #[default]
+    Planned,
+    /// Minimum-norm solution of A u = rhs (the paper's rule; unique in FA and UA).
     MinimumNorm,
     /// In OA, min ‖u‖² s.t. A u = rhs, |u| ≤ limits and contact forces in their friction cones
     /// (clarabel). FA and UA have a square A, so u is unique there and this equals MinimumNorm.
@@ -268,6 +273,16 @@ impl Controller<'_> {
         Ok((A, rhs))
     }
 
+    /// The planned torque u_p(s) the default rule follows (OA, when the gait stores it).
+    fn planned_torque(&self, s: f64) -> Option<VectorU> {
+        match (self.solver, self.domain) {
+            (TorqueSolver::Planned, Domain::OA) => {
+                self.desired.planned_torques.as_ref().map(|p| p.at(s))
+            }
+            _ => None,
+        }
+    }
+
     /// Eqs. (13)/(14) from the domain's factored dynamics: u, then q̈ and λ under u.
     fn apply<const NH: usize>(
         &self,
@@ -276,11 +291,17 @@ impl Controller<'_> {
     ) -> Result<ControlOutput> {
         let domain = self.domain;
         let n = out.n;
-        let (A, rhs) = self.decoupling(held, &out)?;
+        let (A, mut rhs) = self.decoupling(held, &out)?;
+        // Following the plan: A δu = rhs − A u_p, u = u_p + δu (δu of minimum norm).
+        let planned = self.planned_torque(out.s);
+        if let Some(u_p) = &planned {
+            rhs -= A * u_p;
+        }
         let solved = match n {
             6 => decoupled_solve_6(&A, &rhs),
             _ => decoupled_solve_5(&A, &rhs),
-        };
+        }
+        .map(|(u, c)| (u + planned.unwrap_or_else(VectorU::zeros), c));
         let (mut u, condition_bound) = solved.ok_or(SimError::SingularDecoupling {
             domain,
             condition: f64::INFINITY,

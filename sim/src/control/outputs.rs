@@ -15,7 +15,7 @@ use crate::error::{Result, SimError};
 use crate::model::kinematics::{cst, pitch_selector, Kinematics, PointKinematics};
 use crate::model::robot::RobotModel;
 use crate::topology::Domain;
-use crate::topology::{Body, ContactPoint, Leg, VectorQ, NQ};
+use crate::topology::{Body, ContactPoint, Leg, VectorQ, VectorU, NQ, NU};
 use crate::Scalar;
 
 /// Most outputs of any domain.
@@ -103,6 +103,74 @@ pub struct DomainOutputs {
     /// Bézier coefficients, one row of M + 1 per phase-based output (FA 5, UA 6, OA 4 rows),
     /// in the order of [`output_names`] without x_b.
     pub alpha: Vec<Vec<f64>>,
+    /// The planned torques against the phase (OA, SPEC §5): what the default controller
+    /// reproduces along the decoupling matrix's free direction. Absent in files planned before
+    /// the controller followed the plan; the controller then falls back to minimum norm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planned_torques: Option<PlannedTorques>,
+}
+
+/// Torques u (N·m, SPEC §1 order) at increasing phases s of one domain, linearly interpolated
+/// in s and held constant outside the first and last phase.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedTorques {
+    pub s: Vec<f64>,
+    pub u: Vec<[f64; NU]>,
+}
+
+impl PlannedTorques {
+    /// The planned torque at phase `s`.
+    pub fn at(&self, s: f64) -> VectorU {
+        let k = self.s.partition_point(|&si| si <= s);
+        if k == 0 {
+            return VectorU::from_row_slice(&self.u[0]);
+        }
+        if k == self.s.len() {
+            return VectorU::from_row_slice(&self.u[k - 1]);
+        }
+        let w = (s - self.s[k - 1]) / (self.s[k] - self.s[k - 1]);
+        let (a, b) = (
+            VectorU::from_row_slice(&self.u[k - 1]),
+            VectorU::from_row_slice(&self.u[k]),
+        );
+        a + (b - a) * w
+    }
+
+    /// Checks lengths, finiteness and strictly increasing phases; `field` prefixes error names.
+    pub fn validate(&self, field: &str) -> Result<()> {
+        let bad = |f: String, v: String, e: &str| SimError::InvalidField {
+            field: f,
+            value: v,
+            expected: e.to_string(),
+        };
+        if self.s.len() < 2 || self.s.len() != self.u.len() {
+            return Err(bad(
+                format!("{field}.s"),
+                format!("{} phases and {} torques", self.s.len(), self.u.len()),
+                "at least 2 phases, one torque vector each",
+            ));
+        }
+        if let Some(k) = (1..self.s.len())
+            .find(|&k| self.s[k].partial_cmp(&self.s[k - 1]) != Some(std::cmp::Ordering::Greater))
+        {
+            return Err(bad(
+                format!("{field}.s[{k}]"),
+                self.s[k].to_string(),
+                "phases increasing strictly",
+            ));
+        }
+        let finite =
+            self.s.iter().all(|v| v.is_finite()) && self.u.iter().flatten().all(|v| v.is_finite());
+        if !finite {
+            return Err(bad(
+                field.to_string(),
+                "NaN or inf".into(),
+                "finite numbers",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl DomainOutputs {
@@ -146,6 +214,9 @@ impl DomainOutputs {
                     "a finite number",
                 ));
             }
+        }
+        if let Some(p) = &self.planned_torques {
+            p.validate(&format!("{field}.planned_torques"))?;
         }
         Ok(())
     }

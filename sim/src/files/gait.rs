@@ -63,12 +63,23 @@ pub struct PlannerRecord {
     /// The proximal term the SQP was given (`gaitlab plan --proximal`); absent for the default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub proximal: Option<f64>,
+    /// The least downward speed (m/s) of the landing point at each planned touch-down
+    /// (`gaitlab plan --touchdown-speed`, SPEC §3); absent in files planned before it was a
+    /// constraint, which `verify` checks against [`TOUCHDOWN_SPEED`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub touchdown_speed: Option<f64>,
     /// The speeds (m/s) of the plans this one was continued through from the automatic seed,
     /// the seed's first (`gaitlab plan` without `--init` away from `--seed-speed`); absent when
     /// planned directly from a seed or a given gait.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub continuation: Vec<f64>,
 }
+
+/// The default least landing speed v_td of a planned touch-down (m/s, SPEC §3): the heel at
+/// UA → OA and the toe at OA → FA move down at least this fast. A touch-down at zero speed is
+/// grazing (its crossing time moves with the square root of a perturbation); 0.05 m/s is a
+/// fifth of P1's walking speed and keeps the impulses small (docs/decisions/035).
+pub const TOUCHDOWN_SPEED: f64 = 0.05;
 
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
@@ -280,6 +291,16 @@ impl PlannerRecord {
                 "planner.continuation",
                 v.to_string(),
                 "finite speeds > 0 (m/s)",
+            ));
+        }
+        if let Some(v) = self
+            .touchdown_speed
+            .filter(|v| !(v.is_finite() && *v >= 0.0))
+        {
+            return Err(bad(
+                "planner.touchdown_speed",
+                v.to_string(),
+                "a finite speed ≥ 0 (m/s)",
             ));
         }
         for (name, v) in [

@@ -16,7 +16,6 @@ pub mod report;
 pub mod run;
 pub mod sample;
 
-pub use events::TOUCHDOWN_HEIGHT;
 pub use options::{Push, SimOptions};
 pub use reference::ModifiedPosition;
 pub use report::{

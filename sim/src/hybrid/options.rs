@@ -60,7 +60,7 @@ impl Default for SimOptions {
                 oa: Gains::default(),
             },
             modified_xd: true,
-            torque_solver: TorqueSolver::MinimumNorm,
+            torque_solver: TorqueSolver::Planned,
             atol: 1e-9,
             rtol: 1e-9,
             max_step: 0.02,

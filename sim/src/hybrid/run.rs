@@ -262,7 +262,7 @@ impl Run<'_> {
             first: &c.first,
             modified: c.modified,
         };
-        match self.switch_in_step(domain, &start, (c.g, c.s), gn, (h, xn, &data)) {
+        match self.switch_in_step(domain, &start, c.g, gn, (h, xn, &data)) {
             Ok(Some((te, xe))) => return Err(DomainEnd::Guard { t: te, x: xe }),
             Ok(None) => {}
             Err(e) => return Err(stop(c.t, e)),
@@ -347,8 +347,7 @@ impl Run<'_> {
         let data = self.evaluate(domain, t, &x, modified).map_err(fail)?;
         self.observe(step, domain, t, &x, &data);
         let (q, dq) = split(&x);
-        let (q_plus, dq_plus, outcome) =
-            switch_state(self.model, domain, &q, &dq, self.opts.ground_offset).map_err(fail)?;
+        let (q_plus, dq_plus, outcome) = switch_state(self.model, domain, &q, &dq).map_err(fail)?;
         if domain == Domain::OA {
             // The landed foot is the new stance foot; the released one swings from its level.
             self.levels = [self.opts.ground_offset, self.levels[0]];

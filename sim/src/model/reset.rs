@@ -237,80 +237,24 @@ pub fn project_onto_held(
     }
 }
 
-/// Puts the contact points of a 3-row set on the ground at height `ground` (m): the minimum-norm
-/// change of q (Newton, at most 5 iterations) that brings the set's z rows to `ground` and keeps
-/// its x rows where they are.
-/// For the soft touch-down that ends OA (see the simulator's guard), where the toe may be up to
-/// 0.1 mm off the ground when the phase ends; the foot is then held where it really lies.
-pub fn place_on_ground(
-    model: &RobotModel,
-    set: &ContactSet,
-    q: &VectorQ,
-    ground: f64,
-) -> Option<VectorQ> {
-    use crate::topology::Axis;
-    let coordinate = |q: &VectorQ| -> nalgebra::Vector3<f64> {
-        let kin = Kinematics::new(model, q, &VectorQ::zeros());
-        nalgebra::Vector3::from_fn(|r, _| {
-            let row = set.rows[r];
-            let p = kin.contact(model, row.point).p;
-            if row.axis == Axis::X {
-                p.x
-            } else {
-                p.y
-            }
-        })
-    };
-    let start = coordinate(q);
-    let target = nalgebra::Vector3::from_fn(|r, _| {
-        if set.rows[r].axis == Axis::X {
-            start[r]
-        } else {
-            ground
-        }
-    });
-    let mut q = *q;
-    for _ in 0..5 {
-        let residual = coordinate(&q) - target;
-        if residual.amax() < 1e-14 {
-            break;
-        }
-        let kin = Kinematics::new(model, &q, &VectorQ::zeros());
-        let (j, _) = held_rows::<f64, 3>(model, &kin, set);
-        let step = j.transpose() * (j * j.transpose()).try_inverse()? * residual;
-        q -= step;
-    }
-    Some(q)
-}
-
 /// The state right after the switch that ends `domain` at (q, q̇⁻) (SPEC §3): FA → UA changes
-/// nothing (the heel lifts off); UA → OA is the heel strike; OA → FA puts the landing foot on
-/// the ground ([`place_on_ground`]), applies the toe strike and relabels stance ↔ swing. The
-/// simulator and the stability analysis both switch through this function. `ground` is the
-/// height of the ground under the landing foot (m). Returns the post-switch (q, q̇) and the
-/// impact's outcome, if there is an impact.
+/// nothing (the heel lifts off); UA → OA is the heel strike; OA → FA is the toe strike followed
+/// by the relabel stance ↔ swing. The configuration is never changed: q⁺ = q⁻ (relabelled at
+/// OA → FA), and only q̇ jumps, by Eq. (5). The simulator and the stability analysis both switch
+/// through this function. Returns the post-switch (q, q̇) and the impact's outcome, if there is
+/// an impact.
 pub fn switch_state(
     model: &RobotModel,
     domain: Domain,
     q: &VectorQ,
     dq: &VectorQ,
-    ground: f64,
 ) -> Result<(VectorQ, VectorQ, Option<ImpactOutcome>)> {
     let impact = match domain {
         Domain::FA => return Ok((*q, *dq, None)),
         Domain::UA => Impact::HeelStrike,
         Domain::OA => Impact::ToeStrike,
     };
-    let q = if impact == Impact::ToeStrike {
-        // A soft touch-down may end OA with the toe within ±0.1 mm of the ground.
-        place_on_ground(model, impact.held(), q, ground).ok_or_else(|| SimError::Singular {
-            what: "toe-strike contact rows",
-            domain,
-            detail: "J Jᵀ of the landing foot's rows is singular".into(),
-        })?
-    } else {
-        *q
-    };
+    let q = *q;
     let out = reset_map(model, impact, &q, dq)?;
     Ok(match impact {
         Impact::HeelStrike => (q, out.dq_plus, Some(out)),

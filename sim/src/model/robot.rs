@@ -188,6 +188,13 @@ impl RobotModel {
         self.thigh.length + self.shank.length + self.foot.ankle_height()
     }
 
+    /// The fastest landing speed a plan may ask for (m/s): that of a fall from the standing
+    /// hip height, √(2 g h). A foot point reaching it at touch-down would mean the hip dropping
+    /// its whole height in free fall, which no walk of the robot does.
+    pub fn max_touchdown_speed(&self) -> f64 {
+        (2.0 * self.gravity * self.standing_hip_height()).sqrt()
+    }
+
     /// Checks every physical requirement; the error names the field, the value and what was expected.
     pub fn validate(&self) -> Result<()> {
         if self.schema != ROBOT_SCHEMA {

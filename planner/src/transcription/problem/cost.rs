@@ -6,9 +6,9 @@ use super::*;
 impl GaitProblem {
     /// The cost ∫‖u‖²dt / L (Simpson per interval), J = Σ_p c_p T_d ‖u_p‖² / L, c_p = w_p / N.
     pub(super) fn cost_terms(&self) -> Vec<(usize, usize, f64)> {
-        let n = self.layout.intervals as f64;
         let mut out = Vec::new();
         for d in &self.layout.domains {
+            let n = d.intervals as f64;
             for p in 0..d.points.len() {
                 out.push((d.u(p, 0), d.duration, simpson_weight(p, d.last()) / n));
             }
@@ -64,6 +64,9 @@ impl Nlp for GaitProblem {
             lo[d.duration] = a;
             hi[d.duration] = b;
         }
+        let t = self.layout.impulse_toe;
+        lo[t + 1] = 0.0;
+        lo[t + 2] = 0.0;
         lo[self.layout.step_length] = self.step_length_bounds[0];
         hi[self.layout.step_length] = self.step_length_bounds[1];
         (lo, hi)

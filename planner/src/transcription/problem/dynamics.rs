@@ -30,11 +30,11 @@ impl GaitProblem {
     }
 
     pub(super) fn collocation_rows(&self, x: &[f64], rows: &mut Rows) {
-        let n = self.layout.intervals as f64;
         let d = self.layout.domain(Domain::UA);
+        let n = d.intervals as f64;
         {
             let t = x[d.duration];
-            for k in 0..self.layout.intervals {
+            for k in 0..d.intervals {
                 let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
                 rows.nonlinear();
                 for (state, rate) in [(0usize, 9usize), (9, 18)] {

@@ -99,19 +99,18 @@ impl GaitProblem {
             }
             rows.push(x[cf] - x[co] + shift, &e);
         }
-        // Impulse-free toe strike: q̇ continuous through the relabel, the toe arriving at rest.
-        for i in 0..9 {
-            let (cf, co) = (f.dq(0, i), o.dq(o.last(), relabel_index(i)));
-            rows.push(x[cf] - x[co], &[(cf, 1.0), (co, -1.0)]);
-        }
-        let p = o.last();
-        let (q, dq) = (self.q_at(x, o, p), self.dq_at(x, o, p));
-        let cd = contact_derivatives(&self.model, ContactPoint::SwToe, &q, &dq, &VectorQ::zeros());
-        let e: Vec<(usize, f64)> = (0..9)
-            .flat_map(|j| [(o.q(p, j), cd.dv_dq[(1, j)]), (o.dq(p, j), cd.J[(1, j)])])
-            .collect();
-        rows.nonlinear();
-        rows.push(cd.v[1], &e);
+        // The toe strike (Eq. 5) with every row held after it (sw heel x, z; sw toe z), into
+        // FA's first point through the relabel: q̇⁺ = relabel(q̇_F,0).
+        let plus = |i: usize| f.dq(0, relabel_index(i));
+        self.impact_rows(
+            x,
+            rows,
+            &TOE_STRIKE_CONTACTS,
+            o,
+            o.last(),
+            &plus,
+            self.layout.impulse_toe,
+        );
     }
 
     /// A contact point's height or x at point p as a row (value − offset).

@@ -75,21 +75,49 @@ impl GaitProblem {
                 rows.push(mu * x[nz] - sign * x[tx], &[(nz, mu), (tx, -sign)]);
             }
         }
-        // A transversal heel strike: the heel descends at ≥ `landing_speed` just before.
-        let u = self.layout.domain(Domain::UA);
-        let p = u.last();
-        let (q, dq) = (self.q_at(x, u, p), self.dq_at(x, u, p));
-        let cd = contact_derivatives(
-            &self.model,
-            ContactPoint::SwHeel,
-            &q,
-            &dq,
-            &VectorQ::zeros(),
+        // The toe strike's impulses in the landing foot's whole-foot cone (normals ≥ 0 are
+        // bounds): |δF_heel,x| ≤ μ (δF_heel,z + δF_toe,z).
+        let t = self.layout.impulse_toe;
+        for sign in [1.0, -1.0] {
+            rows.push(
+                mu * (x[t + 1] + x[t + 2]) - sign * x[t],
+                &[(t + 1, mu), (t + 2, mu), (t, -sign)],
+            );
+        }
+        // Transversal touch-downs (SPEC §3): the landing point descends at ≥ v_td just before.
+        let (u, o, f) = (
+            self.layout.domain(Domain::UA),
+            self.layout.domain(Domain::OA),
+            self.layout.domain(Domain::FA),
         );
+        let v_td = self.touchdown_speed;
+        self.vertical_speed_row(x, rows, (u, u.last()), ContactPoint::SwHeel, -1.0, v_td);
+        self.vertical_speed_row(x, rows, (o, o.last()), ContactPoint::SwToe, -1.0, v_td);
+        // The released stance toe separates: after the relabel it is FA's swing toe.
+        self.vertical_speed_row(x, rows, (f, 0), ContactPoint::SwToe, 1.0, 0.0);
+    }
+
+    /// `sign · ż(point) − offset ≥ 0` at point p of a domain (ż in m/s).
+    fn vertical_speed_row(
+        &self,
+        x: &[f64],
+        rows: &mut Rows,
+        (d, p): (&DomainLayout, usize),
+        point: ContactPoint,
+        sign: f64,
+        offset: f64,
+    ) {
+        let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
+        let cd = contact_derivatives(&self.model, point, &q, &dq, &VectorQ::zeros());
         let e: Vec<(usize, f64)> = (0..9)
-            .flat_map(|j| [(u.q(p, j), -cd.dv_dq[(1, j)]), (u.dq(p, j), -cd.J[(1, j)])])
+            .flat_map(|j| {
+                [
+                    (d.q(p, j), sign * cd.dv_dq[(1, j)]),
+                    (d.dq(p, j), sign * cd.J[(1, j)]),
+                ]
+            })
             .collect();
         rows.nonlinear();
-        rows.push(-cd.v[1] - self.landing_speed, &e);
+        rows.push(sign * cd.v[1] - offset, &e);
     }
 }

@@ -59,7 +59,7 @@ use gaitlab_sim::model::derivatives::{
 };
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::topology::ContactPoint;
-use gaitlab_sim::topology::{ContactSet, PerDomain};
+use gaitlab_sim::topology::{ContactSet, PerDomain, TOE_STRIKE_CONTACTS};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
 use nalgebra::DMatrix;
 use num_dual::DualSVec64;
@@ -82,11 +82,12 @@ pub struct GaitProblem {
     pub step_length_bounds: [f64; 2],
     /// Swing-toe height at the end of FA (m).
     pub toe_clearance: f64,
-    /// Least downward speed of the heel just before it strikes (m/s). SPEC §7 asks only for an
-    /// admissible impact, whose cost optimum is a grazing touch-down (zero impulse, zero normal
-    /// velocity): a degenerate vertex of the NLP and a guard the simulator can miss, since the
-    /// hybrid model assumes guards are crossed transversally. A small margin keeps both well posed.
-    pub landing_speed: f64,
+    /// v_td, the least downward speed (m/s) of the landing point just before each touch-down:
+    /// the swing heel at UA → OA, the swing toe at OA → FA (SPEC §3, §7). Without it the cost
+    /// optimum is a grazing touch-down (zero impulse, zero normal velocity): a degenerate vertex
+    /// of the NLP, and a guard crossed at a time that moves with the square root of a
+    /// perturbation, which the simulator can only detect with a surrogate guard.
+    pub touchdown_speed: f64,
     /// Least height of the swing heel at FA's collocation points (m). SPEC §7 asks for a clearance
     /// of 0, and the cost optimum lets the swing heel skim the ground late in FA so that it lands
     /// softly; but between FA's nodes (0.14 s apart at 0.10 m/s) the closed loop follows the
@@ -173,12 +174,7 @@ impl Rows<'_> {
 /// The outputs of a domain in f64 (at most 6).
 type OutputVector = nalgebra::SVector<f64, 6>;
 
-/// Whether the output row (kind 0: y, 1: ẏ, 2: ÿ; output i) at point p of `domain` is left out:
-/// FA's ẋ_b = v at its start repeats OA's at its end (q̇ is continuous through the
-/// impulse-free toe strike).
-fn repeats_oa_end(domain: Domain, p: usize, kind: usize, i: usize) -> bool {
-    domain == Domain::FA && p == 0 && kind == 1 && i == 0
-}
+pub use gaitlab_sim::files::gait::TOUCHDOWN_SPEED;
 
 /// Relabel permutation of q (SPEC §1).
 fn relabel_index(i: usize) -> usize {
@@ -204,8 +200,17 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
 /// from the orbit: the friction cones (contact forces and impact impulses) use μ (1 − `friction`),
 /// the torque bounds |u_i| ≤ u_max,i (1 − `torque`) (fractions in [0, 1)), every joint stays
 /// `joint` rad inside its limits and both knees `knee` rad above their lower limit (either below
-/// half the narrowest range). By default only the knee margin is set, to [`KNEE_MARGIN`]; with
-/// it 0 the problem is SPEC §7's P1 to the letter.
+/// half the narrowest range). The defaults are [`FRICTION_MARGIN`], [`TORQUE_MARGIN`],
+/// [`JOINT_MARGIN`] and [`KNEE_MARGIN`]; with all four 0 the problem is SPEC §7's P1 to the
+/// letter.
+///
+/// Why friction, torque and joint margins by default: with transversal touch-downs, F1 built
+/// without them verified 3 of 9 members (the others failed clearance, OA torques or did not
+/// converge past 0.40 m/s, where the ankle's −0.8 rad limit caps the step at 0.248 m), and with
+/// the proximal term of [`GaitProblem::sqp_settings`] but no margins 7 of 9 orbits were unstable
+/// (Poincaré spectral radius 8–30). With 5 % of μ, 2 % of the torque limits and 0.005 rad all
+/// nine verify and are stable (radius ≤ 0.98) and walk 40 steps with no violation
+/// (docs/decisions/037-default-planning-margins.md).
 ///
 /// Why a knee margin: planar7's knee limit is 0 rad, the straight leg, where the stance leg's
 /// Jacobian loses rank and so does the decoupling matrix of the paper's controller. A gait the
@@ -216,8 +221,7 @@ fn simpson_weight(p: usize, last: usize) -> f64 {
 ///   from the paper's 5 cm initial error, and on a ground 1 mm lower, the decoupling matrix
 ///   turns singular in the first OA (a model failure).
 ///
-/// With 0.05 rad P1 converges (cost 8 614) and walks from 5 cm, and F1 built from it has all
-/// nine members verified and stable (README).
+/// With 0.05 rad P1 converged (cost 8 614, before transversal touch-downs) and walked from 5 cm.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Margins {
     pub friction: f64,
@@ -228,13 +232,17 @@ pub struct Margins {
 
 /// The default knee margin (rad): see [`Margins`].
 pub const KNEE_MARGIN: f64 = 0.05;
+/// The default friction and torque margins (fractions) and joint margin (rad): see [`Margins`].
+pub const FRICTION_MARGIN: f64 = 0.05;
+pub const TORQUE_MARGIN: f64 = 0.02;
+pub const JOINT_MARGIN: f64 = 0.005;
 
 impl Default for Margins {
     fn default() -> Self {
         Margins {
-            friction: 0.0,
-            torque: 0.0,
-            joint: 0.0,
+            friction: FRICTION_MARGIN,
+            torque: TORQUE_MARGIN,
+            joint: JOINT_MARGIN,
             knee: KNEE_MARGIN,
         }
     }
@@ -261,7 +269,7 @@ impl GaitProblem {
             },
             step_length_bounds: [0.1, 0.6],
             toe_clearance: 0.03,
-            landing_speed: 0.01,
+            touchdown_speed: TOUCHDOWN_SPEED,
             swing_heel_clearance: 1e-3,
             margins: Margins::default(),
             n_eq: 0,
@@ -282,13 +290,15 @@ impl GaitProblem {
     /// The SQP settings `gaitlab plan` solves gait problems with (README, "Solver"): the cost
     /// (O(1e4) in SI units) scaled by 1e-3 to O(10) like the rows, and per step space its
     /// measured best line search and proximal term. Reduced: the ℓ1 merit function, and
-    /// 1e-3·I added to the first reduced Hessian; P1 from its seed converged at cost
-    /// 13 635 / 10 997 / 10 368 / 8 893 with 1e-1 / 1e-2 / 3e-3 / 1e-3 and failed with 1e-4
-    /// (the flat optimum has many local minima; a small term explores further). Full: the filter
-    /// and a 1e-2 proximal term.
+    /// 1e-2·I added to the first reduced Hessian. With impulse-free toe strikes, P1 from its seed
+    /// converged at cost 13 635 / 10 997 / 10 368 / 8 893 with 1e-1 / 1e-2 / 3e-3 / 1e-3 (the
+    /// flat optimum has many local minima; a small term explores further); with transversal
+    /// touch-downs, 1e-3 keeps the long, slow-cadence branch whose continuation stalls at the
+    /// ankle limit past 0.40 m/s, while 1e-2 keeps a shorter step from which all of F1 is
+    /// reached ([`Margins`]). Full: the filter and a 1e-2 proximal term.
     pub fn sqp_settings(space: StepSpace, max_iterations: usize) -> SqpSettings {
         let (globalization, proximal) = match space {
-            StepSpace::Reduced => (Globalization::Merit, 1e-3),
+            StepSpace::Reduced => (Globalization::Merit, 1e-2),
             StepSpace::Full => (Globalization::Filter, 1e-2),
         };
         SqpSettings {

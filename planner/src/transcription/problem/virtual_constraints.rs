@@ -9,7 +9,7 @@ type OutputTriple = (OutputVector, OutputVector, OutputVector);
 impl GaitProblem {
     /// Time of point p of domain d: t = Σ_{d' < d} T_d' + p/(2N) T_d.
     pub(super) fn time_coefficients(&self, d: Domain, p: usize) -> Vec<(usize, f64)> {
-        let n = self.layout.intervals as f64;
+        let n = self.layout.domain(d).intervals as f64;
         Domain::ALL
             .iter()
             .take(d as usize + 1)
@@ -93,9 +93,6 @@ impl GaitProblem {
         // (kind 0: y, 1: ẏ, 2: ÿ)
         for kind in 0..3 {
             for i in 0..n_out {
-                if repeats_oa_end(dom, p, kind, i) {
-                    continue;
-                }
                 let v = match kind {
                     0 => out.y[i],
                     1 => out.dy[i],
@@ -196,11 +193,9 @@ impl GaitProblem {
         let n_out = d.alpha_rows + tracks_global_position(d.domain) as usize;
         let (y, dy, ddy) = self.output_values_at(x, d, p, t, alpha);
         rows.nonlinear();
-        for (kind, values) in [y, dy, ddy].iter().enumerate() {
-            for (i, &v) in values.iter().enumerate().take(n_out) {
-                if !repeats_oa_end(d.domain, p, kind, i) {
-                    rows.push(v, &[]);
-                }
+        for values in [y, dy, ddy].iter() {
+            for &v in values.iter().take(n_out) {
+                rows.push(v, &[]);
             }
         }
     }

@@ -156,7 +156,7 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
             .find(|r| r.step == 0 && r.domain == from && r.t == time)
             .ok_or_else(missing)?;
         let post = if from == Domain::OA {
-            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq, 0.0)
+            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq)
                 .map_err(|source| StabilityError::Switch { from, source })?;
             (q, dq)
         } else {

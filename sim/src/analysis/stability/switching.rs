@@ -264,7 +264,7 @@ impl SwitchChart<'_> {
     fn post(&self, t: f64, z: &DVector<f64>) -> Result<DVector<f64>, StabilityError> {
         let (qz, dqz) = self.state(z)?;
         let from = self.from;
-        let (qp, dqp, _) = switch_state(&self.frame.gait.robot, from, &qz, &dqz, 0.0)
+        let (qp, dqp, _) = switch_state(&self.frame.gait.robot, from, &qz, &dqz)
             .map_err(|source| StabilityError::Switch { from, source })?;
         Ok(error_coordinates(
             self.frame,
