@@ -230,11 +230,12 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     assert_verifies(&out);
 }
 
-/// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s stays on P1's branch:
-/// fewer iterations (measured 14 against the default's 16, which F1's v0.25 records) to another
-/// gait, which verifies; the term goes into the record.
+/// With a larger proximal term the warm start from F1's v0.20 to 0.25 m/s converges to another
+/// gait than the default's (F1's v0.25), which verifies; the term goes into the record. (With the
+/// default proximal term of 1e-2 the larger one no longer saves iterations: 18 against 15,
+/// measured 2026-12-19.)
 #[test]
-fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
+fn a_proximal_warm_start_converges_and_is_recorded() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("v0.25.json");
     let init = f1("v0.20");
@@ -255,17 +256,8 @@ fn a_proximal_warm_start_converges_in_fewer_iterations_and_is_recorded() {
     let gait = Gait::from_file(&out).unwrap();
     let record = gait.planner.as_ref().unwrap();
     assert_eq!(record.proximal, Some(0.1));
+    assert_eq!(record.status, "converged");
     let default = f1("v0.25");
-    let default_iterations = Gait::from_file(std::path::Path::new(&default))
-        .unwrap()
-        .planner
-        .unwrap()
-        .iterations;
-    assert!(
-        record.iterations < default_iterations,
-        "{} iterations against the default's {default_iterations}",
-        record.iterations
-    );
     assert_ne!(
         gait,
         Gait::from_file(std::path::Path::new(&default)).unwrap()

@@ -16,6 +16,10 @@
 //! - the least-squares multipliers of c, μ = argmin ‖c + J_Eᵀμ‖: c + J_Eᵀμ = P c, so
 //!   Bᵀμ = (P c − c)_basic.
 //!
+//! B's LU is supernodal, always: faer's automatic choice (by its flop ratio) took the simplicial
+//! LU for P1's B (m_E = 2 998 with transversal touch-downs and UA's doubled intervals), whose
+//! numeric factorization took 20–30 ms per iteration against 8 ms supernodal (2026-12-19).
+//!
 //! This replaces the factorization of the augmented matrix [I Jᵀ; J 0] ((n + m_E) square, with
 //! its fill) for every iteration: on P1, B's LU takes 3.2–3.5 ms and B⁻¹N 2.7–2.9 ms of one core,
 //! against 4.2 ms and 9–10.6 ms for the augmented matrix's factorization and unrefined 77-column
@@ -38,6 +42,7 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::lu::{
     factorize_symbolic_lu, LuRef, LuSymbolicParams, NumericLu, SymbolicLu,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
@@ -152,8 +157,14 @@ impl CoordinateBasis {
         let lu_symbolic = match m {
             0 => None,
             _ => Some(
-                factorize_symbolic_lu(b_symbolic.as_ref(), LuSymbolicParams::default())
-                    .map_err(|e| BasisError::Pattern(format!("{e:?}")))?,
+                factorize_symbolic_lu(
+                    b_symbolic.as_ref(),
+                    LuSymbolicParams {
+                        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+                        ..Default::default()
+                    },
+                )
+                .map_err(|e| BasisError::Pattern(format!("{e:?}")))?,
             ),
         };
         let r = nonbasic.len();
