@@ -16,7 +16,7 @@ fn bench_plan(c: &mut Criterion) {
     gaitlab::allocator::retain_freed_memory();
     let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 200);
     let p1 = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
-    let seed = simulated_seed(&p1, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let seed = simulated_seed(&p1, &SeedShape::for_problem(&p1)).expect("the seed walks");
     let neighbour =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("gaits/f1/planar7-v0.20.json");
     let neighbour = Gait::from_file(&neighbour).expect("F1's v0.20");

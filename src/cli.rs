@@ -141,9 +141,10 @@ pub struct LibraryBuildArgs {
     /// Speeds A:B:STEP (m/s), A and B inclusive, at most 1000 members.
     #[arg(long, value_name = "A:B:STEP")]
     pub speeds: SpeedRange,
-    /// x_0 of every member: the hip's position relative to the stance toe at step start (m).
-    #[arg(long, default_value_t = -0.14, allow_hyphen_values = true, value_parser = finite)]
-    pub x0: f64,
+    /// x_0 of every member: the hip's position relative to the stance toe at step start (m;
+    /// default planar7's −0.14 m scaled by the robot's standing hip height, printed).
+    #[arg(long, allow_hyphen_values = true, value_parser = finite)]
+    pub x0: Option<f64>,
     /// Hermite–Simpson intervals per domain (1 to 100).
     #[arg(long, default_value_t = 10, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(0, LARGE))]
@@ -354,6 +355,10 @@ pub struct SolverArgs {
     #[arg(long, default_value_t = gaitlab_sim::files::gait::TOUCHDOWN_SPEED,
           allow_hyphen_values = true)]
     pub touchdown_speed: f64,
+    /// The swing toe's least height at the end of FA (m; default planar7's 0.03 m scaled by
+    /// the robot's standing hip height, printed), ≥ 0.
+    #[arg(long, allow_hyphen_values = true)]
+    pub toe_clearance: Option<f64>,
     /// The line search compares against the largest merit of the last N iterates (1: the
     /// monotone Armijo test). More lets the SQP leave the seed's basin of the flat optimum,
     /// at the price of more iterations (README).
@@ -421,9 +426,10 @@ pub struct PlanArgs {
     /// Average speed v of x_d(t) = v t + x_0 (m/s).
     #[arg(long, default_value_t = 0.2, allow_hyphen_values = true)]
     pub speed: f64,
-    /// x_0 of x_d(t): the hip's position relative to the stance toe at step start (m).
-    #[arg(long, default_value_t = -0.14, allow_hyphen_values = true)]
-    pub x0: f64,
+    /// x_0 of x_d(t): the hip's position relative to the stance toe at step start (m;
+    /// default planar7's −0.14 m scaled by the robot's standing hip height, printed).
+    #[arg(long, allow_hyphen_values = true)]
+    pub x0: Option<f64>,
     /// Hermite–Simpson intervals per domain (1 to 100).
     #[arg(long, default_value_t = 10, value_name = "N", allow_negative_numbers = true,
           value_parser = whole::<usize>(0, LARGE))]
@@ -496,6 +502,10 @@ pub struct SimulateArgs {
     /// model-mismatch study (the report names both robots).
     #[arg(long)]
     pub model_mismatch: bool,
+    /// A fall is the hip below this height (m, > 0; default planar7's 0.45 m scaled by the
+    /// robot's standing hip height, printed).
+    #[arg(long, allow_negative_numbers = true, value_parser = positive)]
+    pub fall_height: Option<f64>,
     /// Skip the stability report that ends every run (Lyapunov constants, the Lyapunov ratio
     /// ρ, step-to-step map eigenvalues, measured contraction), the costliest part of a short
     /// walk.

@@ -103,7 +103,7 @@ fn a_warm_start_from_a_walking_gait_is_accepted() {
     use gaitlab::planner::seed::{seed, SeedShape};
     use gaitlab::planner::transcription::problem::GaitProblem;
     let problem = GaitProblem::new(gaitlab::sim::RobotModel::planar7(), 0.2, -0.14, 4, 5);
-    let x = seed(&problem, &SeedShape::for_speed(0.2, -0.14));
+    let x = seed(&problem, &SeedShape::for_problem(&problem));
     let dir = tempfile::tempdir().unwrap();
     let init = dir.path().join("seed.json");
     let gait = gaitlab::planner::transcription::solution::to_gait(&problem, &x);
@@ -175,6 +175,9 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
         (vec!["--touchdown-speed", "inf"], "--touchdown-speed inf"),
         // Faster than a free fall from planar7's standing hip height (√(2 g h) ≈ 4.0 m/s).
         (vec!["--touchdown-speed", "5"], "--touchdown-speed 5"),
+        (vec!["--toe-clearance=-0.01"], "--toe-clearance -0.01"),
+        (vec!["--toe-clearance", "NaN"], "--toe-clearance NaN"),
+        (vec!["--toe-clearance", "2"], "--toe-clearance 2"),
     ] {
         let mut all = vec!["plan"];
         all.extend(args);
@@ -293,7 +296,8 @@ fn a_gait_of_another_robot_warm_starts_the_plan() {
     let record = gait.planner.unwrap();
     assert_eq!(record.status, "converged");
     assert!(record.violation <= 1e-6, "{}", record.violation);
-    // Without --init, a failed seed of a robot other than planar7 points to --init.
+    // Without --init, a failed seed of a robot other than planar7 is planned again from the
+    // built-in P1; with 2 iterations that fails too, and the seed's plan is kept and said so.
     let o = gaitlab(&[
         "--robot",
         robot_file.to_str().unwrap(),
@@ -309,9 +313,10 @@ fn a_gait_of_another_robot_warm_starts_the_plan() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(1), "{stdout}");
     assert!(
-        stdout.contains("did not converge for this robot"),
+        stdout.contains("the seed's plan: iteration_limit; planning again from the built-in P1"),
         "{stdout}"
     );
+    assert!(stdout.contains("keeping the seed's plan"), "{stdout}");
 }
 
 /// Margins go into the planner's record.
@@ -366,4 +371,26 @@ fn the_touchdown_speed_is_recorded_and_plan_exits_as_verify_says() {
         verified,
         "{stdout}"
     );
+}
+
+/// The size-dependent defaults are printed with the options that override them, and an
+/// unconverged plan names the rows it violates most; a given toe clearance is recorded.
+#[test]
+fn scaled_defaults_are_printed_and_the_worst_rows_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("coarse.json");
+    let o = coarse_run(&out, &["--toe-clearance", "0.04"], &[]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("robot `planar7`: length scale 1.000, time scale 1.000"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("x0 -0.1400 m (--x0)"), "{stdout}");
+    assert!(
+        stdout.contains("toe clearance 0.0400 m (--toe-clearance)"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("most violated rows: "), "{stdout}");
+    let gait = Gait::from_file(&out).unwrap();
+    assert_eq!(gait.planner.as_ref().unwrap().toe_clearance, Some(0.04));
 }

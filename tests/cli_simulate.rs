@@ -197,6 +197,7 @@ fn a_gait_file_round_trips() {
         joint_margin: 0.05,
         knee_margin: 0.05,
         touchdown_speed: Some(0.05),
+        toe_clearance: Some(0.03),
         proximal: Some(0.1),
         continuation: vec![0.2, 0.25],
     });

@@ -16,10 +16,10 @@ fn main() {
             gaitlab_sim::files::gait::Gait::from_file(std::path::Path::new(path)).expect("gait");
         gaitlab_planner::seed::from_gait(&p, &gait).expect("warm start")
     } else if arg(4).as_deref() == Some("simulated") {
-        gaitlab_planner::seed::simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14))
+        gaitlab_planner::seed::simulated_seed(&p, &SeedShape::for_problem(&p))
             .unwrap_or_else(|e| panic!("the seed gait does not walk: {e}"))
     } else {
-        seed(&p, &SeedShape::for_speed(0.2, -0.14))
+        seed(&p, &SeedShape::for_problem(&p))
     };
     let mut g = vec![0.0; p.n_eq() + p.n_ineq()];
     p.constraints(&x, &mut g);
@@ -83,14 +83,8 @@ fn main() {
         t.elapsed().as_secs_f64(),
         r.objective
     );
-    p.constraints(&r.x, &mut g);
-    let (ne, m) = (p.n_eq(), g.len());
-    let mut rows: Vec<(usize, f64)> = (0..m)
-        .map(|i| (i, if i < ne { g[i].abs() } else { (-g[i]).max(0.0) }))
-        .collect();
-    rows.sort_by(|a, b| b.1.total_cmp(&a.1));
-    for &(i, v) in rows.iter().take(5) {
-        println!("violated: {:?} by {v:.3e}", p.row_label(i));
+    for row in p.worst_rows(&r.x, 5) {
+        println!("violated: {row}");
     }
     if let Some(out) = arg(6) {
         let gait = gaitlab_planner::transcription::solution::to_gait(&p, &r.x);

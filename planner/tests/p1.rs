@@ -15,7 +15,7 @@ use gaitlab_sim::RobotModel;
 #[test]
 fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
-    let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let x0 = simulated_seed(&p, &SeedShape::for_problem(&p)).expect("the seed walks");
     // `gaitlab plan`'s settings (reduced space). Measured: converged in 20 iterations.
     let r = solve(&p, &x0, &GaitProblem::sqp_settings(StepSpace::Reduced, 40));
     assert_eq!(r.status, SqpStatus::Converged, "{:?}", r.log.last());

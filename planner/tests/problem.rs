@@ -162,7 +162,7 @@ fn the_simulated_seed_satisfies_the_underactuated_dynamics_the_kinematic_one_bre
     use gaitlab_planner::seed::{seed, simulated_seed, SeedShape};
     use gaitlab_sim::Domain;
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
-    let shape = SeedShape::for_speed(0.2, -0.14);
+    let shape = SeedShape::for_problem(&p);
     let kinematic = seed(&p, &shape);
     let simulated = simulated_seed(&p, &shape).expect("the seed gait walks one step");
     let (k, s) = (
@@ -343,4 +343,38 @@ fn the_swing_heel_clearance_shifts_only_fas_swing_heel_rows() {
         assert!((g0[i] - g1[i] - default.swing_heel_clearance).abs() < 1e-15);
     }
     assert_eq!(literal.bounds(), default.bounds());
+}
+
+/// planar7's defaults are SPEC §7's constants exactly; a robot twice planar7's size (every
+/// length doubled) gets twice the lengths and √2 times the durations (pendulum time √(ℓ/g)).
+#[test]
+fn size_dependent_defaults_scale_with_the_robot() {
+    use gaitlab_planner::transcription::problem::{
+        ScaledDefaults, DURATION_BOUNDS, STEP_LENGTH_BOUNDS, TOE_CLEARANCE, X0,
+    };
+    let planar7 = ScaledDefaults::for_robot(&RobotModel::planar7());
+    assert_eq!(planar7.x0, X0);
+    assert_eq!(planar7.toe_clearance, TOE_CLEARANCE);
+    assert_eq!(planar7.step_length_bounds, STEP_LENGTH_BOUNDS);
+    assert_eq!(planar7.duration_bounds.fa, DURATION_BOUNDS.fa);
+    let mut big = RobotModel::planar7();
+    big.thigh.length *= 2.0;
+    big.shank.length *= 2.0;
+    for p in [&mut big.foot.heel, &mut big.foot.toe] {
+        p[0] *= 2.0;
+        p[1] *= 2.0;
+    }
+    let d = ScaledDefaults::for_robot(&big);
+    assert!((d.length_scale - 2.0).abs() < 1e-12, "{}", d.length_scale);
+    assert!(
+        (d.time_scale - 2f64.sqrt()).abs() < 1e-12,
+        "{}",
+        d.time_scale
+    );
+    assert!((d.x0 - 2.0 * X0).abs() < 1e-12);
+    assert!((d.toe_clearance - 2.0 * TOE_CLEARANCE).abs() < 1e-12);
+    assert!((d.duration_bounds.ua[1] - 2f64.sqrt() * DURATION_BOUNDS.ua[1]).abs() < 1e-12);
+    let p = GaitProblem::new(big, 0.2, d.x0, 2, 5);
+    assert_eq!(p.toe_clearance, d.toe_clearance);
+    assert_eq!(p.step_length_bounds, d.step_length_bounds);
 }

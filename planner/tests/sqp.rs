@@ -413,7 +413,7 @@ fn the_iterates_do_not_depend_on_the_thread_count() {
     use gaitlab_planner::transcription::problem::GaitProblem;
     use gaitlab_sim::RobotModel;
     let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 4, 5);
-    let x0 = simulated_seed(&p, &SeedShape::for_speed(0.2, -0.14)).expect("the seed walks");
+    let x0 = simulated_seed(&p, &SeedShape::for_problem(&p)).expect("the seed walks");
     let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 6);
     let on = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()

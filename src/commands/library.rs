@@ -8,12 +8,16 @@ use gaitlab_sim::RobotModel;
 use rayon::prelude::*;
 
 use super::load_gait;
-use super::plan::{check, plan_from_seed, plan_gait, PlanRequest, SeedContinuation};
+use super::plan::{
+    check, from_p1_if_the_seed_fails, plan_from_seed, plan_gait, scaled_defaults_text, PlanRequest,
+    SeedContinuation,
+};
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
 use crate::files::{refuse_output_equal_input, write_atomic, StagedDir};
 use crate::library::{check_file_stem, LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
+use gaitlab_planner::transcription::problem::ScaledDefaults;
 
 /// `gaitlab library …`.
 pub fn run(model: RobotModel, command: &LibraryCommand) -> Result<i32, CliError> {
@@ -90,9 +94,10 @@ fn check_outputs(model: &RobotModel, args: &LibraryBuildArgs) -> Result<(), CliE
 
 fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     let speeds = &args.speeds.0;
+    let x0 = args.x0.unwrap_or(ScaledDefaults::for_robot(&model).x0);
     let request = |speed: f64| PlanRequest {
         speed,
-        x0: args.x0,
+        x0,
         intervals: args.intervals,
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
@@ -100,6 +105,7 @@ fn build(model: RobotModel, args: &LibraryBuildArgs) -> Result<i32, CliError> {
     };
     check(&model, &request(speeds[0]))?;
     check_outputs(&model, args)?;
+    println!("{}", scaled_defaults_text(&model, &request(speeds[0])));
     let init = match &args.init {
         Some(p) => Some(load_gait(p).map_err(|e| CliError::BadInput(format!("--init: {e}")))?),
         None => None,
@@ -227,6 +233,7 @@ impl Context<'_> {
         anchor: bool,
     ) -> Result<Planned, CliError> {
         let req = (self.request)(self.speeds[i]);
+        let defaults = ScaledDefaults::for_robot(self.model);
         let same = |g: &Gait| {
             anchor
                 && g.robot == *self.model
@@ -241,12 +248,14 @@ impl Context<'_> {
                             r.joint_margin,
                             r.knee_margin,
                             r.touchdown_speed.unwrap_or(-1.0),
+                            r.toe_clearance.unwrap_or(defaults.toe_clearance),
                         ] == [
                             req.solver.friction_margin,
                             req.solver.torque_margin,
                             req.solver.joint_margin,
                             req.solver.knee_margin,
                             req.solver.touchdown_speed,
+                            req.solver.toe_clearance.unwrap_or(defaults.toe_clearance),
                         ]
                 })
         };
@@ -310,7 +319,7 @@ impl Context<'_> {
             member: name,
             file,
             speed: speeds[i],
-            x0: args.x0,
+            x0: gait.x0,
             status: rec.status.clone(),
             objective: rec.objective,
             violation: rec.violation,
@@ -389,8 +398,12 @@ fn continue_to(
 /// The gait at `req.speed` from the automatic seed ([`plan_from_seed`]) and its chain: `seed`
 /// when planned directly, else the continuation's kept stages, e.g. `seed v0.20`, `v0.25`.
 fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>), CliError> {
-    let mut stages = plan_from_seed(model, req, SeedContinuation::default())?;
+    let stages = plan_from_seed(model, req, SeedContinuation::default())?;
+    let mut stages = from_p1_if_the_seed_fails(model, req, stages)?;
     let last = stages.pop().expect("a continuation has a stage");
+    if last.from.is_some() && stages.is_empty() {
+        return Ok((last.planned.gait, vec!["P1".into()]));
+    }
     let mut chain: Vec<String> = stages
         .iter()
         .filter(|s| s.kept)

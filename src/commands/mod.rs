@@ -16,6 +16,10 @@ use gaitlab_sim::RobotModel;
 
 use crate::error::CliError;
 
+/// The shipped P1 gait, built into the binary so that `reproduce` runs from any directory and
+/// `plan` can warm-start another robot from it when that robot's own seed fails.
+pub const SHIPPED_P1: &str = include_str!("../../gaits/p1-planar7-v0.20.json");
+
 /// The robot of `--robot FILE`. The model's errors name the file; a message that does not
 /// (an I/O error) gets it in front.
 pub fn load_robot(path: &Path) -> Result<RobotModel, CliError> {

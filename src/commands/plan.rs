@@ -7,13 +7,15 @@ use gaitlab_planner::seed::{from_gait, seed, simulated_seed, SeedShape};
 use gaitlab_planner::solver::sqp::{
     solve, Globalization, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace,
 };
-use gaitlab_planner::transcription::problem::{GaitProblem, Margins};
+use gaitlab_planner::transcription::problem::{GaitProblem, Margins, ScaledDefaults};
 use gaitlab_planner::transcription::solution::to_gait;
-use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
+use gaitlab_sim::analysis::stability::poincare;
+use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, PlannerRecord};
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 
+use super::SHIPPED_P1;
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
@@ -53,25 +55,31 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
     if args.max_iterations == 0 {
         return bad("max-iterations", "0".into(), "at least 1");
     }
-    if args.solver.nonmonotone == 0 {
+    check_solver(model, &args.solver)
+}
+
+/// Checks the solver's options ([`SolverArgs`]) for `model`; the error names the option.
+fn check_solver(model: &RobotModel, solver: &SolverArgs) -> Result<(), CliError> {
+    let bad = |name: &str, value: String, expected: &str| {
+        Err(CliError::BadInput(format!(
+            "--{name} {value}: expected {expected}"
+        )))
+    };
+    if solver.nonmonotone == 0 {
         return bad("nonmonotone", "0".into(), "at least 1 (1: monotone)");
     }
-    if let Some(p) = args
-        .solver
-        .proximal
-        .filter(|p| !(p.is_finite() && *p >= 0.0))
-    {
+    if let Some(p) = solver.proximal.filter(|p| !(p.is_finite() && *p >= 0.0)) {
         return bad("proximal", p.to_string(), "a finite number ≥ 0");
     }
     for (name, v) in [
-        ("friction-margin", args.solver.friction_margin),
-        ("torque-margin", args.solver.torque_margin),
+        ("friction-margin", solver.friction_margin),
+        ("torque-margin", solver.torque_margin),
     ] {
         if !(0.0..1.0).contains(&v) {
             return bad(name, v.to_string(), "a fraction in [0, 1)");
         }
     }
-    let v_td = args.solver.touchdown_speed;
+    let v_td = solver.touchdown_speed;
     let v_max = model.max_touchdown_speed();
     if !(v_td.is_finite() && (0.0..=v_max).contains(&v_td)) {
         return bad(
@@ -80,10 +88,21 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
             &format!("m/s in [0, {v_max:.3}] (up to the free-fall speed from the hip height)"),
         );
     }
+    let hip = model.standing_hip_height();
+    if let Some(c) = solver
+        .toe_clearance
+        .filter(|c| !(c.is_finite() && (0.0..hip).contains(c)))
+    {
+        return bad(
+            "toe-clearance",
+            c.to_string(),
+            &format!("m in [0, {hip}) (below the standing hip height)"),
+        );
+    }
     let half_range = 0.5 * model.narrowest_joint_range();
     for (name, v) in [
-        ("joint-margin", args.solver.joint_margin),
-        ("knee-margin", args.solver.knee_margin),
+        ("joint-margin", solver.joint_margin),
+        ("knee-margin", solver.knee_margin),
     ] {
         if v.is_nan() || v < 0.0 || v >= half_range {
             return bad(
@@ -115,12 +134,8 @@ pub struct PlanRequest {
 /// the SQP then makes the plan's robot's. Measured (docs/decisions/022-init-from-another-robot.md): torso 30 % heavier,
 /// whose own seed fails, converged from P1 in 15 iterations; legs 15 % longer or shorter in 18
 /// and 19, at 46 % and 43 % of the cost their own seeds reach.
-fn initial_guess(
-    problem: &GaitProblem,
-    req: &PlanRequest,
-    init: Option<&Gait>,
-) -> Result<Vec<f64>, PlannerError> {
-    let shape = SeedShape::for_speed(req.speed, req.x0);
+fn initial_guess(problem: &GaitProblem, init: Option<&Gait>) -> Result<Vec<f64>, PlannerError> {
+    let shape = SeedShape::for_problem(problem);
     match init {
         Some(gait) => from_gait(problem, gait),
         None => Ok(simulated_seed(problem, &shape).unwrap_or_else(|_| seed(problem, &shape))),
@@ -153,7 +168,10 @@ fn plan_gait_from(
         knee: req.solver.knee_margin,
     };
     problem.touchdown_speed = req.solver.touchdown_speed;
-    let x = match initial_guess(&problem, req, init) {
+    if let Some(c) = req.solver.toe_clearance {
+        problem.toe_clearance = c;
+    }
+    let x = match initial_guess(&problem, init) {
         Ok(x) => x,
         Err(e) => return Ok(Err(e)),
     };
@@ -193,6 +211,7 @@ fn plan_gait_from(
         joint_margin: req.solver.joint_margin,
         knee_margin: req.solver.knee_margin,
         touchdown_speed: Some(req.solver.touchdown_speed),
+        toe_clearance: Some(problem.toe_clearance),
         proximal: req.solver.proximal,
         continuation: Vec::new(),
     });
@@ -208,6 +227,7 @@ fn plan_gait_from(
         log: result.log,
         status: result.status,
         seconds,
+        worst_rows: problem.worst_rows(&result.x, 3),
     }))
 }
 
@@ -296,15 +316,17 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         .as_ref()
         .map(|p| format!("--init {}", p.display()))
         .unwrap_or_default();
+    let defaults = ScaledDefaults::for_robot(&model);
     let req = PlanRequest {
         speed: args.speed,
-        x0: args.x0,
+        x0: args.x0.unwrap_or(defaults.x0),
         intervals: args.intervals,
         bezier_order: args.bezier_order,
         max_iterations: args.max_iterations,
         solver: args.solver,
     };
     check(&model, &req)?;
+    println!("{}", scaled_defaults_text(&model, &req));
     if let Some(gait) = init.as_ref().filter(|g| g.robot != model) {
         println!(
             "{label} was planned for another robot ({}): its walk is resampled as the warm start",
@@ -324,7 +346,8 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         }],
         None => {
             check_continuation(&continuation, req.speed)?;
-            plan_from_seed(&model, &req, continuation)?
+            let stages = plan_from_seed(&model, &req, continuation)?;
+            from_p1_if_the_seed_fails(&model, &req, stages)?
         }
     };
     let many = stages.len() > 1;
@@ -339,6 +362,10 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     let planned = &stages.last().expect("a stage").planned;
     write_atomic(&args.out, planned.gait.to_json().as_bytes())?;
     println!("{}; wrote {}", summary(planned), args.out.display());
+    if planned.status != SqpStatus::Converged && !planned.worst_rows.is_empty() {
+        let rows: Vec<String> = planned.worst_rows.iter().map(|r| r.to_string()).collect();
+        println!("most violated rows: {}", rows.join("; "));
+    }
     if many {
         let seconds: f64 = stages.iter().map(|s| s.planned.seconds).sum();
         println!(
@@ -347,19 +374,134 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
             stages[0].speed
         );
     }
-    let seed_failed = stages[0].from.is_none() && stages[0].planned.status != SqpStatus::Converged;
-    if seed_failed && stages[0].planned.gait.robot != RobotModel::planar7() {
-        println!(
-            "the automatic seed did not converge for this robot; a gait of a similar robot (e.g. \
-             the shipped P1) may serve as --init (docs/decisions/022-init-from-another-robot.md)"
-        );
-    }
     let verified = print_verdict(&planned.gait);
     Ok(if planned.status == SqpStatus::Converged && verified {
         0
     } else {
         1
     })
+}
+
+/// The size-dependent settings of a plan for `model` (SPEC §7's for planar7, scaled for other
+/// robots; docs/decisions/040-scaled-defaults.md), each with the option that overrides it.
+pub fn scaled_defaults_text(model: &RobotModel, req: &PlanRequest) -> String {
+    let d = ScaledDefaults::for_robot(model);
+    let b = d.duration_bounds;
+    let toe = req.solver.toe_clearance.unwrap_or(d.toe_clearance);
+    format!(
+        "robot `{}`: length scale {:.3}, time scale {:.3} (planar7: 1); x0 {:.4} m (--x0), \
+         toe clearance {toe:.4} m (--toe-clearance), step length in [{:.3}, {:.3}] m, \
+         durations FA [{:.3}, {:.3}] UA [{:.3}, {:.3}] OA [{:.3}, {:.3}] s",
+        model.name,
+        d.length_scale,
+        d.time_scale,
+        req.x0,
+        d.step_length_bounds[0],
+        d.step_length_bounds[1],
+        b.fa[0],
+        b.fa[1],
+        b.ua[0],
+        b.ua[1],
+        b.oa[0],
+        b.oa[1],
+    )
+}
+
+/// What keeps a plan from being a gait to walk, if anything.
+enum Shortfall {
+    NotConverged(SqpStatus),
+    NotVerified,
+    /// Converged and verified, but its orbit is not stable under the default controller
+    /// (the Poincaré spectral radius, ∞ when it could not be computed).
+    Unstable(f64),
+}
+
+impl std::fmt::Display for Shortfall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Shortfall::NotConverged(status) => write!(f, "{}", status.as_str()),
+            Shortfall::NotVerified => write!(f, "converged but does not verify"),
+            Shortfall::Unstable(r) => write!(
+                f,
+                "converged and verifies, but its orbit is unstable (Poincaré spectral radius {r:.3})"
+            ),
+        }
+    }
+}
+
+/// The plan's shortfall; `None` when it converged, verifies and its orbit is stable.
+fn shortfall(planned: &Planned) -> Option<Shortfall> {
+    if planned.status != SqpStatus::Converged {
+        return Some(Shortfall::NotConverged(planned.status));
+    }
+    if !planned
+        .gait
+        .verification
+        .as_ref()
+        .is_some_and(|v| v.verified)
+    {
+        return Some(Shortfall::NotVerified);
+    }
+    let base = SimOptions::default();
+    let radius = poincare(&planned.gait, &walk_options(&base), POINCARE_STEP)
+        .map_or(f64::INFINITY, |p| p.spectral_radius);
+    (radius >= 1.0).then_some(Shortfall::Unstable(radius))
+}
+
+/// The central-difference step of the Poincaré map (as `verify --stability`).
+const POINCARE_STEP: f64 = 1e-6;
+
+/// The seed's stages, or, when their last plan for a robot other than planar7 did not converge,
+/// verify or reach a stable orbit, the plan warm-started from the built-in P1 if that one does
+/// better: the motion of a walking robot of the same topology is a better start than a
+/// kinematic seed for proportions the seed was not shaped on (docs/decisions/042-p1-fallback.md).
+/// Says which it keeps.
+pub fn from_p1_if_the_seed_fails(
+    model: &RobotModel,
+    req: &PlanRequest,
+    stages: Vec<Stage>,
+) -> Result<Vec<Stage>, CliError> {
+    if *model == RobotModel::planar7() {
+        return Ok(stages);
+    }
+    let Some(seed_shortfall) = shortfall(&stages.last().expect("a stage").planned) else {
+        return Ok(stages);
+    };
+    let what = if stages.len() > 1 {
+        "the seed's continuation"
+    } else {
+        "the seed's plan"
+    };
+    println!(
+        "{what}: {seed_shortfall}; planning again from the built-in P1 (planar7's gait at \
+         0.2 m/s) as the warm start"
+    );
+    let p1 = Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads");
+    let retry = plan_gait(model.clone(), req, Some((&p1, "the built-in P1")))?;
+    let retry_shortfall = shortfall(&retry);
+    let better = match (&retry_shortfall, &seed_shortfall) {
+        (None, _) => true,
+        (Some(Shortfall::NotConverged(_)), _) => false,
+        (Some(_), Shortfall::NotConverged(_)) => true,
+        (Some(Shortfall::Unstable(_)), Shortfall::NotVerified) => true,
+        _ => false,
+    };
+    if !better {
+        println!(
+            "from P1: {}; keeping {what} (a gait of a robot closer to this one may serve as --init)",
+            retry_shortfall.map_or_else(String::new, |s| s.to_string())
+        );
+        return Ok(stages);
+    }
+    if let Some(s) = retry_shortfall {
+        println!("from P1: {s}; keeping it (`plan --intervals 20 --init` it to refine)");
+    }
+    Ok(vec![Stage {
+        speed: req.speed,
+        from: Some(p1.speed),
+        kept: true,
+        planned: retry,
+    }])
 }
 
 /// Prints `gaitlab verify`'s verdict recorded in a planned gait; whether it verified.

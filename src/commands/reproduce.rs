@@ -8,14 +8,11 @@ use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
 
-use super::load_gait;
 use super::simulate::report_text;
 use super::verify::{print_conditions, stability_report};
+use super::{load_gait, SHIPPED_P1};
 use crate::cli::{OaTorques, ReproduceArgs};
 use crate::error::CliError;
-
-/// The shipped P1 gait, built into the binary so that `reproduce` runs from any directory.
-const SHIPPED_P1: &str = include_str!("../../gaits/p1-planar7-v0.20.json");
 
 /// The global-position error (m) below which the walk has converged to the desired trajectory.
 const CONVERGED: f64 = 1e-3;

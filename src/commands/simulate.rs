@@ -110,6 +110,7 @@ fn sim_options(args: &SimulateArgs) -> SimOptions {
         blend_start: args.blend_start,
         torque_solver: args.oa_torques.solver(),
         pushes: args.push.iter().map(|p| p.0).collect(),
+        fall_height: args.fall_height,
         ..SimOptions::default()
     }
 }
@@ -131,6 +132,16 @@ pub fn run(robot: Option<&RobotModel>, args: &SimulateArgs) -> Result<i32, CliEr
             gait.robot.name
         );
     }
+    println!(
+        "fall: the hip below {:.4} m{} or the torso pitched beyond {} rad",
+        opts.fall_height_for(&gait.robot),
+        if args.fall_height.is_some() {
+            " (--fall-height)"
+        } else {
+            " (scaled to the robot)"
+        },
+        opts.torso_limit
+    );
     let result = simulate(&gait, &init, &opts);
     print!("{}", report_text(&gait, &result, args.steps));
     let stability = (!args.no_stability).then(|| stability(&gait, &opts, args));

@@ -15,6 +15,8 @@ pub struct Planned {
     pub status: SqpStatus,
     /// Wall time of the solve (s).
     pub seconds: f64,
+    /// The constraint rows the last iterate violates most (largest first; empty when none is).
+    pub worst_rows: Vec<crate::transcription::problem::RowViolation>,
 }
 
 /// One plan of a continuation.

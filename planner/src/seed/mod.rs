@@ -29,7 +29,7 @@ use crate::transcription::problem::GaitProblem;
 pub struct SeedShape {
     /// Nominal durations of FA, UA, OA (s). FA should last about as long as the hip needs to
     /// come over the stance toe: at constant speed the centre of pressure stays under the centre
-    /// of mass, so the heel unloads (the FA → UA guard) only then. See [`SeedShape::for_speed`].
+    /// of mass, so the heel unloads (the FA → UA guard) only then. See [`SeedShape::for_problem`].
     pub durations: PerDomain<f64>,
     /// Hip height (m).
     pub hip_height: f64,
@@ -42,13 +42,39 @@ pub struct SeedShape {
 }
 
 impl SeedShape {
-    /// The default shape with T_F = 0.88 · (−x_0 / v) (clamped to [0.2, 1.5] s): the hip then
-    /// reaches the stance toe shortly after FA ends. With P1's v = 0.2 m/s, x_0 = −0.14 m this is
-    /// 0.62 s; simulated, that seed walks a whole step (T_F 0.611 s, T_U 0.159 s, T_O 0.120 s).
-    pub fn for_speed(speed: f64, x0: f64) -> SeedShape {
-        let mut s = SeedShape::default();
-        s.durations.fa = (0.88 * (-x0 / speed)).clamp(0.2, 1.5);
-        s
+    /// The shape for `problem`'s robot, speed and x_0: the default (planar7's) with its lengths
+    /// (hip height, lift) scaled by the robot's [`length_scale`](RobotModel::length_scale) and
+    /// UA's and OA's durations by its [`time_scale`](RobotModel::time_scale), and
+    /// T_F = 0.88 · (−x_0 / v) within the problem's FA bounds: the hip then reaches the stance
+    /// toe shortly after FA ends. With P1's v = 0.2 m/s, x_0 = −0.14 m this is 0.62 s;
+    /// simulated, that seed walks a whole step (T_F 0.611 s, T_U 0.159 s, T_O 0.120 s).
+    pub fn for_problem(problem: &GaitProblem) -> SeedShape {
+        let model = &problem.model;
+        let (s, tau) = (model.length_scale(), model.time_scale());
+        let base = SeedShape::default();
+        let [lo, hi] = problem.duration_bounds.fa;
+        // The foot pitches that raise the heel at toe-off and the toe at landing by planar7's
+        // heights scaled to the robot: a longer foot pitches less.
+        let foot = |m: &RobotModel| m.foot.toe[0] - m.foot.heel[0];
+        let ratio = s * foot(&RobotModel::planar7()) / foot(model);
+        let pitch = |p: f64| (ratio * p.sin()).clamp(-0.9, 0.9).asin();
+        let shape = SeedShape {
+            durations: PerDomain {
+                fa: (0.88 * (-problem.x0 / problem.speed)).clamp(lo, hi),
+                ua: base.durations.ua * tau,
+                oa: base.durations.oa * tau,
+            },
+            hip_height: base.hip_height * s,
+            lift: base.lift * s,
+            toe_off_pitch: pitch(base.toe_off_pitch),
+            landing_pitch: pitch(base.landing_pitch),
+        };
+        let walk = Walk::new(problem, &shape);
+        let knee = model.joint_limits.knee[0] + problem.margins.knee + SEED_KNEE_BEND;
+        SeedShape {
+            hip_height: shape.hip_height.min(walk.reachable_hip_height(knee)),
+            ..shape
+        }
     }
 }
 
@@ -67,6 +93,14 @@ impl Default for SeedShape {
         }
     }
 }
+
+/// How far inside its limits (rad) the seed keeps the swing ankle: twice the default joint
+/// margin, so that the SQP starts inside its bounds.
+const SEED_JOINT_INSET: f64 = 0.01;
+
+/// The least knee bend (rad, above the knee's lower limit and margin) the seed's hip height
+/// leaves both legs: a straight knee is the decoupling matrix's singularity.
+const SEED_KNEE_BEND: f64 = 0.15;
 
 /// A foot pose: ankle position and pitch.
 #[derive(Clone, Copy, Debug)]
@@ -103,7 +137,50 @@ struct Walk<'a> {
     step: f64,
 }
 
-impl Walk<'_> {
+impl<'a> Walk<'a> {
+    /// The seed walk of `problem` with `shape`: its step length is the speed times the period.
+    fn new(problem: &'a GaitProblem, shape: &SeedShape) -> Walk<'a> {
+        let walk = Walk {
+            model: &problem.model,
+            shape: *shape,
+            speed: problem.speed,
+            x0: problem.x0,
+            step: 0.0,
+        };
+        let step = problem.speed * walk.period();
+        Walk { step, ..walk }
+    }
+
+    /// The highest hip from which both legs reach their ankles with the knee bent at least
+    /// `knee` (rad) throughout the step: the stance ankle as the foot rolls, the swing ankle at
+    /// lift-off, at heel strike and as the foot rotates flat in OA (m).
+    fn reachable_hip_height(&self, knee: f64) -> f64 {
+        let (l1, l2) = (self.model.thigh.length, self.model.shank.length);
+        let reach = (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * knee.cos()).sqrt();
+        let PerDomain { fa, ua, oa } = self.shape.durations;
+        let highest = |t: f64, ankle: Vector2<f64>| {
+            let dx = self.x0 + self.speed * t - ankle.x;
+            ankle.y + (reach * reach - dx * dx).max(0.0).sqrt()
+        };
+        let samples = 40;
+        let mut h = f64::INFINITY;
+        for k in 0..=samples {
+            let t = (fa + ua + oa) * k as f64 / samples as f64;
+            let domain = if t < fa {
+                Domain::FA
+            } else if t < fa + ua {
+                Domain::UA
+            } else {
+                Domain::OA
+            };
+            h = h.min(highest(t, self.stance(t, domain).ankle));
+            if domain == Domain::OA || k == 0 {
+                h = h.min(highest(t, self.swing(t, domain).ankle));
+            }
+        }
+        h.min(highest(fa + ua, self.swing(fa + ua, Domain::UA).ankle))
+    }
+
     fn period(&self) -> f64 {
         self.shape.durations.iter().map(|(_, t)| t).sum()
     }
@@ -180,7 +257,14 @@ impl Walk<'_> {
     fn q(&self, t: f64, domain: Domain) -> VectorQ {
         let hip = Vector2::new(self.x0 + self.speed * t, self.shape.hip_height);
         let st = self.leg(hip, 0.0, self.stance(t, domain));
-        let sw = self.leg(hip, 0.0, self.swing(t, domain));
+        let mut sw = self.leg(hip, 0.0, self.swing(t, domain));
+        if domain != Domain::OA {
+            // The swing foot in the air pitches as far as its ankle's limits allow (a short leg
+            // with a long foot cannot follow planar7's pitches); in OA it rests on its heel.
+            let [lo, hi] = self.model.joint_limits.ankle;
+            let inside = SEED_JOINT_INSET.min(0.25 * (hi - lo));
+            sw[2] = sw[2].clamp(lo + inside, hi - inside);
+        }
         VectorQ::from_column_slice(&[hip.x, hip.y, 0.0, st[0], st[1], st[2], sw[0], sw[1], sw[2]])
     }
 
@@ -238,20 +322,12 @@ fn forces(model: &RobotModel, d: Domain, q: &VectorQ, dq: &VectorQ, ddq: &Vector
         .solve(&b, 1e-9)
         .unwrap_or_else(|_| DVector::zeros(6 + nh))
 }
-
 /// The seed decision vector for `problem`.
 pub fn seed(problem: &GaitProblem, shape: &SeedShape) -> Vec<f64> {
     let model = &problem.model;
     let l = &problem.layout;
-    let walk = Walk {
-        model,
-        shape: *shape,
-        speed: problem.speed,
-        x0: problem.x0,
-        step: 0.0,
-    };
-    let step = problem.speed * walk.period();
-    let walk = Walk { step, ..walk };
+    let walk = Walk::new(problem, shape);
+    let step = walk.step;
     let mut x = vec![0.0; l.n];
     let mut t0 = 0.0;
     for d in &l.domains {
@@ -414,7 +490,7 @@ pub fn from_gait(
     gait: &gaitlab_sim::files::gait::Gait,
 ) -> Result<Vec<f64>, PlannerError> {
     use gaitlab_sim::hybrid::{simulate, InitialCondition, SimOptions, Termination};
-    let mut shape = SeedShape::for_speed(problem.speed, problem.x0);
+    let mut shape = SeedShape::for_problem(problem);
     shape.durations = gait.durations;
     let mut x = seed(problem, &shape);
     let opts = SimOptions {

@@ -37,9 +37,12 @@ pub struct VerifyTolerances {
     /// How far the walked landing speed may fall short of the planned v_td (m/s): the walk
     /// crosses the guard where the collocation's last point is, up to the periodicity error.
     pub touchdown_speed: f64,
-    /// |u − u_p(s)| over OA of the orbit (N·m): the plan-following rule's correction of the
-    /// planned torque, nonzero only by the collocation error and the linear interpolation of
-    /// u_p between collocation points.
+    /// maxᵢ |uᵢ − u_p,i(s)| / u_max,i over OA of the orbit (a fraction of each joint's torque
+    /// limit): the plan-following rule's correction of the planned torque, nonzero only by the
+    /// collocation error (which falls as h⁴: 0.23 → 0.015 N·m from 10 to 20 intervals for a
+    /// robot with its torso COM 0.6 m above the hip) and the interpolation of u_p between
+    /// collocation points. Relative, because an absolute N·m tolerance would ask a heavy robot
+    /// for a finer transcription than a light one (docs/decisions/041).
     pub planned_torques: f64,
 }
 
@@ -50,7 +53,7 @@ impl Default for VerifyTolerances {
             switching_time: 1e-4,
             periodicity: 1e-5,
             touchdown_speed: 1e-4,
-            planned_torques: 1e-2,
+            planned_torques: 1e-3,
         }
     }
 }
@@ -106,7 +109,7 @@ impl ConditionKind {
             AdmissibleImpacts => "admissible impacts",
             TransversalHeelStrike => "transversal heel strike: v_td − (−ż) of the sw heel (m/s)",
             TransversalToeStrike => "transversal toe strike: v_td − (−ż) of the sw toe (m/s)",
-            PlannedTorques => "OA torques reproduce the plan: |u − u_p(s)| (N·m)",
+            PlannedTorques => "OA torques reproduce the plan: |u − u_p(s)| / u_max",
             StableOrbit => "stable orbit: Poincaré spectral radius (< 1)",
             StepWalked => "the step is walked to its end",
         }
@@ -404,6 +407,7 @@ fn planned_torques(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> Co
         first.t,
         (&first.q, &first.dq),
     );
+    let limits = gait.robot.torque_limits_u();
     let span = oa.theta_minus - oa.theta_plus;
     let phases: Vec<f64> = rows
         .iter()
@@ -429,7 +433,7 @@ fn planned_torques(gait: &Gait, base: &SimOptions, tol: &VerifyTolerances) -> Co
                 &xd,
             );
             law.map_or(f64::INFINITY, |c| {
-                (0..6).fold(0.0, |m: f64, i| m.max((c.u[i] - u_p[i]).abs()))
+                (0..6).fold(0.0, |m: f64, i| m.max((c.u[i] - u_p[i]).abs() / limits[i]))
             })
         })
         .fold(0.0, f64::max);

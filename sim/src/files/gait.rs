@@ -68,6 +68,11 @@ pub struct PlannerRecord {
     /// constraint, which `verify` checks against [`TOUCHDOWN_SPEED`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub touchdown_speed: Option<f64>,
+    /// The swing toe's least height at the end of FA (m, `gaitlab plan --toe-clearance`); absent
+    /// in files planned before it was recorded, which used planar7's 0.03 m scaled by the
+    /// robot's standing hip height.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub toe_clearance: Option<f64>,
     /// The speeds (m/s) of the plans this one was continued through from the automatic seed,
     /// the seed's first (`gaitlab plan` without `--init` away from `--seed-speed`); absent when
     /// planned directly from a seed or a given gait.
@@ -301,6 +306,13 @@ impl PlannerRecord {
                 "planner.touchdown_speed",
                 v.to_string(),
                 "a finite speed ≥ 0 (m/s)",
+            ));
+        }
+        if let Some(v) = self.toe_clearance.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(bad(
+                "planner.toe_clearance",
+                v.to_string(),
+                "a finite height ≥ 0 (m)",
             ));
         }
         for (name, v) in [

@@ -83,10 +83,11 @@ impl Run<'_> {
     /// A fall: the hip below the fall height or the torso pitched beyond its limit.
     fn fall(&self, q: &VectorQ) -> Option<FallReason> {
         let opts = self.opts;
-        if q[1] < opts.fall_height {
+        let fall_height = opts.fall_height_for(&self.gait.robot);
+        if q[1] < fall_height {
             return Some(FallReason::HipTooLow {
                 height: q[1],
-                limit: opts.fall_height,
+                limit: fall_height,
             });
         }
         (q[2].abs() > opts.torso_limit).then_some(FallReason::TorsoPitch {

@@ -23,8 +23,9 @@ pub struct SimOptions {
     pub max_step: f64,
     /// A domain that lasts longer than this many times its nominal duration is a failure.
     pub time_bound_factor: f64,
-    /// Fall: hip below this height (m) or torso pitch beyond this angle (rad).
-    pub fall_height: f64,
+    /// Fall: hip below this height (m; `None`: [`FALL_HEIGHT`] scaled by the robot's
+    /// [`length_scale`](crate::RobotModel::length_scale)) or torso pitch beyond this angle (rad).
+    pub fall_height: Option<f64>,
     pub torso_limit: f64,
     /// The normalized phase may leave [0, 1] by this much before it is a violation.
     pub phase_margin: f64,
@@ -50,6 +51,17 @@ pub struct SimOptions {
     pub blend_start: bool,
 }
 
+/// planar7's fall height (m): the hip 0.45 m above the ground, 52 % of its standing hip height.
+pub const FALL_HEIGHT: f64 = 0.45;
+
+impl SimOptions {
+    /// The fall height for `model` (m): [`SimOptions::fall_height`] or the scaled default.
+    pub fn fall_height_for(&self, model: &crate::RobotModel) -> f64 {
+        self.fall_height
+            .unwrap_or_else(|| FALL_HEIGHT * model.length_scale())
+    }
+}
+
 impl Default for SimOptions {
     fn default() -> Self {
         SimOptions {
@@ -65,7 +77,7 @@ impl Default for SimOptions {
             rtol: 1e-9,
             max_step: 0.02,
             time_bound_factor: 3.0,
-            fall_height: 0.45,
+            fall_height: None,
             torso_limit: 1.2,
             phase_margin: 0.25,
             force_tolerance: 1e-6,
@@ -84,4 +96,33 @@ impl Default for SimOptions {
 pub struct Push {
     pub time: f64,
     pub impulse: [f64; 2],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The default fall height is planar7's 0.45 m scaled by the standing hip height, and an
+    /// explicit one is taken as given.
+    #[test]
+    fn the_fall_height_scales_with_the_robot() {
+        let opts = SimOptions::default();
+        let planar7 = crate::RobotModel::planar7();
+        assert_eq!(opts.fall_height_for(&planar7), FALL_HEIGHT);
+        let mut short = planar7.clone();
+        short.thigh.length *= 0.5;
+        short.shank.length *= 0.5;
+        let expected = FALL_HEIGHT * short.standing_hip_height() / planar7.standing_hip_height();
+        assert!((opts.fall_height_for(&short) - expected).abs() < 1e-15);
+        assert!(
+            opts.fall_height_for(&short) < 0.3,
+            "{}",
+            opts.fall_height_for(&short)
+        );
+        let given = SimOptions {
+            fall_height: Some(0.1),
+            ..SimOptions::default()
+        };
+        assert_eq!(given.fall_height_for(&short), 0.1);
+    }
 }

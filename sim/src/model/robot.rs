@@ -188,6 +188,21 @@ impl RobotModel {
         self.thigh.length + self.shank.length + self.foot.ankle_height()
     }
 
+    /// The robot's size relative to planar7: its standing hip height over planar7's (exactly 1
+    /// for planar7). Defaults given in metres for planar7 scale with it (the fall height, x_0, the
+    /// planner's clearances and step bounds, the seed's posture).
+    pub fn length_scale(&self) -> f64 {
+        self.standing_hip_height() / RobotModel::planar7().standing_hip_height()
+    }
+
+    /// The robot's time scale relative to planar7: √(ℓ/g) over planar7's (exactly 1 for
+    /// planar7), by which pendulum-like durations (the planner's duration bounds, the seed's
+    /// phases) scale.
+    pub fn time_scale(&self) -> f64 {
+        let planar7 = RobotModel::planar7();
+        (self.length_scale() * planar7.gravity / self.gravity).sqrt()
+    }
+
     /// The fastest landing speed a plan may ask for (m/s): that of a fall from the standing
     /// hip height, √(2 g h). A foot point reaching it at touch-down would mean the hip dropping
     /// its whole height in free fall, which no walk of the robot does.

@@ -176,6 +176,82 @@ type OutputVector = nalgebra::SVector<f64, 6>;
 
 pub use gaitlab_sim::files::gait::TOUCHDOWN_SPEED;
 
+/// planar7's (SPEC §7's P1) duration bounds of FA, UA, OA (s), step-length bounds (m), swing-toe
+/// clearance at the end of FA (m) and swing-heel clearance at FA's points (m). A problem for
+/// another robot scales the lengths by its [`length_scale`](RobotModel::length_scale) and the
+/// durations by its [`time_scale`](RobotModel::time_scale), so that a robot of twice planar7's
+/// size is asked what planar7 is asked, in its own units; for planar7 both scales are 1.
+pub const DURATION_BOUNDS: PerDomain<[f64; 2]> = PerDomain {
+    fa: [0.2, 1.5],
+    ua: [0.05, 0.6],
+    oa: [0.05, 0.6],
+};
+pub const STEP_LENGTH_BOUNDS: [f64; 2] = [0.1, 0.6];
+pub const TOE_CLEARANCE: f64 = 0.03;
+pub const SWING_HEEL_CLEARANCE: f64 = 1e-3;
+/// planar7's x_0 (m): the hip 0.14 m behind the stance toe at step start (SPEC §7), scaled by
+/// the robot's length scale in `plan` and `library build` when `--x0` is not given.
+pub const X0: f64 = -0.14;
+
+/// The defaults of a problem that depend on the robot's size, scaled from planar7's constants
+/// above by [`RobotModel::length_scale`] (lengths) and [`RobotModel::time_scale`] (durations).
+/// `plan` and `library build` print them where they are used; each can be overridden.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScaledDefaults {
+    /// Length and time scale relative to planar7 (both 1 for planar7).
+    pub length_scale: f64,
+    pub time_scale: f64,
+    /// x_0 (m).
+    pub x0: f64,
+    /// Duration bounds of FA, UA, OA (s).
+    pub duration_bounds: PerDomain<[f64; 2]>,
+    /// Step-length bounds (m).
+    pub step_length_bounds: [f64; 2],
+    /// Swing-toe clearance at the end of FA and swing-heel clearance at FA's points (m).
+    pub toe_clearance: f64,
+    pub swing_heel_clearance: f64,
+}
+
+impl ScaledDefaults {
+    /// planar7's defaults scaled to `model`.
+    pub fn for_robot(model: &RobotModel) -> ScaledDefaults {
+        let (s, tau) = (model.length_scale(), model.time_scale());
+        let scaled = |[a, b]: [f64; 2], k: f64| [a * k, b * k];
+        ScaledDefaults {
+            length_scale: s,
+            time_scale: tau,
+            x0: X0 * s,
+            duration_bounds: PerDomain {
+                fa: scaled(DURATION_BOUNDS.fa, tau),
+                ua: scaled(DURATION_BOUNDS.ua, tau),
+                oa: scaled(DURATION_BOUNDS.oa, tau),
+            },
+            step_length_bounds: scaled(STEP_LENGTH_BOUNDS, s),
+            toe_clearance: TOE_CLEARANCE * s,
+            swing_heel_clearance: SWING_HEEL_CLEARANCE * s,
+        }
+    }
+}
+
+/// A violated constraint row: its block (e.g. `touch-down speed`), its index within the block
+/// and by how much it is violated (the block's SI unit).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RowViolation {
+    pub block: &'static str,
+    pub index: usize,
+    pub amount: f64,
+}
+
+impl std::fmt::Display for RowViolation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} row {} by {:.3e}",
+            self.block, self.index, self.amount
+        )
+    }
+}
+
 /// Relabel permutation of q (SPEC §1).
 fn relabel_index(i: usize) -> usize {
     match i {
@@ -257,20 +333,17 @@ impl GaitProblem {
         intervals: usize,
         order: usize,
     ) -> GaitProblem {
+        let defaults = ScaledDefaults::for_robot(&model);
         let mut p = GaitProblem {
             model,
             speed,
             x0,
             layout: Layout::new(intervals, order),
-            duration_bounds: PerDomain {
-                fa: [0.2, 1.5],
-                ua: [0.05, 0.6],
-                oa: [0.05, 0.6],
-            },
-            step_length_bounds: [0.1, 0.6],
-            toe_clearance: 0.03,
+            duration_bounds: defaults.duration_bounds,
+            step_length_bounds: defaults.step_length_bounds,
+            toe_clearance: defaults.toe_clearance,
             touchdown_speed: TOUCHDOWN_SPEED,
-            swing_heel_clearance: 1e-3,
+            swing_heel_clearance: defaults.swing_heel_clearance,
             margins: Margins::default(),
             n_eq: 0,
             n_ineq: 0,
@@ -320,6 +393,35 @@ impl GaitProblem {
             .find(|&&(_, first)| first <= row)
             .expect("row 0 starts the first block");
         (name, row - first)
+    }
+
+    /// The `k` constraint rows of `x` that are violated most (|g_E| or max(0, −g_I), SI units),
+    /// largest first, with their block and index: what an unconverged plan reports, so that
+    /// a user knows which requirement the solver could not meet and by how much.
+    pub fn worst_rows(&self, x: &[f64], k: usize) -> Vec<RowViolation> {
+        let mut g = vec![0.0; self.n_eq + self.n_ineq];
+        self.constraints(x, &mut g);
+        let mut rows: Vec<RowViolation> = g
+            .iter()
+            .enumerate()
+            .map(|(row, &v)| {
+                let (block, index) = self.row_label(row);
+                let amount = if row < self.n_eq {
+                    v.abs()
+                } else {
+                    (-v).max(0.0)
+                };
+                RowViolation {
+                    block,
+                    index,
+                    amount,
+                }
+            })
+            .filter(|r| r.amount > 0.0)
+            .collect();
+        rows.sort_by(|a, b| b.amount.total_cmp(&a.amount));
+        rows.truncate(k);
+        rows
     }
 
     fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {

@@ -1,0 +1,210 @@
+//! The robot zoo (`robots/zoo/`, README "Bring your own robot"): robots of other proportions
+//! than planar7, each planned from the built-in seed at 0.2 m/s with the default options. Each
+//! must converge, verify with a stable orbit, and walk 40 steps with no violation; the
+//! new-robot workflow (a verified library at several speeds) runs on one of them.
+//! The zoo's members that do not yet get a gait are listed, with why, in
+//! docs/measurements/robot-zoo.md.
+
+mod common;
+use common::gaitlab;
+
+fn zoo(name: &str) -> String {
+    format!("{}/robots/zoo/{name}.json", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn text(o: &std::process::Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// `plan` (with `extra` options) for zoo robot `name` into `gait`; it must converge and verify.
+fn plan(name: &str, gait: &str, extra: &[&str]) {
+    let robot = zoo(name);
+    let mut args = vec!["--robot", &robot, "-q", "plan", "--out", gait];
+    args.extend(extra);
+    let clock = std::time::Instant::now();
+    let plan = gaitlab(&args);
+    let seconds = clock.elapsed().as_secs_f64();
+    let out = text(&plan);
+    assert_eq!(plan.status.code(), Some(0), "{name}: {out}");
+    assert!(out.contains("converged:"), "{name}: {out}");
+    assert!(
+        out.contains("verify: every condition holds"),
+        "{name}: {out}"
+    );
+    // The robot's own scale is used and said (planar7's would be 1.000 for both).
+    assert!(
+        out.contains(&format!("robot `{name}`: length scale")),
+        "{out}"
+    );
+    eprintln!("{name} {extra:?}: planned in {seconds:.2} s (this build)");
+}
+
+/// `verify --stability` and a 40-step walk of `gait`, each exit 0.
+fn verifies_stable_and_walks(name: &str, gait: &str) {
+    let verify = gaitlab(&["verify", "--stability", gait]);
+    let out = text(&verify);
+    assert_eq!(verify.status.code(), Some(0), "{name}: {out}");
+    assert!(out.contains("(stable)"), "{name}: {out}");
+    let walk = gaitlab(&["simulate", gait, "--steps", "40", "--no-stability"]);
+    let out = text(&walk);
+    assert_eq!(walk.status.code(), Some(0), "{name}: {out}");
+    assert!(out.contains("steps completed: 40 of 40"), "{name}: {out}");
+    assert!(out.contains("violations: 0"), "{name}: {out}");
+}
+
+/// plan → verify --stability → simulate 40 steps for zoo robot `name`.
+fn plans_verifies_and_walks(name: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("gait.json");
+    let gait = gait.to_str().unwrap();
+    plan(name, gait, &[]);
+    verifies_stable_and_walks(name, gait);
+}
+
+macro_rules! zoo_tests {
+    ($($test:ident => $name:literal,)*) => {
+        $(
+            #[test]
+            fn $test() {
+                plans_verifies_and_walks($name);
+            }
+        )*
+    };
+}
+
+/// short-foot's seed reaches the iteration limit and heavy-torso's seed converges to an
+/// unstable orbit (Poincaré spectral radius 11.9); `plan` then warm-starts from the built-in P1,
+/// says so, and keeps that plan, which verifies with a stable orbit.
+fn planned_again_from_p1(name: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("gait.json");
+    let gait = gait.to_str().unwrap();
+    let robot = zoo(name);
+    let o = gaitlab(&["--robot", &robot, "-q", "plan", "--out", gait]);
+    let out = text(&o);
+    assert!(
+        out.contains("planning again from the built-in P1"),
+        "{name}: {out}"
+    );
+    assert_eq!(o.status.code(), Some(0), "{name}: {out}");
+    verifies_stable_and_walks(name, gait);
+}
+
+#[test]
+fn foot_times_0_6_from_p1() {
+    planned_again_from_p1("short-foot");
+}
+
+#[test]
+fn heavy_torso_light_legs_from_p1() {
+    planned_again_from_p1("heavy-torso");
+}
+
+/// Legs ×1.5: the seed fails at its first step, the plan from P1 converges but its toe strike
+/// misses invariance by 1.8e-6 (collocation error); refined at 20 intervals it verifies.
+#[test]
+fn long_legs_from_p1_after_refinement() {
+    let dir = tempfile::tempdir().unwrap();
+    let coarse = dir.path().join("coarse.json");
+    let fine = dir.path().join("fine.json");
+    let robot = zoo("long-legs");
+    let o = gaitlab(&[
+        "--robot",
+        &robot,
+        "-q",
+        "plan",
+        "--out",
+        coarse.to_str().unwrap(),
+    ]);
+    let out = text(&o);
+    assert!(out.contains("planning again from the built-in P1"), "{out}");
+    assert!(out.contains("converged:"), "{out}");
+    let fine = fine.to_str().unwrap();
+    plan(
+        "long-legs",
+        fine,
+        &["--intervals", "20", "--init", coarse.to_str().unwrap()],
+    );
+    verifies_stable_and_walks("long-legs", fine);
+}
+
+zoo_tests! {
+    light_robot_masses_times_0_4 => "light",
+    heavy_robot_masses_and_torques_times_2_5 => "heavy",
+    short_legs_times_0_5 => "short-legs",
+    thigh_over_shank_0_6 => "short-thigh",
+    thigh_over_shank_1_7 => "long-thigh",
+    torso_com_below_the_hip => "low-torso-com",
+    torque_limits_at_40_percent => "weak",
+}
+
+/// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
+/// its collocation error lets the walked OA torques differ from the plan by 2.0e-3 of the
+/// limits; the README's refinement step (20 intervals, warm-started from it) verifies.
+#[test]
+fn torso_com_far_above_the_hip_after_refinement() {
+    let dir = tempfile::tempdir().unwrap();
+    let coarse = dir.path().join("coarse.json");
+    let fine = dir.path().join("fine.json");
+    let robot = zoo("high-torso-com");
+    let o = gaitlab(&[
+        "--robot",
+        &robot,
+        "-q",
+        "plan",
+        "--out",
+        coarse.to_str().unwrap(),
+    ]);
+    let out = text(&o);
+    assert!(out.contains("converged:"), "{out}");
+    let fine = fine.to_str().unwrap();
+    plan(
+        "high-torso-com",
+        fine,
+        &["--intervals", "20", "--init", coarse.to_str().unwrap()],
+    );
+    verifies_stable_and_walks("high-torso-com", fine);
+}
+
+/// The README's new-robot workflow: a robot file to a verified library at three speeds,
+/// warm-started from the robot's own 0.2 m/s gait.
+#[test]
+fn a_new_robot_gets_a_verified_library() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("my-v0.20.json");
+    let lib = dir.path().join("lib");
+    plan("short-legs", gait.to_str().unwrap(), &[]);
+    let robot = zoo("short-legs");
+    let build = gaitlab(&[
+        "--robot",
+        &robot,
+        "-q",
+        "library",
+        "build",
+        "--speeds",
+        "0.15:0.25:0.05",
+        "--init",
+        gait.to_str().unwrap(),
+        "--out",
+        lib.to_str().unwrap(),
+    ]);
+    let out = text(&build);
+    assert_eq!(build.status.code(), Some(0), "{out}");
+    assert!(out.contains("3 members"), "{out}");
+    assert!(out.contains("3 verified"), "{out}");
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(lib.join("index.json")).unwrap()).unwrap();
+    assert_eq!(index["robot"], "short-legs");
+    let members = index["members"].as_array().unwrap();
+    assert_eq!(members.len(), 3);
+    for m in members {
+        assert_eq!(m["verified"], true, "{m}");
+        // x_0 is planar7's −0.14 m scaled by the robot's standing hip height (0.4652 / 0.8660).
+        let x0 = m["x0"].as_f64().unwrap();
+        assert!((x0 - (-0.14 * 0.4652 / 0.8660)).abs() < 1e-3, "{x0}");
+    }
+}
