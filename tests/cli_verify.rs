@@ -137,7 +137,7 @@ fn simulate_ends_with_the_stability_report() {
     assert!(rho.is_finite() && rho > 0.0, "{ratio}");
     assert_eq!(ratio["a3_holds"].as_bool().unwrap(), rho < 1.0);
     assert_eq!(ratio["switches"].as_array().unwrap().len(), 3);
-    assert_eq!(ratio["corrections"].as_array().unwrap().len(), 3);
+    assert_eq!(ratio["corrections"].as_array().unwrap().len(), 4);
 }
 
 #[test]

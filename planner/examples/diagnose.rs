@@ -1,5 +1,6 @@
 //! Development run: plans a robot file (`GAITLAB_ROBOT`, else planar7) at 0.2 m/s from the
-//! automatic seed as `gaitlab plan` does, printing the log, the worst rows, and the OA end.
+//! automatic seed as `gaitlab plan` does, printing the seed's shape, its variables outside their
+//! bounds by kind, the SQP log, the worst rows and each domain's last state.
 //! `cargo run --release -p gaitlab-planner --example diagnose -- [SPEED]`
 use gaitlab_planner::seed::{seed, simulated_seed, SeedShape};
 use gaitlab_planner::solver::sqp::{solve, StepSpace};
@@ -19,21 +20,19 @@ fn main() {
     let p = GaitProblem::new(model, speed, x0, 10, 5);
     let shape = SeedShape::for_problem(&p);
     println!("seed shape: {shape:?}");
-    let x = match simulated_seed(&p, &shape).and_then(|x| {
-        if std::env::var("KINEMATIC").is_ok() {
-            Err(gaitlab_planner::error::PlannerError::NoTraceRows(
-                Domain::FA,
-            ))
-        } else {
-            Ok(x)
-        }
-    }) {
-        Ok(x) => x,
-        Err(e) => {
-            println!("simulated seed failed: {e}");
-            seed(&p, &shape)
+    // KINEMATIC=1 starts from the kinematic seed, as `plan` does when the simulated one fails.
+    let simulated = if std::env::var("KINEMATIC").is_ok() {
+        None
+    } else {
+        match simulated_seed(&p, &shape) {
+            Ok(x) => Some(x),
+            Err(e) => {
+                println!("simulated seed failed: {e}");
+                None
+            }
         }
     };
+    let x = simulated.unwrap_or_else(|| seed(&p, &shape));
     for row in p.worst_rows(&x, 5) {
         println!("seed violates: {row}");
     }

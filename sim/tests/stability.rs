@@ -59,7 +59,7 @@ fn closed_form(kp: f64, kd: f64) -> (f64, f64, f64) {
 }
 
 /// ρ, N̄ and L̄ recomputed from the report's ingredients with the closed-form constants, as
-/// Eqs. (38)–(44) chain them (with the report's three stated corrections).
+/// Eqs. (38)–(44) chain them (with the report's four stated corrections).
 #[test]
 fn the_ratio_is_composed_as_eq_40_chains_its_ingredients() {
     let gait = p1();
@@ -69,7 +69,7 @@ fn the_ratio_is_composed_as_eq_40_chains_its_ingredients() {
     };
     let r = lyapunov_ratio(&gait, &one_step(), &ro).expect("the ratio is estimated");
     let (c1, c2, c3) = closed_form(225.0, 15.0);
-    let a = |eps: f64, dt: f64| (c2 / c1).sqrt() * (-c3 / (2.0 * c2) * (1.0 - eps) * dt).exp();
+    let a = |eps: f64, dt: f64| (c2 / c1).sqrt() * (-c3 / 2.0 * (1.0 - eps) * dt).exp();
     let [f, u, o] = [&r.switches[0], &r.switches[1], &r.switches[2]];
     let [df, du, dd] = [gait.durations.fa, gait.durations.ua, gait.durations.oa];
     let (af, au, ao) = (a(f.epsilon, df), a(u.epsilon, du), a(o.epsilon, dd));
@@ -198,4 +198,111 @@ fn the_ratio_is_deterministic_for_a_seed() {
     };
     assert_eq!(est(7), est(7));
     assert_ne!(est(7), est(8));
+}
+
+/// The per-phase decay √(c₂/c₁) e^{−c₃t/2} is a bound on the PD error dynamics: against the
+/// exact solution x(t) = e^{At} x₀ of ÿ = −k_p y − k_d ẏ, over many directions and times, the
+/// largest gain ‖x(t)‖/‖x₀‖ stays below it (at 225/15 and 25/5), and at some time comes within
+/// a factor 3 of it, so the exponent is not the paper's c₃/(2c₂), which is 1/c₂ ≈ 30 times
+/// weaker here.
+#[test]
+fn the_phase_decay_bounds_the_error_dynamics() {
+    use gaitlab_sim::analysis::stability::decay;
+    use nalgebra::Matrix2;
+    for (kp, kd) in [(225.0, 15.0), (25.0, 5.0)] {
+        let c = lyapunov_constants(kp, kd, 1).expect("Hurwitz");
+        let a = Matrix2::new(0.0, 1.0, -kp, -kd);
+        let mut tightest: f64 = 0.0;
+        for k in 1..=200 {
+            let t = 0.005 * k as f64;
+            let bound = decay(&c, 0.0, t);
+            let gain = (a * t).exp().singular_values().max();
+            assert!(
+                gain <= bound * (1.0 + 1e-9),
+                "{kp}/{kd} t = {t}: {gain} > {bound}"
+            );
+            tightest = tightest.max(gain / bound);
+        }
+        assert!(
+            tightest > 1.0 / 3.0,
+            "{kp}/{kd}: the bound is loose by {}",
+            1.0 / tightest
+        );
+        let paper = (c.c2 / c.c1).sqrt() * (-c.c3 / (2.0 * c.c2) * 1.0).exp();
+        assert!(
+            decay(&c, 0.0, 1.0) < paper,
+            "the corrected decay is the stronger bound"
+        );
+    }
+}
+
+/// The Poincaré map reads both sides in the section's coordinates. The perturbations the walks
+/// start from are not those coordinates (the start's velocity is projected onto the contacts),
+/// and at weak gains (25/5), where the map contracts slowly, the asymptotic step-to-step ratio
+/// of a measured perturbed walk is the spectral radius: the map in one set of coordinates
+/// matches it within 5 % (measured 0.34 against 0.346; mixed coordinates gave 0.470).
+#[test]
+fn the_poincare_map_in_one_set_of_coordinates_predicts_the_measured_contraction() {
+    use gaitlab_sim::analysis::stability::{
+        measured_contraction, poincare_jacobian, start_coordinates,
+    };
+    use gaitlab_sim::analysis::verify::walk_options;
+    use gaitlab_sim::control::controller::Gains;
+    let gait = p1();
+    let c = start_coordinates(&gait, 1e-6).expect("the start's coordinates");
+    let off = (&c - nalgebra::DMatrix::<f64>::identity(13, 13))
+        .abs()
+        .max();
+    assert!(
+        off > 0.1,
+        "the start's coordinates are the section's: {off}"
+    );
+    let gains = Gains { kp: 25.0, kd: 5.0 };
+    let opts = SimOptions {
+        gains: gaitlab_sim::topology::PerDomain {
+            fa: gains,
+            ua: gains,
+            oa: gains,
+        },
+        ..walk_options(&SimOptions::default())
+    };
+    let radius = |m: &nalgebra::DMatrix<f64>| {
+        m.complex_eigenvalues()
+            .iter()
+            .map(|e| e.norm())
+            .fold(0.0, f64::max)
+    };
+    let map = poincare_jacobian(&gait, &opts, 1e-6).expect("the map");
+    let (corrected, mixed) = (radius(&map), radius(&(&map * &c)));
+    // The measured rate: the least-squares slope of log ‖deviation‖ over steps 3–15 of a walk
+    // started 1e-4 off (linear there: 1e-5 gives the same deviations ×0.1; past step 16 the
+    // deviations reach the integrator's floor), which averages the dominant complex pair's beat.
+    let walk = measured_contraction(&gait, &opts, 1e-4, 16).expect("the perturbed walk");
+    assert!(walk.stopped.is_none(), "{:?}", walk.stopped);
+    let d = &walk.deviations;
+    let ks: Vec<f64> = (3..=15).map(|k| k as f64).collect();
+    let logs: Vec<f64> = (3..=15).map(|k| d[k].ln()).collect();
+    let (mk, ml) = (
+        ks.iter().sum::<f64>() / 13.0,
+        logs.iter().sum::<f64>() / 13.0,
+    );
+    let slope = ks
+        .iter()
+        .zip(&logs)
+        .map(|(k, l)| (k - mk) * (l - ml))
+        .sum::<f64>()
+        / ks.iter().map(|k| (k - mk).powi(2)).sum::<f64>();
+    let measured = slope.exp();
+    assert!(
+        d[15] > 1e-10,
+        "the deviation reached the noise floor: {d:?}"
+    );
+    assert!(
+        (corrected - measured).abs() < 0.05 * measured,
+        "map {corrected} against measured {measured} ({d:?})"
+    );
+    assert!(
+        (corrected - measured).abs() < (mixed - measured).abs(),
+        "one set of coordinates {corrected}, mixed {mixed}, measured {measured}"
+    );
 }

@@ -234,7 +234,7 @@ fn print_ratio(r: &RatioReport) {
         r.k_f, r.durations[0], r.durations[1], r.durations[2], r.decay_fa, r.decay_oa, r.gain_ua
     );
     println!(
-        "Lyapunov ratio ρ = 2 c2F L̄²/c1F = {:.4e} (N̄ = {:.4e}, L̄ = {:.4e}; with the paper's UA gain 1: ρ = {:.4e}): (A3) {}",
+        "Lyapunov ratio ρ (Eq. 44, Q = I, Euclidean) = 2 c2F L̄²/c1F = {:.4e} (N̄ = {:.4e}, L̄ = {:.4e}; with the paper's UA gain 1: ρ = {:.4e}): (A3) {}",
         r.rho,
         r.n_bar,
         r.l_bar,

@@ -10,9 +10,10 @@ mod switching;
 
 pub use lyapunov::{lyapunov, lyapunov_constants, LyapunovConstants};
 pub use poincare::{
-    measured_contraction, poincare, poincare_jacobian, Contraction, PoincareReport, SECTION_DIM,
+    measured_contraction, poincare, poincare_jacobian, start_coordinates, Contraction,
+    PoincareReport, SECTION_DIM,
 };
-pub use ratio::{lyapunov_ratio, RatioOptions, RatioReport, SwitchEstimate};
+pub use ratio::{decay, lyapunov_ratio, RatioOptions, RatioReport, SwitchEstimate};
 pub use switching::{error_coordinates, ErrorFrame, SwitchLinearization};
 
 use crate::error::SimError;

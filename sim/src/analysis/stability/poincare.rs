@@ -125,25 +125,37 @@ fn step_map(
     Ok(section(gait, basis, &next.q, &next.dq, next.t) - section(gait, basis, &q0, &dq0, 0.0))
 }
 
-/// The 13×13 Jacobian of the step-to-step map at the nominal start, by central differences with
-/// step `h`.
-pub fn poincare_jacobian(
+/// The section coordinates of the start `start(z)` builds from the perturbation `z`, relative to
+/// the nominal start's.
+fn start_section(
     gait: &Gait,
-    opts: &SimOptions,
+    basis: &DMatrix<f64>,
+    z: &DVector<f64>,
+) -> Result<DVector<f64>, StabilityError> {
+    let (q0, dq0) = gait.initial();
+    let init = start(
+        gait,
+        &(basis * z.rows(0, 6)),
+        &(basis * z.rows(6, 6)),
+        z[12],
+    )?;
+    Ok(section(gait, basis, &init.q, &init.dq, init.t) - section(gait, basis, &q0, &dq0, 0.0))
+}
+
+/// The 13×13 Jacobian of `f` at z = 0 by central differences with step `h`, columns in
+/// parallel and taken in order (the same bytes on any thread count).
+fn central_jacobian(
     h: f64,
+    f: impl Fn(&DVector<f64>) -> Result<DVector<f64>, StabilityError> + Sync,
 ) -> Result<DMatrix<f64>, StabilityError> {
-    let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, Domain::FA, &q0);
-    // The 26 walks are independent: they run in parallel, and the columns (and the first
-    // failing walk's error) are taken in order, the same bytes on any thread count.
     let columns: Vec<Result<DVector<f64>, StabilityError>> = (0..SECTION_DIM)
         .into_par_iter()
         .map(|k| {
             let mut z = DVector::zeros(SECTION_DIM);
             z[k] = h;
-            let plus = step_map(gait, opts, &basis, &z)?;
+            let plus = f(&z)?;
             z[k] = -h;
-            let minus = step_map(gait, opts, &basis, &z)?;
+            let minus = f(&z)?;
             Ok((plus - minus) / (2.0 * h))
         })
         .collect();
@@ -152,6 +164,34 @@ pub fn poincare_jacobian(
         jac.set_column(k, &column?);
     }
     Ok(jac)
+}
+
+/// The 13×13 Jacobian of the step-to-step map at the nominal start in section coordinates on
+/// both sides, by central differences with step `h`: the walks start from perturbations z, whose
+/// section coordinates differ from z to first order (the velocity is projected onto the
+/// contacts at the perturbed configuration: ∂section(start(z))/∂z has off-diagonal entries up
+/// to 3.8 on P1), so the map is ∂section(next)/∂z · (∂section(start(z))/∂z)⁻¹.
+pub fn poincare_jacobian(
+    gait: &Gait,
+    opts: &SimOptions,
+    h: f64,
+) -> Result<DMatrix<f64>, StabilityError> {
+    let (q0, _) = gait.initial();
+    let basis = tangent_basis(gait, Domain::FA, &q0);
+    let after = central_jacobian(h, |z| step_map(gait, opts, &basis, z))?;
+    let before = start_coordinates(gait, h)?;
+    let inverse = before
+        .try_inverse()
+        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
+    Ok(after * inverse)
+}
+
+/// ∂section(start(z))/∂z at z = 0 (13×13): how the perturbations the walks start from read in
+/// the section's coordinates.
+pub fn start_coordinates(gait: &Gait, h: f64) -> Result<DMatrix<f64>, StabilityError> {
+    let (q0, _) = gait.initial();
+    let basis = tangent_basis(gait, Domain::FA, &q0);
+    central_jacobian(h, |z| start_section(gait, &basis, z))
 }
 
 /// Eigenvalues of the linearized map; stable when all lie inside the unit circle.

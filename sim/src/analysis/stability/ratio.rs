@@ -117,7 +117,8 @@ pub struct RatioReport {
     pub corrections: Vec<&'static str>,
 }
 
-const CORRECTIONS: [&str; 3] = [
+const CORRECTIONS: [&str; 4] = [
+    "decay exponent c₃/2 with c₃ = λ_min(Q)/λ_max(P) (V̇ ≤ −c₃V), not the paper's c₃/(2c₂) (SPEC §6)",
     "L̄ is the coefficient of ‖x_F⁺‖ in Eq. (40) (Eq. 42 prints a stray ‖x_F‖ factor)",
     "phase decay bounded with (1 − ε)Δτ, the conservative end (Eqs. 38–40 print 1 + ε)",
     "UA passes x_U with gain max(1, a_U), not 1: Eq. (28) bounds η only, ξ may grow by a_U",
@@ -261,9 +262,12 @@ fn check(ro: &RatioOptions) -> Result<(), StabilityError> {
     Ok(())
 }
 
-/// The decay factor a = √(c₂/c₁) exp(−c₃/(2c₂) (1 − ε) Δτ) of one phase.
-fn decay(c: &LyapunovConstants, epsilon: f64, duration: f64) -> f64 {
-    (c.c2 / c.c1).sqrt() * (-c.c3 / (2.0 * c.c2) * (1.0 - epsilon).max(0.0) * duration).exp()
+/// The decay factor a = √(c₂/c₁) exp(−c₃ (1 − ε) Δτ / 2) of one phase (SPEC §6): with
+/// c₃ = λ_min(Q)/λ_max(P), V̇ ≤ −c₃ V, so V falls as e^{−c₃t} and the error norm, √(V/c₁) at
+/// most, as √(c₂/c₁) e^{−c₃t/2}. (The paper's c₃/(2c₂) belongs to V̇ ≤ −c₃‖x‖²; with this c₃ it
+/// would divide by c₂ twice.)
+pub fn decay(c: &LyapunovConstants, epsilon: f64, duration: f64) -> f64 {
+    (c.c2 / c.c1).sqrt() * (-c.c3 / 2.0 * (1.0 - epsilon).max(0.0) * duration).exp()
 }
 
 /// ρ and its ingredients for `gait` under the controller of `opts` (one-step walks are run with
