@@ -1,12 +1,14 @@
 //! Command-line definition (clap). Every value is typed here ([`values`]), so a malformed or
 //! out-of-range value is a clap usage error naming its option, exit 2.
 
+pub mod stability;
 pub mod values;
 
 use std::path::PathBuf;
 
 use clap::{ArgAction, Args, Parser, Subcommand};
 
+pub use stability::{StabilityCommand, SweepArgs};
 use values::{finite, positive, whole, HipPush, Shard, SpeedRange};
 
 /// Most steps of one walk (clap refuses more): its per-step summaries and trace are kept in
@@ -94,6 +96,13 @@ pub enum Command {
         after_help = "Example:\n  gaitlab plot walk.csv --gait gaits/p1-planar7-v0.20.json --out figures"
     )]
     Plot(PlotArgs),
+    /// Stability of a gait over the controller's gains: the Poincaré spectral radius, the
+    /// certificate's ρ_cert and the paper's ρ (Eq. 44) on a grid, as CSV and an SVG figure.
+    #[command(
+        subcommand,
+        after_help = "Example:\n  gaitlab stability sweep gaits/p1-planar7-v0.20.json --kp 25,100,225,400 --kd 5,15 --out p1-gains"
+    )]
+    Stability(StabilityCommand),
 }
 
 #[derive(Args, Debug)]

@@ -1,8 +1,8 @@
 use clap::Parser;
 
-use gaitlab::cli::{BatchCommand, Cli, Command, LibraryCommand, RobotCommand};
+use gaitlab::cli::{BatchCommand, Cli, Command, LibraryCommand, RobotCommand, StabilityCommand};
 use gaitlab::commands::{
-    batch, library, load_robot, plan, plot, reproduce, robot, simulate, verify,
+    batch, library, load_robot, plan, plot, reproduce, robot, simulate, stability, verify,
 };
 use gaitlab::error::CliError;
 use gaitlab_sim::RobotModel;
@@ -49,6 +49,7 @@ fn run(cli: Cli) -> Result<i32, CliError> {
         Command::Robot(RobotCommand::Show(a)) => robot::show(&model(), a.out.as_deref()),
         Command::Robot(RobotCommand::Urdf(a)) => robot::urdf(&model(), a.out.as_deref()),
         Command::Robot(RobotCommand::Eval(a)) => robot::eval(&model(), &a),
+        Command::Stability(c) => stability::run(&c),
     }
 }
 
@@ -65,6 +66,7 @@ fn reads_gait(command: &Command) -> Option<&'static str> {
         }),
         Command::Plot(a) if a.gait.is_some() => Some("plot --gait"),
         Command::Library(LibraryCommand::Plot(_)) => Some("library plot"),
+        Command::Stability(StabilityCommand::Sweep(_)) => Some("stability sweep"),
         _ => None,
     }
 }

@@ -130,6 +130,14 @@ fn simulate_ends_with_the_stability_report() {
         .as_f64()
         .unwrap();
     assert!(radius > 0.0 && radius < 1.0, "{radius}");
+    // The quadratic certificate of (A3) on the step-to-step map: below 1, at or above the floor
+    // r², seen to hold on perturbed walks (a first-order certificate is local).
+    let cert = &v["stability"]["certificate"];
+    let rho_cert = cert["rho_cert"].as_f64().unwrap();
+    assert!(rho_cert < 1.0 && cert["certified"] == true, "{cert}");
+    assert!(rho_cert >= cert["floor"].as_f64().unwrap(), "{cert}");
+    assert!((cert["floor"].as_f64().unwrap() - radius * radius).abs() < 1e-12 * radius);
+    assert!(cert["observed"]["radius"].as_f64().unwrap() > 0.0, "{cert}");
     assert_eq!(v["stability"]["lyapunov"].as_array().unwrap().len(), 3);
     // The Lyapunov ratio of Eq. (44) with its ingredients.
     let ratio = &v["stability"]["ratio"];

@@ -104,14 +104,14 @@ fn heavy_torso_light_legs_from_p1() {
     planned_again_from_p1("heavy-torso");
 }
 
-/// Legs ×1.5: the seed fails at its first step, the plan from P1 converges but its toe strike
-/// misses invariance by 1.8e-6 (collocation error); refined at 20 intervals it verifies.
-#[test]
-fn long_legs_from_p1_after_refinement() {
+/// `plan` for zoo robot `name` (it must converge, and print `said` when given), then the
+/// README's refinement step (20 intervals, warm-started from it), which must verify, be stable
+/// and walk.
+fn refined(name: &str, said: Option<&str>) {
     let dir = tempfile::tempdir().unwrap();
     let coarse = dir.path().join("coarse.json");
     let fine = dir.path().join("fine.json");
-    let robot = zoo("long-legs");
+    let robot = zoo(name);
     let o = gaitlab(&[
         "--robot",
         &robot,
@@ -121,15 +121,32 @@ fn long_legs_from_p1_after_refinement() {
         coarse.to_str().unwrap(),
     ]);
     let out = text(&o);
-    assert!(out.contains("planning again from the built-in P1"), "{out}");
-    assert!(out.contains("converged:"), "{out}");
+    assert!(out.contains("converged:"), "{name}: {out}");
+    if let Some(said) = said {
+        assert!(out.contains(said), "{name}: {out}");
+    }
     let fine = fine.to_str().unwrap();
     plan(
-        "long-legs",
+        name,
         fine,
         &["--intervals", "20", "--init", coarse.to_str().unwrap()],
     );
-    verifies_stable_and_walks("long-legs", fine);
+    verifies_stable_and_walks(name, fine);
+}
+
+/// Legs ×1.5: the seed fails at its first step, the plan from P1 converges but its toe strike
+/// misses invariance by 1.8e-6 (collocation error); refined at 20 intervals it verifies.
+#[test]
+fn long_legs_from_p1_after_refinement() {
+    refined("long-legs", Some("planning again from the built-in P1"));
+}
+
+/// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
+/// its collocation error lets the walked OA torques differ from the plan by 2.0e-3 of the
+/// limits; the README's refinement step verifies.
+#[test]
+fn torso_com_far_above_the_hip_after_refinement() {
+    refined("high-torso-com", None);
 }
 
 zoo_tests! {
@@ -140,34 +157,6 @@ zoo_tests! {
     thigh_over_shank_1_7 => "long-thigh",
     torso_com_below_the_hip => "low-torso-com",
     torque_limits_at_40_percent => "weak",
-}
-
-/// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
-/// its collocation error lets the walked OA torques differ from the plan by 2.0e-3 of the
-/// limits; the README's refinement step (20 intervals, warm-started from it) verifies.
-#[test]
-fn torso_com_far_above_the_hip_after_refinement() {
-    let dir = tempfile::tempdir().unwrap();
-    let coarse = dir.path().join("coarse.json");
-    let fine = dir.path().join("fine.json");
-    let robot = zoo("high-torso-com");
-    let o = gaitlab(&[
-        "--robot",
-        &robot,
-        "-q",
-        "plan",
-        "--out",
-        coarse.to_str().unwrap(),
-    ]);
-    let out = text(&o);
-    assert!(out.contains("converged:"), "{out}");
-    let fine = fine.to_str().unwrap();
-    plan(
-        "high-torso-com",
-        fine,
-        &["--intervals", "20", "--init", coarse.to_str().unwrap()],
-    );
-    verifies_stable_and_walks("high-torso-com", fine);
 }
 
 /// The README's new-robot workflow: a robot file to a verified library at three speeds,

@@ -7,6 +7,7 @@ pub mod plot;
 pub mod reproduce;
 pub mod robot;
 pub mod simulate;
+pub mod stability;
 pub mod verify;
 
 use std::path::Path;

@@ -2,7 +2,8 @@
 //! `--stability` the eigenvalues of its step-to-step map.
 
 use gaitlab_sim::analysis::stability::{
-    lyapunov_constants, lyapunov_ratio, measured_contraction, poincare, RatioOptions, RatioReport,
+    lyapunov_constants, lyapunov_ratio, measured_contraction, observed_radius, poincare_jacobian,
+    step_certificate, PoincareReport, RatioOptions, RatioReport, OBSERVED_TOLERANCE,
 };
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::control::controller::Gains;
@@ -113,22 +114,10 @@ pub fn stability_report(
         }
     };
     let walk = walk_options(base);
-    let p = poincare(gait, &walk, POINCARE_STEP)
+    let map = poincare_jacobian(gait, &walk, POINCARE_STEP)
         .map_err(|e| CliError::Failed(format!("step-to-step map: {e}")))?;
-    println!(
-        "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
-        p.perturbation,
-        p.spectral_radius,
-        if p.stable { "stable" } else { "UNSTABLE" }
-    );
-    for e in p.eigenvalues.iter().take(4) {
-        println!(
-            "  eigenvalue {:+.4} {:+.4}i  |λ| = {:.4}",
-            e[0],
-            e[1],
-            e[0].hypot(e[1])
-        );
-    }
+    let p = PoincareReport::of(&map, POINCARE_STEP);
+    print_poincare(&p);
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
         .map_err(|e| CliError::Failed(format!("measured contraction: {e}")))?;
@@ -150,10 +139,12 @@ pub fn stability_report(
             .as_ref()
             .map_or(String::new(), |why| format!(" (then the perturbed walk stopped: {why})"))
     );
+    let certificate = certificate_report(gait, &walk, &map, p.spectral_radius)?;
     Ok(json!({
         "lyapunov": lyapunov,
         "ratio": ratio,
         "poincare": p,
+        "certificate": certificate,
         "contraction": {
             "initial_error": CONTRACTION_ERROR,
             "deviations": contraction.deviations,
@@ -161,6 +152,64 @@ pub fn stability_report(
             "stopped": contraction.stopped,
         },
     }))
+}
+
+/// The step-to-step map's spectral radius and its four largest eigenvalues.
+fn print_poincare(p: &PoincareReport) {
+    println!(
+        "step-to-step map (13×13, central differences, h = {:.0e}): spectral radius {:.4} ({})",
+        p.perturbation,
+        p.spectral_radius,
+        if p.stable { "stable" } else { "UNSTABLE" }
+    );
+    for e in p.eigenvalues.iter().take(4) {
+        println!(
+            "  eigenvalue {:+.4} {:+.4}i  |λ| = {:.4}",
+            e[0],
+            e[1],
+            e[0].hypot(e[1])
+        );
+    }
+}
+
+/// The quadratic certificate of (A3) on the step-to-step map `map` (radius `radius`), printed,
+/// with the radius of perturbed walks on which it was seen to hold; as JSON.
+fn certificate_report(
+    gait: &Gait,
+    walk: &SimOptions,
+    map: &nalgebra::DMatrix<f64>,
+    radius: f64,
+) -> Result<serde_json::Value, CliError> {
+    let Some(c) = step_certificate(map, radius) else {
+        println!("certificate of (A3): none (the step-to-step map is not stable)");
+        return Ok(serde_json::Value::Null);
+    };
+    println!(
+        "certificate of (A3) on the step-to-step map, V_F = xᵀPx with P from the Stein equation \
+         (γ = {:.4}, cond P = {:.2e}, residual {:.1e}): ρ_cert = {:.4e} against the floor r² = {:.4e}: (A3) {}",
+        c.gamma,
+        c.condition,
+        c.stein_residual,
+        c.rho_cert,
+        c.floor,
+        if c.certified { "holds to first order" } else { "not certified" }
+    );
+    let observed = observed_radius(gait, walk, &c)
+        .map_err(|e| CliError::Failed(format!("certificate's observed radius: {e}")))?;
+    println!(
+        "  perturbed walks keep V_F(k+1) ≤ ρ_cert V_F(k) (to {:.0}%, the map's accuracy) up to a deviation of {:.0e} (worst ratio/ρ_cert by radius: {})",
+        100.0 * OBSERVED_TOLERANCE,
+        observed.radius,
+        observed
+            .worst_by_radius
+            .iter()
+            .map(|[r, w]| format!("{r:.0e}: {w:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let mut value = serde_json::to_value(&c).expect("a certificate serializes");
+    value["observed"] = serde_json::to_value(&observed).expect("serializes");
+    Ok(value)
 }
 
 /// The Poincaré map's spectral radius of a [`stability_report`].

@@ -9,6 +9,7 @@ mod chart;
 mod family;
 mod series;
 mod stick;
+mod sweep;
 
 use gaitlab_sim::hybrid::TraceRow;
 use gaitlab_sim::{Domain, RobotModel};
@@ -17,6 +18,7 @@ pub use animation::animation_html;
 pub use family::{family, FamilyPoint};
 pub use series::{contact_forces, global_position, phase_portraits, torques, tracking_errors};
 pub use stick::stick_strip;
+pub use sweep::{sweep, SweepPoint};
 
 /// A walk to draw: its trace, the robot, and x_d(t) = v t + x_0.
 pub struct Walk<'a> {

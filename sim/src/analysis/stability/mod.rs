@@ -3,15 +3,20 @@
 //! ρ = 2c₂F L̄²/c₁F of Eq. (44), and the linearized step-to-step (Poincaré) map with the measured
 //! contraction.
 
+mod certificate;
 mod lyapunov;
 mod poincare;
 mod ratio;
 mod switching;
 
+pub use certificate::{
+    observed_radius, quadratic_ratio, stein, step_certificate, ObservedRadius, StepCertificate,
+    OBSERVED_TOLERANCE,
+};
 pub use lyapunov::{lyapunov, lyapunov_constants, LyapunovConstants};
 pub use poincare::{
-    measured_contraction, poincare, poincare_jacobian, start_coordinates, Contraction,
-    PoincareReport, SECTION_DIM,
+    deviation_sequence, measured_contraction, poincare, poincare_jacobian, start_coordinates,
+    Contraction, DeviationSequence, PoincareReport, SECTION_DIM,
 };
 pub use ratio::{decay, lyapunov_ratio, RatioOptions, RatioReport, SwitchEstimate};
 pub use switching::{error_coordinates, ErrorFrame, SwitchLinearization};

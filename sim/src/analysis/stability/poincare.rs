@@ -72,6 +72,20 @@ pub(super) fn start(
     })
 }
 
+/// [`start`] at the section-basis perturbation z = (a, b, e): δq = N a, δq̇ = N b.
+pub(super) fn start_at(
+    gait: &Gait,
+    basis: &DMatrix<f64>,
+    z: &DVector<f64>,
+) -> Result<InitialCondition, StabilityError> {
+    start(
+        gait,
+        &(basis * z.rows(0, 6)),
+        &(basis * z.rows(6, 6)),
+        z[12],
+    )
+}
+
 /// Section coordinates (N ᵀ q_rel, N ᵀ q̇, e) of a start-of-FA state at time t, with q_rel the
 /// configuration whose x_b is measured from the stance toe.
 fn section(gait: &Gait, basis: &DMatrix<f64>, q: &VectorQ, dq: &VectorQ, t: f64) -> DVector<f64> {
@@ -96,12 +110,7 @@ fn step_map(
     z: &DVector<f64>,
 ) -> Result<DVector<f64>, StabilityError> {
     let (q0, dq0) = gait.initial();
-    let init = start(
-        gait,
-        &(basis * z.rows(0, 6)),
-        &(basis * z.rows(6, 6)),
-        z[12],
-    )?;
+    let init = start_at(gait, basis, z)?;
     let run = simulate(
         gait,
         &init,
@@ -133,12 +142,7 @@ fn start_section(
     z: &DVector<f64>,
 ) -> Result<DVector<f64>, StabilityError> {
     let (q0, dq0) = gait.initial();
-    let init = start(
-        gait,
-        &(basis * z.rows(0, 6)),
-        &(basis * z.rows(6, 6)),
-        z[12],
-    )?;
+    let init = start_at(gait, basis, z)?;
     Ok(section(gait, basis, &init.q, &init.dq, init.t) - section(gait, basis, &q0, &dq0, 0.0))
 }
 
@@ -196,20 +200,26 @@ pub fn start_coordinates(gait: &Gait, h: f64) -> Result<DMatrix<f64>, StabilityE
 
 /// Eigenvalues of the linearized map; stable when all lie inside the unit circle.
 pub fn poincare(gait: &Gait, opts: &SimOptions, h: f64) -> Result<PoincareReport, StabilityError> {
-    let jac = poincare_jacobian(gait, opts, h)?;
-    let mut eig: Vec<[f64; 2]> = jac
-        .complex_eigenvalues()
-        .iter()
-        .map(|c| [c.re, c.im])
-        .collect();
-    eig.sort_by(|a, b| b[0].hypot(b[1]).total_cmp(&a[0].hypot(a[1])));
-    let radius = eig.first().map_or(0.0, |e| e[0].hypot(e[1]));
-    Ok(PoincareReport {
-        eigenvalues: eig,
-        spectral_radius: radius,
-        perturbation: h,
-        stable: radius < 1.0,
-    })
+    Ok(PoincareReport::of(&poincare_jacobian(gait, opts, h)?, h))
+}
+
+impl PoincareReport {
+    /// The report of the map `jac` found with central-difference step `h`.
+    pub fn of(jac: &DMatrix<f64>, h: f64) -> PoincareReport {
+        let mut eig: Vec<[f64; 2]> = jac
+            .complex_eigenvalues()
+            .iter()
+            .map(|c| [c.re, c.im])
+            .collect();
+        eig.sort_by(|a, b| b[0].hypot(b[1]).total_cmp(&a[0].hypot(a[1])));
+        let radius = eig.first().map_or(0.0, |e| e[0].hypot(e[1]));
+        PoincareReport {
+            eigenvalues: eig,
+            spectral_radius: radius,
+            perturbation: h,
+            stable: radius < 1.0,
+        }
+    }
 }
 
 /// The measured step-to-step contraction (see [`measured_contraction`]).
@@ -225,58 +235,83 @@ pub struct Contraction {
 /// The measured step-to-step contraction: the distance, in the section's coordinates (as in
 /// [`poincare`]), between a walk started off the orbit and the unperturbed walk, at the start of
 /// each of `steps` steps. The initial deviation has norm `size` along the diagonal direction of
-/// the coordinates (it excites every mode). Comparing with the unperturbed walk rather than the
-/// file's state removes the orbit's own small offset (its periodicity residual).
+/// the coordinates (it excites every mode).
 pub fn measured_contraction(
     gait: &Gait,
     opts: &SimOptions,
     size: f64,
     steps: usize,
 ) -> Result<Contraction, StabilityError> {
+    let diagonal = DVector::from_element(SECTION_DIM, size / (SECTION_DIM as f64).sqrt());
+    let walk = deviation_sequence(gait, opts, &diagonal, steps)?;
+    Ok(Contraction {
+        deviations: walk.deviations.iter().map(|d| d.norm()).collect(),
+        stopped: walk.stopped,
+    })
+}
+
+/// A perturbed walk against the unperturbed one (see [`deviation_sequence`]).
+#[derive(Clone, Debug)]
+pub struct DeviationSequence {
+    /// Section coordinates of the perturbed walk minus the unperturbed walk's at the start of
+    /// each step both reached (step 0 first; 13 each).
+    pub deviations: Vec<DVector<f64>>,
+    /// Why the perturbed walk ended before `steps` steps, when it did.
+    pub stopped: Option<String>,
+}
+
+/// The deviations, in the section's coordinates, of a walk started from the perturbation `z`
+/// (as [`poincare`]'s walks are) from the unperturbed walk, at the start of each of `steps`
+/// steps. Comparing with the unperturbed walk rather than the file's state removes the orbit's
+/// own small offset (its periodicity residual).
+pub fn deviation_sequence(
+    gait: &Gait,
+    opts: &SimOptions,
+    z: &DVector<f64>,
+    steps: usize,
+) -> Result<DeviationSequence, StabilityError> {
     let (q0, _) = gait.initial();
     let basis = tangent_basis(gait, Domain::FA, &q0);
-    // The section at the start of each step reached, and why the walk stopped short.
-    let starts =
-        |z: &DVector<f64>| -> Result<(Vec<DVector<f64>>, Option<Termination>), StabilityError> {
-            let dq_pos = &basis * z.rows(0, 6);
-            let dq_vel = &basis * z.rows(6, 6);
-            let init = start(gait, &dq_pos, &dq_vel, z[12])?;
-            let run = simulate(
-                gait,
-                &init,
-                &SimOptions {
-                    steps: steps + 1,
-                    ..opts.clone()
-                },
-            );
-            let mut sections = Vec::new();
-            for k in 0..=steps {
-                match run
-                    .trace
-                    .iter()
-                    .find(|r| r.step == k && r.domain == Domain::FA)
-                {
-                    Some(row) => sections.push(section(gait, &basis, &row.q, &row.dq, row.t)),
-                    None => return Ok((sections, Some(run.termination))),
-                }
-            }
-            Ok((sections, None))
-        };
-    let (nominal, nominal_stop) = starts(&DVector::zeros(SECTION_DIM))?;
+    let (nominal, nominal_stop) =
+        step_sections(gait, opts, &basis, &DVector::zeros(SECTION_DIM), steps)?;
     if let Some(termination) = nominal_stop {
         return Err(StabilityError::NominalWalkStopped { termination });
     }
-    let (perturbed, stopped) = starts(&DVector::from_element(
-        SECTION_DIM,
-        size / (SECTION_DIM as f64).sqrt(),
-    ))?;
-    let deviations = nominal
-        .iter()
-        .zip(&perturbed)
-        .map(|(a, b)| (b - a).norm())
-        .collect();
-    Ok(Contraction {
-        deviations,
+    let (perturbed, stopped) = step_sections(gait, opts, &basis, z, steps)?;
+    Ok(DeviationSequence {
+        deviations: nominal.iter().zip(&perturbed).map(|(a, b)| b - a).collect(),
         stopped: stopped.map(|t| t.to_string()),
     })
+}
+
+/// The section at the start of each step a walk from perturbation `z` reached, and why it
+/// stopped short of `steps` steps.
+fn step_sections(
+    gait: &Gait,
+    opts: &SimOptions,
+    basis: &DMatrix<f64>,
+    z: &DVector<f64>,
+    steps: usize,
+) -> Result<(Vec<DVector<f64>>, Option<Termination>), StabilityError> {
+    let init = start_at(gait, basis, z)?;
+    let run = simulate(
+        gait,
+        &init,
+        &SimOptions {
+            steps: steps + 1,
+            ..opts.clone()
+        },
+    );
+    let mut sections = Vec::new();
+    for k in 0..=steps {
+        match run
+            .trace
+            .iter()
+            .find(|r| r.step == k && r.domain == Domain::FA)
+        {
+            Some(row) => sections.push(section(gait, basis, &row.q, &row.dq, row.t)),
+            None => return Ok((sections, Some(run.termination))),
+        }
+    }
+    Ok((sections, None))
 }

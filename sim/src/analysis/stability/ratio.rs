@@ -37,7 +37,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::lyapunov::{lyapunov_constants, LyapunovConstants};
-use super::poincare::start;
+use super::poincare::start_at;
 use super::switching::{error_coordinates, tangent_basis, ErrorFrame, SwitchLinearization};
 use super::StabilityError;
 use crate::control::outputs::output_kinds;
@@ -198,12 +198,7 @@ fn measure_sample(
     sample: usize,
     z: &DVector<f64>,
 ) -> Result<SampleMeasure, StabilityError> {
-    let init = start(
-        gait,
-        &(basis * z.rows(0, 6)),
-        &(basis * z.rows(6, 6)),
-        z[12],
-    )?;
+    let init = start_at(gait, basis, z)?;
     let run = simulate(gait, &init, walk);
     let cross = crossings(gait, &run).map_err(|e| StabilityError::Sample {
         sample,
