@@ -94,10 +94,11 @@ pub fn round_speed(v: f64) -> f64 {
 
 /// Plans `speed` from the automatic seed. At the seed speed directly; elsewhere the seed is
 /// planned at the seed speed and the plan continued to `speed` in warm-started stages
-/// ([`SeedContinuation::speeds`]) of at most [`STAGE_ITERATIONS`] each. A stage that does not
-/// converge is retried through the midpoint of its step, up to [`MAX_HALVINGS`] times (and all
-/// stages within a budget); then `speed` is planned from the last converged stage with
-/// `max_iterations`, and when the seed's own plan does not converge, directly from its seed. So
+/// ([`SeedContinuation::speeds`]) of at most [`STAGE_ITERATIONS`] each. A stage that neither
+/// converges nor verifies is retried through the midpoint of its step, up to [`MAX_HALVINGS`]
+/// times (and all stages within a budget); then `speed` is planned from the last anchoring stage
+/// with `max_iterations`, and when the seed's own plan neither converges nor verifies, directly
+/// from its seed. So
 /// the last stage is always at `speed`; its record lists the kept stages' speeds before it.
 pub fn plan_from_seed<P: StagePlanner>(
     planner: &mut P,
@@ -114,7 +115,7 @@ pub fn plan_from_seed<P: StagePlanner>(
         return Ok(vec![direct(planner, speed)?]);
     }
     let mut stages = vec![direct(planner, seed_speed)?];
-    if stages[0].planned.status != SqpStatus::Converged {
+    if !is_anchor(&stages[0].planned) {
         stages[0].kept = false;
         stages.push(direct(planner, speed)?);
         return Ok(stages);
@@ -123,6 +124,17 @@ pub fn plan_from_seed<P: StagePlanner>(
     continue_stages(planner, &mut stages, targets, speed, max_iterations)?;
     record_chain(&mut stages);
     Ok(stages)
+}
+
+/// Whether a stage can anchor the next: it converged, or its gait verifies (a plan that ends
+/// in a numerical failure at a feasible, verified iterate is a walking gait to continue from).
+fn is_anchor(planned: &Planned) -> bool {
+    planned.status == SqpStatus::Converged
+        || planned
+            .gait
+            .verification
+            .as_ref()
+            .is_some_and(|v| v.verified)
 }
 
 fn direct<P: StagePlanner>(planner: &mut P, speed: f64) -> Result<Stage, P::Error> {
@@ -159,7 +171,7 @@ fn continue_stages<P: StagePlanner>(
         };
         let from_speed = from.speed;
         let attempt = planner.warm_started(target, &from.planned.gait, limit)?;
-        let converged = matches!(&attempt, Ok(p) if p.status == SqpStatus::Converged);
+        let converged = matches!(&attempt, Ok(p) if is_anchor(p));
         match attempt {
             Ok(planned) => stages.push(Stage {
                 speed: target,
@@ -196,5 +208,77 @@ fn record_chain(stages: &mut [Stage]) {
     let last = stages.last_mut().expect("at least the seed's stage");
     if let (Some(record), Some(_)) = (last.planned.gait.planner.as_mut(), last.from) {
         record.continuation = kept;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A planner whose seed's plan ends in a numerical failure at a verified gait, and whose
+    /// warm starts converge: the stages record what they were started from.
+    struct VerifiedButUnconverged {
+        gait: Gait,
+        seeded: Vec<f64>,
+    }
+
+    impl VerifiedButUnconverged {
+        fn planned(&self, status: SqpStatus) -> Planned {
+            Planned {
+                gait: self.gait.clone(),
+                log: Vec::new(),
+                status,
+                seconds: 0.0,
+                worst_rows: Vec::new(),
+            }
+        }
+    }
+
+    impl StagePlanner for VerifiedButUnconverged {
+        type Error = ();
+        fn seeded(&mut self, speed: f64) -> Result<Planned, ()> {
+            self.seeded.push(speed);
+            Ok(self.planned(SqpStatus::NumericalFailure))
+        }
+        fn warm_started(
+            &mut self,
+            _speed: f64,
+            _from: &Gait,
+            _max_iterations: usize,
+        ) -> Result<Result<Planned, PlannerError>, ()> {
+            Ok(Ok(self.planned(SqpStatus::Converged)))
+        }
+    }
+
+    /// A verified seed plan anchors the continuation even though the SQP did not call it
+    /// converged: 0.3 m/s is reached from it through 0.25, and the seed is planned once.
+    #[test]
+    fn a_verified_unconverged_seed_plan_anchors_the_continuation() {
+        let mut gait = Gait::from_json(include_str!("../../../gaits/p1-planar7-v0.20.json"))
+            .expect("P1 reads");
+        gait.verification = Some(gaitlab_sim::files::gait::VerificationRecord {
+            verified: true,
+            failed: Vec::new(),
+        });
+        let mut planner = VerifiedButUnconverged {
+            gait: gait.clone(),
+            seeded: Vec::new(),
+        };
+        let stages = plan_from_seed(&mut planner, 0.3, 40, SeedContinuation::default()).unwrap();
+        assert_eq!(planner.seeded, vec![0.2]);
+        let route: Vec<(f64, Option<f64>)> = stages.iter().map(|s| (s.speed, s.from)).collect();
+        assert_eq!(
+            route,
+            vec![(0.2, None), (0.25, Some(0.2)), (0.3, Some(0.25))]
+        );
+        // Unverified, the same seed plan is no anchor: 0.3 is planned from its own seed.
+        gait.verification = None;
+        let mut planner = VerifiedButUnconverged {
+            gait,
+            seeded: Vec::new(),
+        };
+        let stages = plan_from_seed(&mut planner, 0.3, 40, SeedContinuation::default()).unwrap();
+        assert_eq!(planner.seeded, vec![0.2, 0.3]);
+        assert!(!stages[0].kept);
     }
 }
