@@ -12,6 +12,7 @@ use super::plan::{
     check, from_p1_if_the_seed_fails, plan_from_seed, plan_gait, scaled_defaults_text, PlanRequest,
     SeedContinuation,
 };
+use super::verify::POINCARE_STEP;
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
 use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
@@ -441,7 +442,7 @@ fn describe(gait: &Gait, no_stability: bool) -> (VerificationRecord, Option<f64>
     let rho = lyapunov_ratio(gait, &base, &RatioOptions::default())
         .ok()
         .map(|r| r.rho);
-    let radius = poincare(gait, &walk_options(&base), 1e-6)
+    let radius = poincare(gait, &walk_options(&base), POINCARE_STEP)
         .ok()
         .map(|p| p.spectral_radius);
     (with_stability(verification, radius), rho, radius)

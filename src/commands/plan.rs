@@ -15,6 +15,7 @@ use gaitlab_sim::files::gait::{Gait, PlannerRecord};
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 
+use super::verify::POINCARE_STEP;
 use super::SHIPPED_P1;
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
@@ -447,9 +448,6 @@ fn shortfall(planned: &Planned) -> Option<Shortfall> {
         .map_or(f64::INFINITY, |p| p.spectral_radius);
     (radius >= 1.0).then_some(Shortfall::Unstable(radius))
 }
-
-/// The central-difference step of the Poincaré map (as `verify --stability`).
-const POINCARE_STEP: f64 = 1e-6;
 
 /// The seed's stages, or, when their last plan for a robot other than planar7 did not converge,
 /// verify or reach a stable orbit, the plan warm-started from the built-in P1 if that one does

@@ -10,13 +10,11 @@ use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::topology::PerDomain;
 
 use super::load_gait;
+use super::verify::POINCARE_STEP;
 use crate::cli::{StabilityCommand, SweepArgs};
 use crate::error::CliError;
 use crate::figures::{sweep, SweepPoint};
 use crate::files::{refuse_output_equal_input, write_atomic};
-
-/// The central-difference step of the Poincaré map (as `verify --stability`).
-const POINCARE_STEP: f64 = 1e-6;
 
 /// `gaitlab stability …`.
 pub fn run(command: &StabilityCommand) -> Result<i32, CliError> {

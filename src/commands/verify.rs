@@ -24,7 +24,7 @@ pub const VERIFY_SCHEMA: &str = "gaitlab.verify/1";
 
 /// Perturbation of the Poincaré map's central differences: large against the integrator's
 /// error (rtol 1e-9), small against the map's curvature.
-const POINCARE_STEP: f64 = 1e-6;
+pub const POINCARE_STEP: f64 = 1e-6;
 /// Initial deviation (section norm) and steps of the measured contraction: small enough that
 /// the deviation stays in the linear range of the step-to-step map.
 const CONTRACTION_ERROR: f64 = 1e-5;
