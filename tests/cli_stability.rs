@@ -30,7 +30,7 @@ fn a_sweep_matches_verify_at_each_gain() {
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
-        Some("kp,kd,spectral_radius,rho_cert,rho_paper")
+        Some("kp,kd,spectral_radius,rho_cert,rho_chain,rho_paper")
     );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
@@ -43,9 +43,12 @@ fn a_sweep_matches_verify_at_each_gain() {
         &svg[..200]
     );
     for row in &rows {
-        let (kp, kd, radius, rho_cert, rho) = (row[0], row[1], row[2], row[3], row[4]);
+        let (kp, kd, radius, rho_cert, rho_chain, rho) =
+            (row[0], row[1], row[2], row[3], row[4], row[5]);
         assert!(radius > 0.0 && radius < 1.0, "{row:?}");
         assert!(rho_cert >= radius * radius && rho_cert < 1.0, "{row:?}");
+        // The chain bounds the same step's fall stage by stage: never below the floor.
+        assert!(rho_chain >= radius * radius && rho_chain < 1.0, "{row:?}");
         assert!(
             rho > 1.0,
             "the paper's ρ at these gains stays above 1: {row:?}"
@@ -74,6 +77,10 @@ fn a_sweep_matches_verify_at_each_gain() {
         assert!(same(
             rho_cert,
             stability["certificate"]["rho_cert"].as_f64().unwrap()
+        ));
+        assert!(same(
+            rho_chain,
+            stability["chain"]["rho_chain"].as_f64().unwrap()
         ));
         assert!(same(rho, stability["ratio"]["rho"].as_f64().unwrap()));
     }

@@ -2,8 +2,9 @@
 //! `--stability` the eigenvalues of its step-to-step map.
 
 use gaitlab_sim::analysis::stability::{
-    lyapunov_constants, lyapunov_ratio, measured_contraction, observed_radius, poincare_jacobian,
-    step_certificate, PoincareReport, RatioOptions, RatioReport, OBSERVED_TOLERANCE,
+    lyapunov_constants, lyapunov_ratio, measured_contraction, observed_radius, phase_chain,
+    stage_maps, step_certificate, PoincareReport, RatioOptions, RatioReport, StageMaps,
+    OBSERVED_TOLERANCE,
 };
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::control::controller::Gains;
@@ -114,9 +115,10 @@ pub fn stability_report(
         }
     };
     let walk = walk_options(base);
-    let map = poincare_jacobian(gait, &walk, POINCARE_STEP)
+    let maps = stage_maps(gait, &walk, POINCARE_STEP)
         .map_err(|e| CliError::Failed(format!("step-to-step map: {e}")))?;
-    let p = PoincareReport::of(&map, POINCARE_STEP);
+    let map = &maps.step;
+    let p = PoincareReport::of(map, POINCARE_STEP);
     print_poincare(&p);
     // The paper's minimum-norm torques: a torque QP can become infeasible off the orbit.
     let contraction = measured_contraction(gait, base, CONTRACTION_ERROR, CONTRACTION_STEPS)
@@ -139,12 +141,14 @@ pub fn stability_report(
             .as_ref()
             .map_or(String::new(), |why| format!(" (then the perturbed walk stopped: {why})"))
     );
-    let certificate = certificate_report(gait, &walk, &map, p.spectral_radius)?;
+    let certificate = certificate_report(gait, &walk, map, p.spectral_radius)?;
+    let chain = chain_report(&maps);
     Ok(json!({
         "lyapunov": lyapunov,
         "ratio": ratio,
         "poincare": p,
         "certificate": certificate,
+        "chain": chain,
         "contraction": {
             "initial_error": CONTRACTION_ERROR,
             "deviations": contraction.deviations,
@@ -210,6 +214,37 @@ fn certificate_report(
     let mut value = serde_json::to_value(&c).expect("a certificate serializes");
     value["observed"] = serde_json::to_value(&observed).expect("serializes");
     Ok(value)
+}
+
+/// The paper's three-phase chain of (A3) with P_F, P_U, P̃_O from the periodic Stein equations
+/// (decision 044), printed; as JSON.
+fn chain_report(maps: &StageMaps) -> serde_json::Value {
+    let Some(c) = phase_chain(maps) else {
+        println!(
+            "three-phase chain of (A3): none (the map is not stable, or P is worse conditioned than 1e12 at every β)"
+        );
+        return serde_json::Value::Null;
+    };
+    let [f, u, o] = c.euclidean_gains;
+    println!(
+        "three-phase chain of (A3), total derivatives on the states walks reach (UA: 12 of 13 directions, the 13th at {:.0e} of the rest; OA with the foothold; K_OF K_UO K_FU = Φ to {:.0e}): \
+         Euclidean gains ‖K_FU‖ = {f:.3e}, ‖K_UO‖ = {u:.3e}, ‖K_OF‖ = {o:.3e} (product² {:.3e})",
+        maps.ua_gap,
+        maps.composition,
+        (f * u * o).powi(2)
+    );
+    let [g1, g2, g3] = c.stage_ratios;
+    println!(
+        "  P_F, P_U, P̃_O from the periodic Stein equations (β = {:.4}, cond ≤ {:.2e}, residual {:.1e}): \
+         γ² = {g1:.4e}, {g2:.4e}, {g3:.4e}; ρ_chain = {:.4e} (P_F alone on the step: {:.4e}): (A3) {}",
+        c.beta,
+        c.conditions.iter().copied().fold(0.0, f64::max),
+        c.stein_residual,
+        c.rho_chain,
+        c.rho_step,
+        if c.certified { "holds to first order" } else { "not certified" }
+    );
+    serde_json::to_value(&c).expect("a chain serializes")
 }
 
 /// The Poincaré map's spectral radius of a [`stability_report`].

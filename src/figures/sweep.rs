@@ -12,6 +12,8 @@ pub struct SweepPoint {
     pub radius: f64,
     /// The certificate's ρ_cert (none when the map is not stable).
     pub rho_cert: Option<f64>,
+    /// The three-phase chain's ρ_chain (none when no chain certificate was found).
+    pub rho_chain: Option<f64>,
     /// The paper-literal ρ of Eq. 44 (none when it could not be estimated).
     pub rho_paper: Option<f64>,
 }

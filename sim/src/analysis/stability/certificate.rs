@@ -12,7 +12,7 @@
 //! The certificate is first order: [`observed_radius`] measures how far from the orbit perturbed
 //! walks keep V_F(k+1)/V_F(k) ≤ ρ_cert.
 //!
-//! The per-phase chain with P_F, P_U, P̃_O chosen jointly (an SDP over three LMIs) is not computed.
+//! The per-phase chain with P_F, P_U, P̃_O is [`phase_chain`](super::phase_chain).
 
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
@@ -43,11 +43,11 @@ pub struct StepCertificate {
 
 /// The P-solutions worse conditioned than this are not used (the Stein equation's solution
 /// grows without bound as γ approaches the spectral radius).
-const MAX_CONDITION: f64 = 1e12;
+pub(super) const MAX_CONDITION: f64 = 1e12;
 
 /// The fractions s of the way from r to 1 at which γ = r + s (1 − r) is tried when γ = r √2
 /// is not below 1.
-const GAMMA_STEPS: [f64; 9] = [1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 0.6, 0.9];
+pub(super) const GAMMA_STEPS: [f64; 9] = [1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 0.6, 0.9];
 
 /// The certificate keeps this factor over the floor r² (γ = r √MARGIN): with γ at r, V_F falls
 /// at exactly ρ_cert along the dominant mode, and the linearization's own error (the walk's
@@ -70,33 +70,45 @@ pub fn stein(a: &DMatrix<f64>, q: &DMatrix<f64>) -> Option<DMatrix<f64>> {
 
 /// maxₓ (xᵀ Φᵀ P Φ x)/(xᵀ P x) for P positive definite; `None` when P is not.
 pub fn quadratic_ratio(phi: &DMatrix<f64>, p: &DMatrix<f64>) -> Option<f64> {
-    let l = p.clone().cholesky()?.l();
-    let l_inv = l.clone().try_inverse()?;
-    let m = &l_inv * phi.transpose() * p * phi * l_inv.transpose();
+    quadratic_gain(phi, p, p)
+}
+
+/// maxₓ (xᵀ Kᵀ P_to K x)/(xᵀ P_from x) for a map K from P_from's space to P_to's (K may be
+/// rectangular): the largest eigenvalue of L⁻¹ Kᵀ P_to K L⁻ᵀ with P_from = L Lᵀ; `None` when
+/// P_from is not positive definite.
+pub fn quadratic_gain(k: &DMatrix<f64>, p_from: &DMatrix<f64>, p_to: &DMatrix<f64>) -> Option<f64> {
+    let l = p_from.clone().cholesky()?.l();
+    let l_inv = l.try_inverse()?;
+    let m = &l_inv * k.transpose() * p_to * k * l_inv.transpose();
     let m = (&m + m.transpose()) * 0.5;
     Some(m.symmetric_eigenvalues().max())
 }
 
-/// The quadratic certificate for the map `phi` whose spectral radius is `radius`, from γ = r √2
-/// (ρ_cert about twice the floor, see [`MARGIN`]), or the best over a grid of γ in (r, 1) when
-/// r √2 ≥ 1; `None` when the map is not stable (no P exists).
-pub fn step_certificate(phi: &DMatrix<f64>, radius: f64) -> Option<StepCertificate> {
+/// The Stein scales γ tried for a map of spectral radius r < 1: γ = r √[`MARGIN`] when that is
+/// below 1, else a grid in (r, 1).
+pub(super) fn gamma_candidates(radius: f64) -> Vec<f64> {
     if radius >= 1.0 {
-        return None;
+        return Vec::new();
     }
-    let n = phi.nrows();
-    let identity = DMatrix::<f64>::identity(n, n);
-    let mut best: Option<StepCertificate> = None;
     let with_margin = radius * MARGIN.sqrt();
-    let gammas: Vec<f64> = if with_margin < 1.0 {
+    if with_margin < 1.0 {
         vec![with_margin]
     } else {
         GAMMA_STEPS
             .iter()
             .map(|s| radius + s * (1.0 - radius))
             .collect()
-    };
-    for gamma in gammas {
+    }
+}
+
+/// The quadratic certificate for the map `phi` whose spectral radius is `radius`, from γ = r √2
+/// (ρ_cert about twice the floor, see [`MARGIN`]), or the best over a grid of γ in (r, 1) when
+/// r √2 ≥ 1; `None` when the map is not stable (no P exists).
+pub fn step_certificate(phi: &DMatrix<f64>, radius: f64) -> Option<StepCertificate> {
+    let n = phi.nrows();
+    let identity = DMatrix::<f64>::identity(n, n);
+    let mut best: Option<StepCertificate> = None;
+    for gamma in gamma_candidates(radius) {
         let a = phi / gamma;
         let Some(p) = stein(&a, &identity) else {
             continue;

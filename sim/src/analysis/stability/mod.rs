@@ -4,21 +4,25 @@
 //! contraction.
 
 mod certificate;
+mod chain;
 mod lyapunov;
 mod poincare;
 mod ratio;
+mod section;
 mod switching;
 
 pub use certificate::{
-    observed_radius, quadratic_ratio, stein, step_certificate, ObservedRadius, StepCertificate,
-    OBSERVED_TOLERANCE,
+    observed_radius, quadratic_gain, quadratic_ratio, stein, step_certificate, ObservedRadius,
+    StepCertificate, OBSERVED_TOLERANCE,
 };
+pub use chain::{phase_chain, PhaseChain};
 pub use lyapunov::{lyapunov, lyapunov_constants, LyapunovConstants};
 pub use poincare::{
-    deviation_sequence, measured_contraction, poincare, poincare_jacobian, start_coordinates,
-    Contraction, DeviationSequence, PoincareReport, SECTION_DIM,
+    deviation_sequence, measured_contraction, phase_map, poincare, poincare_jacobian, stage_maps,
+    start_coordinates, Contraction, DeviationSequence, PoincareReport, StageMaps, SECTION_DIM,
 };
 pub use ratio::{decay, lyapunov_ratio, RatioOptions, RatioReport, SwitchEstimate};
+pub use section::{entry, step_sections, Section};
 pub use switching::{error_coordinates, ErrorFrame, SwitchLinearization};
 
 use crate::error::SimError;
@@ -63,6 +67,9 @@ pub enum StabilityError {
     /// The error coordinates of `from` do not chart its state at the switch (singular ∂x/∂z).
     #[error("the errors of {from} are not a chart of its state at the switch (singular ∂x/∂z)")]
     NotAChart { from: Domain },
+    /// The walks from FA's section do not span `domain`'s section (a singular phase map).
+    #[error("the walks from FA's section do not span the section at the start of {domain}")]
+    NotReached { domain: Domain },
     /// The reset map at the end of `from` failed on a perturbed state.
     #[error("switch at the end of {from}: {source}")]
     Switch {

@@ -1,17 +1,15 @@
 //! The numerically linearized step-to-step (Poincaré) map of a gait's orbit, its eigenvalues, and
 //! the measured step-to-step contraction of a deviation (SPEC §6).
 //!
-//! The section is the start of FA. Its coordinates are the state relative to the stance toe (x_b
-//! measured from it), as deviations from the nominal state in the tangent space of FA's held
-//! contacts, δq = N a and δq̇ = N b with N (9×6) an orthonormal basis of the null space of
-//! J_FA(q₀), and the global-position error at the section, e = x_b − x_d(t), because x_d(t) is
-//! global. Where the footholds lie along the track is left out: a walk shifted along the track
-//! by δ and in time by δ/v is the same walk (measured: a torso perturbation of 1e-5 rad leaves the
-//! footholds 1.1e-5 m and the step times 5.6e-5 s shifted for good, with every other deviation
-//! decaying), so that shift is a neutral mode (eigenvalue 1) of every gait of this controller
-//! and says nothing about its stability. The map is 13×13, (a, b, e) at step k ↦ (a, b, e) at
-//! step k + 1, by central differences of two-step simulations (the second step's first sample
-//! is the state after the toe strike), 26 of them.
+//! The section is the start of FA, in the coordinates of [`Section`]: tangent deviations of the
+//! state relative to the stance toe and the global-position error (13). Where the footholds lie
+//! along the track is left out: a walk shifted along the track by δ and in time by δ/v is the
+//! same walk (measured: a torso perturbation of 1e-5 rad leaves the footholds 1.1e-5 m and the
+//! step times 5.6e-5 s shifted for good, with every other deviation decaying), so that shift is a
+//! neutral mode (eigenvalue 1) of every gait of this controller and says nothing about its
+//! stability. The map is 13×13, (a, b, e) at step k ↦ (a, b, e) at step k + 1, by central
+//! differences of 26 one-step walks; the same walks, read at the starts of UA and OA, give the
+//! three phase maps whose product it is ([`stage_maps`]).
 //!
 //! Measured on the shipped P1 gait: before the simulator put the landing foot on the ground, a
 //! foot landing up to 0.1 mm off stayed held there, and the tracking errors grew ×1.76 per step;
@@ -22,14 +20,11 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::switching::tangent_basis;
+use super::section::{entry, step_sections, walk_one_step, Section};
 use super::StabilityError;
 use crate::files::gait::Gait;
-use crate::hybrid::{simulate, InitialCondition, SimOptions, Termination};
-use crate::model::kinematics::Kinematics;
-use crate::model::reset::project_onto_held;
+use crate::hybrid::{simulate, SimOptions, Termination};
 use crate::topology::Domain;
-use crate::topology::{ContactPoint, VectorQ};
 
 /// Size of the section's coordinates: 6 + 6 tangent components and the time.
 pub const SECTION_DIM: usize = 13;
@@ -45,117 +40,55 @@ pub struct PoincareReport {
     pub stable: bool,
 }
 
-/// The initial condition at tangent deviations (δq, δq̇) and global-position error `e`: the
-/// nominal state, on the nominal foothold, at the time when x_d is e behind it. The velocity is
-/// projected onto FA's contacts at the perturbed configuration: N b alone would leave
-/// J(q + δq) q̇ = J'(q)[δq] q̇, first order in δq, and the foot would slide.
-pub(super) fn start(
-    gait: &Gait,
-    dq_pos: &DVector<f64>,
-    dq_vel: &DVector<f64>,
-    e: f64,
-) -> Result<InitialCondition, StabilityError> {
-    let (q0, dq0) = gait.initial();
-    let q = q0 + VectorQ::from_column_slice(dq_pos.as_slice());
-    let dq = project_onto_held(
-        &gait.robot,
-        Domain::FA,
-        &q,
-        &(dq0 + VectorQ::from_column_slice(dq_vel.as_slice())),
-    )
-    .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
-    Ok(InitialCondition {
-        t: -e / gait.speed,
-        q,
-        dq,
-        domain: Domain::FA,
-    })
+/// The linearized maps of one step and of its three phases, each in its sections' coordinates
+/// ([`Section`]): K_FU (13×13, rank 12) from FA's start to UA's, K_UO (12×13) from UA's to OA's, K_OF
+/// (13×12) from OA's to the next FA's, and the step-to-step map Φ (13×13). They are total
+/// derivatives: each walk finds its own switching times, so the guards' timing is in them.
+#[derive(Clone, Debug)]
+pub struct StageMaps {
+    pub fa_ua: DMatrix<f64>,
+    pub ua_oa: DMatrix<f64>,
+    pub oa_fa: DMatrix<f64>,
+    pub step: DMatrix<f64>,
+    /// σ_min/σ_next of K_FU: the direction of UA's coordinates no walk reaches (FA's guard, the
+    /// heel's normal force reaching zero, is one scalar condition), against the others (≪ 1).
+    pub ua_gap: f64,
+    /// ‖K_OF K_UO K_FU − Φ‖/‖Φ‖: zero when UA's and OA's coordinates (the foothold among them)
+    /// hold all a walk carries from one section to the next.
+    pub composition: f64,
 }
 
-/// [`start`] at the section-basis perturbation z = (a, b, e): δq = N a, δq̇ = N b.
-pub(super) fn start_at(
-    gait: &Gait,
-    basis: &DMatrix<f64>,
-    z: &DVector<f64>,
-) -> Result<InitialCondition, StabilityError> {
-    start(
-        gait,
-        &(basis * z.rows(0, 6)),
-        &(basis * z.rows(6, 6)),
-        z[12],
-    )
-}
-
-/// Section coordinates (N ᵀ q_rel, N ᵀ q̇, e) of a start-of-FA state at time t, with q_rel the
-/// configuration whose x_b is measured from the stance toe.
-fn section(gait: &Gait, basis: &DMatrix<f64>, q: &VectorQ, dq: &VectorQ, t: f64) -> DVector<f64> {
-    let kin = Kinematics::new(&gait.robot, q, dq);
-    let toe = kin.contact(&gait.robot, ContactPoint::StToe).p.x;
-    let mut rel = *q;
-    rel[0] -= toe;
-    let mut out = DVector::zeros(SECTION_DIM);
-    out.rows_mut(0, 6)
-        .copy_from(&(basis.transpose() * DVector::from_column_slice(rel.as_slice())));
-    out.rows_mut(6, 6)
-        .copy_from(&(basis.transpose() * DVector::from_column_slice(dq.as_slice())));
-    out[12] = q[0] - gait.desired_position(t).x;
-    out
-}
-
-/// The section coordinates after one step from the perturbed start `z` (dim 13).
-fn step_map(
+/// The readings at the next UA and FA sections (13 + 13, stacked) of a walk from the
+/// perturbation z of FA's section.
+fn readings(
     gait: &Gait,
     opts: &SimOptions,
-    basis: &DMatrix<f64>,
+    sections: &[Section; 3],
     z: &DVector<f64>,
 ) -> Result<DVector<f64>, StabilityError> {
-    let (q0, dq0) = gait.initial();
-    let init = start_at(gait, basis, z)?;
-    let run = simulate(
-        gait,
-        &init,
-        &SimOptions {
-            steps: 2,
-            ..opts.clone()
-        },
-    );
-    let next = run
-        .trace
+    let run = walk_one_step(gait, opts, &sections[0].start(gait, z)?);
+    let (tu, qu, dqu) = entry(gait, &run, Domain::FA)?;
+    let (tf, qf, dqf) = entry(gait, &run, Domain::OA)?;
+    let mut out: Vec<f64> = sections[1]
+        .coordinates(gait, tu, &qu, &dqu)
         .iter()
-        .find(|r| r.step == 1 && r.domain == Domain::FA)
-        .ok_or_else(|| StabilityError::NextStepNotReached {
-            termination: run.termination.clone(),
-        })?;
-    if matches!(run.termination, Termination::ModelFailure { .. }) && run.steps.len() < 2 {
-        return Err(StabilityError::NextStepNotReached {
-            termination: run.termination.clone(),
-        });
-    }
-    Ok(section(gait, basis, &next.q, &next.dq, next.t) - section(gait, basis, &q0, &dq0, 0.0))
+        .copied()
+        .collect();
+    out.extend(sections[0].coordinates(gait, tf, &qf, &dqf).iter());
+    Ok(DVector::from_vec(out))
 }
 
-/// The section coordinates of the start `start(z)` builds from the perturbation `z`, relative to
-/// the nominal start's.
-fn start_section(
-    gait: &Gait,
-    basis: &DMatrix<f64>,
-    z: &DVector<f64>,
-) -> Result<DVector<f64>, StabilityError> {
-    let (q0, dq0) = gait.initial();
-    let init = start_at(gait, basis, z)?;
-    Ok(section(gait, basis, &init.q, &init.dq, init.t) - section(gait, basis, &q0, &dq0, 0.0))
-}
-
-/// The 13×13 Jacobian of `f` at z = 0 by central differences with step `h`, columns in
+/// The Jacobian of `f` at z = 0 (dim `n`) by central differences with step `h`, columns in
 /// parallel and taken in order (the same bytes on any thread count).
-fn central_jacobian(
+pub(super) fn central_jacobian(
+    n: usize,
     h: f64,
     f: impl Fn(&DVector<f64>) -> Result<DVector<f64>, StabilityError> + Sync,
 ) -> Result<DMatrix<f64>, StabilityError> {
-    let columns: Vec<Result<DVector<f64>, StabilityError>> = (0..SECTION_DIM)
+    let columns: Vec<Result<DVector<f64>, StabilityError>> = (0..n)
         .into_par_iter()
         .map(|k| {
-            let mut z = DVector::zeros(SECTION_DIM);
+            let mut z = DVector::zeros(n);
             z[k] = h;
             let plus = f(&z)?;
             z[k] = -h;
@@ -163,39 +96,108 @@ fn central_jacobian(
             Ok((plus - minus) / (2.0 * h))
         })
         .collect();
-    let mut jac = DMatrix::zeros(SECTION_DIM, SECTION_DIM);
-    for (k, column) in columns.into_iter().enumerate() {
-        jac.set_column(k, &column?);
-    }
-    Ok(jac)
+    let columns = columns.into_iter().collect::<Result<Vec<_>, _>>()?;
+    Ok(DMatrix::from_columns(&columns))
+}
+
+/// ∂coordinates(start(z))/∂z at z = 0 for `section`: how the perturbations the walks start
+/// from read in the section's own coordinates.
+pub(super) fn section_start_coordinates(
+    gait: &Gait,
+    section: &Section,
+    h: f64,
+) -> Result<DMatrix<f64>, StabilityError> {
+    central_jacobian(section.dim(), h, |z| {
+        let init = section.start(gait, z)?;
+        Ok(section.coordinates(gait, init.t, &init.q, &init.dq))
+    })
+}
+
+/// The step's and its phases' maps at the nominal orbit, by central differences with step `h`.
+/// Φ and K_FU come from 26 one-step walks from FA's section, read at the next FA's and at UA's;
+/// K_UO and K_OF from walks started at UA's and OA's own sections ([`phase_map`]), so that
+/// K_OF K_UO K_FU = Φ is a check, not an identity. The walks start from perturbations z whose
+/// section coordinates differ from z to first order (the velocity is projected onto the contacts
+/// at the perturbed configuration: ∂section(start(z))/∂z =: C has off-diagonal entries up to 3.8
+/// on P1), so each map is the readings' Jacobian times C⁻¹ of its own section. The UA starts a
+/// walk reaches satisfy FA's guard, so K_FU has rank 12 in UA's 13 coordinates; K_UO is kept on
+/// that range (a UA start off the guard is no walk's state).
+pub fn stage_maps(gait: &Gait, opts: &SimOptions, h: f64) -> Result<StageMaps, StabilityError> {
+    let sections = step_sections(gait, opts)?;
+    let n = sections[0].dim();
+    let read = central_jacobian(n, h, |z| readings(gait, opts, &sections, z))?;
+    let before = section_start_coordinates(gait, &sections[0], h)?;
+    let inverse = before
+        .try_inverse()
+        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
+    let nu = sections[1].dim();
+    let fa_ua = read.rows(0, nu) * &inverse;
+    let step = read.rows(nu, n) * inverse;
+    let svd = fa_ua.clone().svd(true, false);
+    let u = svd
+        .u
+        .ok_or(StabilityError::NotReached { domain: Domain::UA })?;
+    let sigma = &svd.singular_values;
+    let mut order: Vec<usize> = (0..sigma.len()).collect();
+    order.sort_by(|&i, &j| sigma[j].total_cmp(&sigma[i]));
+    let (last, kept) = order
+        .split_last()
+        .ok_or(StabilityError::NotReached { domain: Domain::UA })?;
+    let reached = DMatrix::from_columns(&kept.iter().map(|&k| u.column(k)).collect::<Vec<_>>());
+    let projector = &reached * reached.transpose();
+    let ua_oa = phase_map(gait, opts, &sections, 1, h)? * projector;
+    let oa_fa = phase_map(gait, opts, &sections, 2, h)?;
+    let composition = (&oa_fa * &ua_oa * &fa_ua - &step).norm() / step.norm();
+    Ok(StageMaps {
+        ua_gap: sigma[*last] / sigma[*kept.last().unwrap_or(last)],
+        fa_ua,
+        ua_oa,
+        oa_fa,
+        step,
+        composition,
+    })
+}
+
+/// The map of the phase that starts at `sections[k]` (k = 0, 1, 2 for FA, UA, OA) from walks
+/// started at that section's own perturbations, by central differences with step `h`: the next
+/// section's readings' Jacobian times the inverse of the start's ([`stage_maps`] reads all
+/// three from walks started at FA instead). A UA start off FA's guard is a state no walk
+/// reaches, so K_UO agrees with this map on the directions K_FU reaches.
+pub fn phase_map(
+    gait: &Gait,
+    opts: &SimOptions,
+    sections: &[Section; 3],
+    k: usize,
+    h: f64,
+) -> Result<DMatrix<f64>, StabilityError> {
+    let (from, to) = (&sections[k], &sections[(k + 1) % 3]);
+    let read = central_jacobian(from.dim(), h, |z| {
+        let run = walk_one_step(gait, opts, &from.start(gait, z)?);
+        let (t, q, dq) = entry(gait, &run, from.domain)?;
+        Ok(to.coordinates(gait, t, &q, &dq))
+    })?;
+    let before = section_start_coordinates(gait, from, h)?;
+    let inverse = before
+        .try_inverse()
+        .ok_or(StabilityError::SingularContacts {
+            domain: from.domain,
+        })?;
+    Ok(read * inverse)
 }
 
 /// The 13×13 Jacobian of the step-to-step map at the nominal start in section coordinates on
-/// both sides, by central differences with step `h`: the walks start from perturbations z, whose
-/// section coordinates differ from z to first order (the velocity is projected onto the
-/// contacts at the perturbed configuration: ∂section(start(z))/∂z has off-diagonal entries up
-/// to 3.8 on P1), so the map is ∂section(next)/∂z · (∂section(start(z))/∂z)⁻¹.
+/// both sides, by central differences with step `h` ([`stage_maps`]'s Φ).
 pub fn poincare_jacobian(
     gait: &Gait,
     opts: &SimOptions,
     h: f64,
 ) -> Result<DMatrix<f64>, StabilityError> {
-    let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, Domain::FA, &q0);
-    let after = central_jacobian(h, |z| step_map(gait, opts, &basis, z))?;
-    let before = start_coordinates(gait, h)?;
-    let inverse = before
-        .try_inverse()
-        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
-    Ok(after * inverse)
+    Ok(stage_maps(gait, opts, h)?.step)
 }
 
-/// ∂section(start(z))/∂z at z = 0 (13×13): how the perturbations the walks start from read in
-/// the section's coordinates.
+/// ∂section(start(z))/∂z at z = 0 (13×13) for FA's section.
 pub fn start_coordinates(gait: &Gait, h: f64) -> Result<DMatrix<f64>, StabilityError> {
-    let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, Domain::FA, &q0);
-    central_jacobian(h, |z| start_section(gait, &basis, z))
+    section_start_coordinates(gait, &Section::of_gait(gait), h)
 }
 
 /// Eigenvalues of the linearized map; stable when all lie inside the unit circle.
@@ -270,14 +272,13 @@ pub fn deviation_sequence(
     z: &DVector<f64>,
     steps: usize,
 ) -> Result<DeviationSequence, StabilityError> {
-    let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, Domain::FA, &q0);
+    let section = Section::of_gait(gait);
     let (nominal, nominal_stop) =
-        step_sections(gait, opts, &basis, &DVector::zeros(SECTION_DIM), steps)?;
+        walk_sections(gait, opts, &section, &DVector::zeros(SECTION_DIM), steps)?;
     if let Some(termination) = nominal_stop {
         return Err(StabilityError::NominalWalkStopped { termination });
     }
-    let (perturbed, stopped) = step_sections(gait, opts, &basis, z, steps)?;
+    let (perturbed, stopped) = walk_sections(gait, opts, &section, z, steps)?;
     Ok(DeviationSequence {
         deviations: nominal.iter().zip(&perturbed).map(|(a, b)| b - a).collect(),
         stopped: stopped.map(|t| t.to_string()),
@@ -286,14 +287,14 @@ pub fn deviation_sequence(
 
 /// The section at the start of each step a walk from perturbation `z` reached, and why it
 /// stopped short of `steps` steps.
-fn step_sections(
+fn walk_sections(
     gait: &Gait,
     opts: &SimOptions,
-    basis: &DMatrix<f64>,
+    section: &Section,
     z: &DVector<f64>,
     steps: usize,
 ) -> Result<(Vec<DVector<f64>>, Option<Termination>), StabilityError> {
-    let init = start_at(gait, basis, z)?;
+    let init = section.start(gait, z)?;
     let run = simulate(
         gait,
         &init,
@@ -309,7 +310,7 @@ fn step_sections(
             .iter()
             .find(|r| r.step == k && r.domain == Domain::FA)
         {
-            Some(row) => sections.push(section(gait, basis, &row.q, &row.dq, row.t)),
+            Some(row) => sections.push(section.coordinates(gait, row.t, &row.q, &row.dq)),
             None => return Ok((sections, Some(run.termination))),
         }
     }

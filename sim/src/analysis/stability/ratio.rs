@@ -37,8 +37,8 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::lyapunov::{lyapunov_constants, LyapunovConstants};
-use super::poincare::start_at;
-use super::switching::{error_coordinates, tangent_basis, ErrorFrame, SwitchLinearization};
+use super::section::Section;
+use super::switching::{error_coordinates, ErrorFrame, SwitchLinearization};
 use super::StabilityError;
 use crate::control::outputs::output_kinds;
 use crate::files::gait::Gait;
@@ -193,12 +193,12 @@ fn measure_sample(
     gait: &Gait,
     frame: &ErrorFrame,
     lins: &[SwitchLinearization],
-    basis: &nalgebra::DMatrix<f64>,
+    section: &Section,
     walk: &SimOptions,
     sample: usize,
     z: &DVector<f64>,
 ) -> Result<SampleMeasure, StabilityError> {
-    let init = start_at(gait, basis, z)?;
+    let init = section.start(gait, z)?;
     let run = simulate(gait, &init, walk);
     let cross = crossings(gait, &run).map_err(|e| StabilityError::Sample {
         sample,
@@ -327,8 +327,7 @@ fn sample_maxima(
     walk: &SimOptions,
     ro: &RatioOptions,
 ) -> Result<SampleMeasure, StabilityError> {
-    let (q0, _) = gait.initial();
-    let basis = tangent_basis(gait, Domain::FA, &q0);
+    let section = Section::of_gait(gait);
     let mut rng = ChaCha8Rng::seed_from_u64(ro.seed);
     let directions: Vec<DVector<f64>> = (0..ro.samples)
         .map(|_| {
@@ -338,7 +337,7 @@ fn sample_maxima(
     let measured: Vec<Result<SampleMeasure, StabilityError>> = directions
         .par_iter()
         .enumerate()
-        .map(|(sample, z)| measure_sample(gait, frame, lins, &basis, walk, sample, z))
+        .map(|(sample, z)| measure_sample(gait, frame, lins, &section, walk, sample, z))
         .collect();
     let mut worst = SampleMeasure {
         ratio: [0.0; 3],

@@ -177,7 +177,7 @@ fn swing_heel_x(gait: &Gait, q: &VectorQ) -> f64 {
 
 /// OA's configurations with the swing heel anywhere on the ground: the null space (9 × 6) of
 /// the st toe's x, z rows and the sw heel's z row.
-fn oa_sliding_basis(gait: &Gait, q: &VectorQ) -> DMatrix<f64> {
+pub(super) fn oa_sliding_basis(gait: &Gait, q: &VectorQ) -> DMatrix<f64> {
     let kin = Kinematics::new(&gait.robot, q, &VectorQ::zeros());
     let toe = kin.contact(&gait.robot, ContactPoint::StToe).J;
     let heel = kin.contact(&gait.robot, ContactPoint::SwHeel).J;
