@@ -138,6 +138,28 @@ fn simulate_ends_with_the_stability_report() {
     assert!(rho_cert >= cert["floor"].as_f64().unwrap(), "{cert}");
     assert!((cert["floor"].as_f64().unwrap() - radius * radius).abs() < 1e-12 * radius);
     assert!(cert["observed"]["radius"].as_f64().unwrap() > 0.0, "{cert}");
+    // The three-phase chain: three stage ratios whose product is ρ_chain, at or above what P_F
+    // certifies for the whole step and the floor, below 1, seen to hold on perturbed walks.
+    let chain = &v["stability"]["chain"];
+    let stages: Vec<f64> = chain["stage_ratios"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g.as_f64().unwrap())
+        .collect();
+    let rho_chain = chain["rho_chain"].as_f64().unwrap();
+    assert_eq!(stages.len(), 3);
+    assert!((stages.iter().product::<f64>() - rho_chain).abs() <= 1e-12 * rho_chain);
+    assert!(
+        rho_chain >= chain["rho_step"].as_f64().unwrap() * (1.0 - 1e-9),
+        "{chain}"
+    );
+    assert!(chain["rho_step"].as_f64().unwrap() >= radius * radius * (1.0 - 1e-9));
+    assert!(rho_chain < 1.0 && chain["certified"] == true, "{chain}");
+    assert!(
+        chain["observed"]["radius"].as_f64().unwrap() > 0.0,
+        "{chain}"
+    );
     assert_eq!(v["stability"]["lyapunov"].as_array().unwrap().len(), 3);
     // The Lyapunov ratio of Eq. (44) with its ingredients.
     let ratio = &v["stability"]["ratio"];

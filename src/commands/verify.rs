@@ -2,9 +2,9 @@
 //! `--stability` the eigenvalues of its step-to-step map.
 
 use gaitlab_sim::analysis::stability::{
-    lyapunov_constants, lyapunov_ratio, measured_contraction, observed_radius, phase_chain,
-    stage_maps, step_certificate, PoincareReport, RatioOptions, RatioReport, StageMaps,
-    OBSERVED_TOLERANCE,
+    lyapunov_constants, lyapunov_ratio, measured_contraction, observed_radius, observed_radius_of,
+    phase_chain, stage_maps, step_certificate, ObservedRadius, PoincareReport, RatioOptions,
+    RatioReport, StageMaps, OBSERVED_TOLERANCE,
 };
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyReport, VerifyTolerances};
 use gaitlab_sim::control::controller::Gains;
@@ -142,7 +142,7 @@ pub fn stability_report(
             .map_or(String::new(), |why| format!(" (then the perturbed walk stopped: {why})"))
     );
     let certificate = certificate_report(gait, &walk, map, p.spectral_radius)?;
-    let chain = chain_report(&maps);
+    let chain = chain_report(gait, &walk, &maps, p.spectral_radius)?;
     Ok(json!({
         "lyapunov": lyapunov,
         "ratio": ratio,
@@ -185,7 +185,11 @@ fn certificate_report(
     radius: f64,
 ) -> Result<serde_json::Value, CliError> {
     let Some(c) = step_certificate(map, radius) else {
-        println!("certificate of (A3): none (the step-to-step map is not stable)");
+        println!(
+            "certificate of (A3): none: the step-to-step map's spectral radius r = {radius:.4} is not below 1, so no \
+             quadratic V_F falls over a step (the floor r² = {:.4}); the eigenvalue of largest modulus above is the mode that grows",
+            radius * radius
+        );
         return Ok(serde_json::Value::Null);
     };
     println!(
@@ -200,17 +204,7 @@ fn certificate_report(
     );
     let observed = observed_radius(gait, walk, &c)
         .map_err(|e| CliError::Failed(format!("certificate's observed radius: {e}")))?;
-    println!(
-        "  perturbed walks keep V_F(k+1) ≤ ρ_cert V_F(k) (to {:.0}%, the map's accuracy) up to a deviation of {:.0e} (worst ratio/ρ_cert by radius: {})",
-        100.0 * OBSERVED_TOLERANCE,
-        observed.radius,
-        observed
-            .worst_by_radius
-            .iter()
-            .map(|[r, w]| format!("{r:.0e}: {w:.3}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
+    print_observed("ρ_cert", &observed);
     let mut value = serde_json::to_value(&c).expect("a certificate serializes");
     value["observed"] = serde_json::to_value(&observed).expect("serializes");
     Ok(value)
@@ -218,12 +212,19 @@ fn certificate_report(
 
 /// The paper's three-phase chain of (A3) with P_F, P_U, P̃_O from the periodic Stein equations
 /// (decision 044), printed; as JSON.
-fn chain_report(maps: &StageMaps) -> serde_json::Value {
+fn chain_report(
+    gait: &Gait,
+    walk: &SimOptions,
+    maps: &StageMaps,
+    radius: f64,
+) -> Result<serde_json::Value, CliError> {
     let Some(c) = phase_chain(maps) else {
-        println!(
-            "three-phase chain of (A3): none (the map is not stable, or P is worse conditioned than 1e12 at every β)"
-        );
-        return serde_json::Value::Null;
+        if radius < 1.0 {
+            println!("three-phase chain of (A3): none (P is worse conditioned than 1e12 at every β tried)");
+        } else {
+            println!("three-phase chain of (A3): none (the product of the phase maps is Φ, whose radius is not below 1)");
+        }
+        return Ok(serde_json::Value::Null);
     };
     let [f, u, o] = c.euclidean_gains;
     println!(
@@ -244,7 +245,27 @@ fn chain_report(maps: &StageMaps) -> serde_json::Value {
         c.rho_step,
         if c.certified { "holds to first order" } else { "not certified" }
     );
-    serde_json::to_value(&c).expect("a chain serializes")
+    let observed = observed_radius_of(gait, walk, &c.p[0], c.rho_chain)
+        .map_err(|e| CliError::Failed(format!("chain's observed radius: {e}")))?;
+    print_observed("ρ_chain", &observed);
+    let mut value = serde_json::to_value(&c).expect("a chain serializes");
+    value["observed"] = serde_json::to_value(&observed).expect("serializes");
+    Ok(value)
+}
+
+/// The radius of perturbed walks that kept V_F(k+1) ≤ `rho` V_F(k), and the worst ratio by radius.
+fn print_observed(rho: &str, observed: &ObservedRadius) {
+    println!(
+        "  perturbed walks keep V_F(k+1) ≤ {rho} V_F(k) (to {:.0}%, the map's accuracy) up to a deviation of {:.0e} (worst ratio/{rho} by radius: {})",
+        100.0 * OBSERVED_TOLERANCE,
+        observed.radius,
+        observed
+            .worst_by_radius
+            .iter()
+            .map(|[r, w]| format!("{r:.0e}: {w:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
 }
 
 /// The Poincaré map's spectral radius of a [`stability_report`].

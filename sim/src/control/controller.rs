@@ -327,18 +327,23 @@ impl Controller<'_> {
     }
 }
 
-/// u = Aᵀ (A Aᵀ)⁻¹ rhs for A (N×6, full row rank; the first N rows of `A`): the minimum-norm
-/// solution of A u = rhs, and A⁻¹ rhs when N = 6. Returns u and an upper bound of the 2-norm
-/// condition number of A, √(tr G · tr G⁻¹) ≥ √(λ_max/λ_min) of G = A Aᵀ (tr G⁻¹ = ‖L⁻¹‖²_F from
-/// G's Cholesky factor L); `None` when G is not positive definite. One function per size
-/// (5: OA, 6: FA and UA), all on the stack.
+/// From this bound on A's condition number on, [`decoupled_solve_5`]/[`decoupled_solve_6`] solve
+/// by a QR of Aᵀ instead of the normal equations: these lose accuracy as ε κ², 2e-4 at κ = 1e6, and
+/// would let the singularity limit of 1e10 act from κ ≈ 1e8 on; the QR keeps ε κ.
 ///
-/// The normal equations square A's condition number (their relative error is about ε κ², so
-/// the singularity limit of 1e10 acts from κ ≈ 1e8 on). A QR of Aᵀ keeps it at ε κ, but changes
-/// the closed loop's torques by ~1e-15, and through the seed's simulated step the planner's
-/// path: P1 from its seed then converges to another optimum (cost 5 630 against 8 614) that the
-/// paper's controller cannot walk from a 5 cm error. The QR solve waits for the re-planned
-/// gaits of docs/open-problems.md ("Walkable gaits").
+/// Below it the normal equations stay: the planner's seed walks a simulated step, and the QR's
+/// ~1e-15 different torques there send P1's SQP from its seed to another optimum (cost 16 026
+/// against the shipped 15 651, measured).
+const QR_FROM_CONDITION: f64 = 1e6;
+
+/// The minimum-norm solution u of A u = rhs for A (N×6, full row rank; the first N rows of `A`),
+/// A⁻¹ rhs when N = 6, with an upper bound of A's 2-norm condition number; `None` when A is
+/// singular. One function per size (5: OA, 6: FA and UA), all on the stack.
+///
+/// First by the normal equations, u = Aᵀ (A Aᵀ)⁻¹ rhs, with the bound √(tr G · tr G⁻¹) ≥
+/// √(λ_max/λ_min) of G = A Aᵀ (tr G⁻¹ = ‖L⁻¹‖²_F from G's Cholesky factor L). Where that bound
+/// reaches [`QR_FROM_CONDITION`] or G is not positive definite, by a QR factorization Aᵀ = Q R:
+/// A = Rᵀ Qᵀ, so u = Q R⁻ᵀ rhs, with the bound ‖R‖_F ‖R⁻¹‖_F ≥ σ_max/σ_min (κ(A) = κ(R)).
 macro_rules! decoupled_solve {
     ($name:ident, $n:literal) => {
         fn $name(
@@ -346,21 +351,29 @@ macro_rules! decoupled_solve {
             rhs: &SVector<f64, MAX_OUTPUTS>,
         ) -> Option<(VectorU, f64)> {
             let a = A.fixed_rows::<$n>(0).into_owned();
-            let g = a * a.transpose();
-            let chol = g.cholesky()?;
-            let y = chol.solve(&rhs.fixed_rows::<$n>(0).into_owned());
-            let l_inv = chol
-                .l()
-                .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
-            let bound = (g.trace() * l_inv.norm_squared()).sqrt();
-            Some((
-                a.transpose() * y,
+            let b = rhs.fixed_rows::<$n>(0).into_owned();
+            let finite = |bound: f64| {
                 if bound.is_finite() {
                     bound
                 } else {
                     f64::INFINITY
-                },
-            ))
+                }
+            };
+            let g = a * a.transpose();
+            if let Some(chol) = g.cholesky() {
+                let l_inv = chol
+                    .l()
+                    .solve_lower_triangular(&SMatrix::<f64, $n, $n>::identity())?;
+                let bound = (g.trace() * l_inv.norm_squared()).sqrt();
+                if bound < QR_FROM_CONDITION {
+                    return Some((a.transpose() * chol.solve(&b), bound));
+                }
+            }
+            let qr = a.transpose().qr();
+            let (q, r) = (qr.q(), qr.r());
+            let y = r.transpose().solve_lower_triangular(&b)?;
+            let r_inv = r.solve_upper_triangular(&SMatrix::<f64, $n, $n>::identity())?;
+            Some((q * y, finite(r.norm() * r_inv.norm())))
         }
     };
 }
@@ -413,7 +426,7 @@ mod tests {
 
     #[test]
     fn the_condition_bound_covers_the_exact_condition_number() {
-        for kappa in [1.0, 10.0, 1e4, 1e6] {
+        for kappa in [1.0, 10.0, 1e4, 1e6, 1e9] {
             for rows in [5, 6] {
                 let a = with_condition(kappa, rows);
                 let rhs = SVector::<f64, MAX_OUTPUTS>::from_fn(|i, _| i as f64 - 2.0);
@@ -423,15 +436,36 @@ mod tests {
                 }
                 .unwrap();
                 let exact = decoupling_condition(&a, rows);
-                // λ_min of G = A Aᵀ carries a relative error of about ε κ(G) = ε κ².
-                let tol = 10.0 * f64::EPSILON * kappa * kappa + 1e-12;
-                assert!((exact / kappa - 1.0).abs() < tol, "{exact} vs {kappa}");
-                // tr G ≤ n λ_max and tr G⁻¹ ≤ n / λ_min, so the bound is within a factor n.
-                assert!(bound >= exact && bound <= rows as f64 * exact * (1.0 + 1e-9));
-                // u solves A u = rhs.
+                // The singular values carry a relative error of about ε κ.
+                assert!((exact / kappa - 1.0).abs() < 10.0 * f64::EPSILON * kappa + 1e-12);
+                // Below QR_FROM_CONDITION (the bound is within a factor n of κ) the normal
+                // equations, accurate to ε κ²; above it the QR, accurate to ε κ: at κ = 1e9 the
+                // normal equations would leave a residual of order 1.
+                let normal = kappa * (rows as f64) < QR_FROM_CONDITION;
+                let tol = 10.0 * f64::EPSILON * if normal { kappa * kappa } else { kappa } + 1e-12;
+                // tr G ≤ n λ_max and tr G⁻¹ ≤ n / λ_min (‖R‖_F ≤ √n σ_max and ‖R⁻¹‖_F ≤
+                // √n / σ_min): the bound is within a factor n.
+                assert!(
+                    bound >= exact * (1.0 - tol) && bound <= rows as f64 * exact * (1.0 + 1e-9)
+                );
                 let res = a.rows(0, rows) * u - rhs.rows(0, rows);
-                // The normal equations lose accuracy as ε κ(G) = ε κ².
                 assert!(res.amax() < tol * rhs.amax(), "κ {kappa}: {res}");
+                // u has no component in A's null space: it is the minimum-norm solution.
+                if rows == 5 {
+                    let row_space = a.rows(0, 5).transpose().svd(true, false).u.unwrap();
+                    let full =
+                        SMatrix::<f64, 6, 6>::from_fn(
+                            |i, j| {
+                                if j < 5 {
+                                    row_space[(i, j)]
+                                } else {
+                                    0.0
+                                }
+                            },
+                        );
+                    let inside = full * full.transpose() * u;
+                    assert!((inside - u).amax() < tol * u.amax(), "κ {kappa}: {u}");
+                }
             }
         }
     }

@@ -172,6 +172,17 @@ pub fn observed_radius(
 ) -> Result<ObservedRadius, StabilityError> {
     let n = SECTION_DIM;
     let p = DMatrix::from_fn(n, n, |i, j| certificate.p[i][j]);
+    observed_radius_of(gait, opts, &p, certificate.rho_cert)
+}
+
+/// [`observed_radius`] for V_F(x) = xᵀ P x (13×13, FA's section) and the claimed ratio `rho`.
+pub fn observed_radius_of(
+    gait: &Gait,
+    opts: &SimOptions,
+    p: &DMatrix<f64>,
+    rho: f64,
+) -> Result<ObservedRadius, StabilityError> {
+    let n = SECTION_DIM;
     let eig = p.clone().symmetric_eigen();
     let (imax, imin) = (eig.eigenvalues.imax(), eig.eigenvalues.imin());
     let directions = [
@@ -180,7 +191,7 @@ pub fn observed_radius(
         eig.eigenvectors.column(imin).into_owned(),
     ];
     let floor = 1e-18 * eig.eigenvalues.max();
-    let v = |x: &DVector<f64>| (x.transpose() * &p * x)[0];
+    let v = |x: &DVector<f64>| (x.transpose() * p * x)[0];
     let mut radius = 0.0;
     let mut worst_by_radius = Vec::new();
     for r in OBSERVED_RADII {
@@ -194,7 +205,7 @@ pub fn observed_radius(
             for w in walk.deviations.windows(2) {
                 let (a, b) = (v(&w[0]), v(&w[1]));
                 if a > floor {
-                    worst = worst.max(b / a / certificate.rho_cert);
+                    worst = worst.max(b / a / rho);
                 }
             }
         }

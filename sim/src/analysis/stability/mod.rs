@@ -12,8 +12,8 @@ mod section;
 mod switching;
 
 pub use certificate::{
-    observed_radius, quadratic_gain, quadratic_ratio, stein, step_certificate, ObservedRadius,
-    StepCertificate, OBSERVED_TOLERANCE,
+    observed_radius, observed_radius_of, quadratic_gain, quadratic_ratio, stein, step_certificate,
+    ObservedRadius, StepCertificate, OBSERVED_TOLERANCE,
 };
 pub use chain::{phase_chain, PhaseChain};
 pub use lyapunov::{lyapunov, lyapunov_constants, LyapunovConstants};
