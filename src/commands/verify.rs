@@ -236,10 +236,15 @@ fn chain_report(
     );
     let [g1, g2, g3] = c.stage_ratios;
     println!(
-        "  P_F, P_U, P̃_O from the periodic Stein equations (β = {:.4}, cond ≤ {:.2e}, residual {:.1e}): \
-         γ² = {g1:.4e}, {g2:.4e}, {g3:.4e}; ρ_chain = {:.4e} (P_F alone on the step: {:.4e}): (A3) {}",
+        "  P_F, P_U, P̃_O ({}, {}, {}) from the periodic Stein equations (β = {:.4}, cond {:.2e}, {:.2e}, {:.2e}, residual {:.1e}): \
+         stage ratios γ² = {g1:.4e} (FA → UA), {g2:.4e} (UA → OA), {g3:.4e} (OA → FA); ρ_chain = {:.4e} (P_F alone on the step: {:.4e}): (A3) {}",
+        c.dims[0],
+        c.dims[1],
+        c.dims[2],
         c.beta,
-        c.conditions.iter().copied().fold(0.0, f64::max),
+        c.conditions[0],
+        c.conditions[1],
+        c.conditions[2],
         c.stein_residual,
         c.rho_chain,
         c.rho_step,
