@@ -167,3 +167,18 @@ fn perturbed_walks_keep_every_stage_ratio() {
         }
     }
 }
+
+/// `poincare_jacobian` walks only what Φ needs, and gives the same Φ as `stage_maps`.
+#[test]
+fn the_poincare_map_alone_is_the_stage_maps_step() {
+    let gait = p1();
+    let opts = at_gains(225.0, 15.0);
+    let maps = stage_maps(&gait, &opts, 1e-6).expect("the maps");
+    let phi = gaitlab_sim::analysis::stability::poincare_jacobian(&gait, &opts, 1e-6).unwrap();
+    assert!(phi.norm() > 0.0);
+    assert!(
+        relative(&phi, &maps.step) < 1e-12,
+        "{}",
+        relative(&phi, &maps.step)
+    );
+}

@@ -186,13 +186,23 @@ pub fn phase_map(
 }
 
 /// The 13×13 Jacobian of the step-to-step map at the nominal start in section coordinates on
-/// both sides, by central differences with step `h` ([`stage_maps`]'s Φ).
+/// both sides, by central differences with step `h`: [`stage_maps`]'s Φ from the same 26 walks,
+/// without the phase maps' walks.
 pub fn poincare_jacobian(
     gait: &Gait,
     opts: &SimOptions,
     h: f64,
 ) -> Result<DMatrix<f64>, StabilityError> {
-    Ok(stage_maps(gait, opts, h)?.step)
+    let section = Section::of_gait(gait);
+    let after = central_jacobian(section.dim(), h, |z| {
+        let run = walk_one_step(gait, opts, &section.start(gait, z)?);
+        let (t, q, dq) = entry(gait, &run, Domain::OA)?;
+        Ok(section.coordinates(gait, t, &q, &dq))
+    })?;
+    let inverse = section_start_coordinates(gait, &section, h)?
+        .try_inverse()
+        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
+    Ok(after * inverse)
 }
 
 /// ∂section(start(z))/∂z at z = 0 (13×13) for FA's section.
