@@ -47,7 +47,7 @@ pub(super) const MAX_CONDITION: f64 = 1e12;
 
 /// The fractions s of the way from r to 1 at which γ = r + s (1 − r) is tried when γ = r √2
 /// is not below 1.
-pub(super) const GAMMA_STEPS: [f64; 9] = [1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 0.6, 0.9];
+const GAMMA_STEPS: [f64; 9] = [1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3, 0.6, 0.9];
 
 /// The certificate keeps this factor over the floor r² (γ = r √MARGIN): with γ at r, V_F falls
 /// at exactly ρ_cert along the dominant mode, and the linearization's own error (the walk's
@@ -85,7 +85,7 @@ pub fn quadratic_gain(k: &DMatrix<f64>, p_from: &DMatrix<f64>, p_to: &DMatrix<f6
 }
 
 /// The Stein scales γ tried for a map of spectral radius r < 1: γ = r √[`MARGIN`] when that is
-/// below 1, else a grid in (r, 1).
+/// below 1, else [`gamma_grid`].
 pub(super) fn gamma_candidates(radius: f64) -> Vec<f64> {
     if radius >= 1.0 {
         return Vec::new();
@@ -94,11 +94,16 @@ pub(super) fn gamma_candidates(radius: f64) -> Vec<f64> {
     if with_margin < 1.0 {
         vec![with_margin]
     } else {
-        GAMMA_STEPS
-            .iter()
-            .map(|s| radius + s * (1.0 - radius))
-            .collect()
+        gamma_grid(radius)
     }
+}
+
+/// γ = r + s (1 − r) for s in [`GAMMA_STEPS`]: a grid in (r, 1) (empty of valid scales when r ≥ 1).
+pub(super) fn gamma_grid(radius: f64) -> Vec<f64> {
+    GAMMA_STEPS
+        .iter()
+        .map(|s| radius + s * (1.0 - radius))
+        .collect()
 }
 
 /// The quadratic certificate for the map `phi` whose spectral radius is `radius`, from γ = r √2

@@ -19,7 +19,7 @@
 use nalgebra::DMatrix;
 use serde::Serialize;
 
-use super::certificate::{gamma_candidates, quadratic_gain, stein, GAMMA_STEPS, MAX_CONDITION};
+use super::certificate::{gamma_candidates, gamma_grid, quadratic_gain, stein, MAX_CONDITION};
 use super::poincare::StageMaps;
 
 /// The certificate of [`phase_chain`].
@@ -98,14 +98,11 @@ pub fn phase_chain(maps: &StageMaps) -> Option<PhaseChain> {
         .iter()
         .map(|e| e.norm())
         .fold(0.0, f64::max);
-    let grid: Vec<f64> = GAMMA_STEPS
-        .iter()
-        .map(|s| radius + s * (1.0 - radius))
-        .collect();
     // β³ = r √2 as the composite certificate, for the same margin against the linearization's
     // error; past it P is better conditioned: at very strong gains (r ≈ 1e-7) the phase maps are
     // ~1e3 against β ~ 1e-2 and r √2 gives cond P > 1e12.
-    best_chain(maps, &phi, &gamma_candidates(radius)).or_else(|| best_chain(maps, &phi, &grid))
+    best_chain(maps, &phi, &gamma_candidates(radius))
+        .or_else(|| best_chain(maps, &phi, &gamma_grid(radius)))
 }
 
 /// The chain with the smallest ρ_chain over the levels β³ = `gammas` (those below 1) whose P

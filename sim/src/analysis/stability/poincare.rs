@@ -23,7 +23,7 @@ use serde::Serialize;
 use super::section::{entry, step_sections, walk_one_step, Section};
 use super::StabilityError;
 use crate::files::gait::Gait;
-use crate::hybrid::{simulate, SimOptions, Termination};
+use crate::hybrid::{simulate, SimOptions, SimResult, Termination};
 use crate::topology::Domain;
 
 /// Size of the section's coordinates: 6 + 6 tangent components and the time.
@@ -56,26 +56,6 @@ pub struct StageMaps {
     /// ‖K_OF K_UO K_FU − Φ‖/‖Φ‖: zero when UA's and OA's coordinates (the foothold among them)
     /// hold all a walk carries from one section to the next.
     pub composition: f64,
-}
-
-/// The readings at the next UA and FA sections (13 + 13, stacked) of a walk from the
-/// perturbation z of FA's section.
-fn readings(
-    gait: &Gait,
-    opts: &SimOptions,
-    sections: &[Section; 3],
-    z: &DVector<f64>,
-) -> Result<DVector<f64>, StabilityError> {
-    let run = walk_one_step(gait, opts, &sections[0].start(gait, z)?);
-    let (tu, qu, dqu) = entry(gait, &run, Domain::FA)?;
-    let (tf, qf, dqf) = entry(gait, &run, Domain::OA)?;
-    let mut out: Vec<f64> = sections[1]
-        .coordinates(gait, tu, &qu, &dqu)
-        .iter()
-        .copied()
-        .collect();
-    out.extend(sections[0].coordinates(gait, tf, &qf, &dqf).iter());
-    Ok(DVector::from_vec(out))
 }
 
 /// The Jacobian of `f` at z = 0 (dim `n`) by central differences with step `h`, columns in
@@ -113,6 +93,38 @@ pub(super) fn section_start_coordinates(
     })
 }
 
+/// The map from `from`'s coordinates to what `read` takes from the rest of step 0 of a walk
+/// started there, by central differences with step `h`: the readings' Jacobian times the inverse
+/// of ∂coordinates(start(z))/∂z, so that both sides are in section coordinates.
+fn section_map(
+    gait: &Gait,
+    opts: &SimOptions,
+    from: &Section,
+    h: f64,
+    read: impl Fn(&SimResult) -> Result<DVector<f64>, StabilityError> + Sync,
+) -> Result<DMatrix<f64>, StabilityError> {
+    let after = central_jacobian(from.dim(), h, |z| {
+        read(&walk_one_step(gait, opts, &from.start(gait, z)?))
+    })?;
+    let inverse = section_start_coordinates(gait, from, h)?
+        .try_inverse()
+        .ok_or(StabilityError::SingularContacts {
+            domain: from.domain,
+        })?;
+    Ok(after * inverse)
+}
+
+/// The coordinates at `to` of the state where `run` enters the domain after `from`.
+fn read_entry(
+    gait: &Gait,
+    run: &SimResult,
+    from: Domain,
+    to: &Section,
+) -> Result<DVector<f64>, StabilityError> {
+    let (t, q, dq) = entry(gait, run, from)?;
+    Ok(to.coordinates(gait, t, &q, &dq))
+}
+
 /// The step's and its phases' maps at the nominal orbit, by central differences with step `h`.
 /// Φ and K_FU come from 26 one-step walks from FA's section, read at the next FA's and at UA's;
 /// K_UO and K_OF from walks started at UA's and OA's own sections ([`phase_map`]), so that
@@ -124,15 +136,18 @@ pub(super) fn section_start_coordinates(
 /// that range (a UA start off the guard is no walk's state).
 pub fn stage_maps(gait: &Gait, opts: &SimOptions, h: f64) -> Result<StageMaps, StabilityError> {
     let sections = step_sections(gait, opts)?;
-    let n = sections[0].dim();
-    let read = central_jacobian(n, h, |z| readings(gait, opts, &sections, z))?;
-    let before = section_start_coordinates(gait, &sections[0], h)?;
-    let inverse = before
-        .try_inverse()
-        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
+    // The readings at the next UA and FA sections (13 + 13), stacked.
+    let both = section_map(gait, opts, &sections[0], h, |run| {
+        let ua = read_entry(gait, run, Domain::FA, &sections[1])?;
+        let fa = read_entry(gait, run, Domain::OA, &sections[0])?;
+        Ok(DVector::from_iterator(
+            ua.len() + fa.len(),
+            ua.iter().chain(fa.iter()).copied(),
+        ))
+    })?;
     let nu = sections[1].dim();
-    let fa_ua = read.rows(0, nu) * &inverse;
-    let step = read.rows(nu, n) * inverse;
+    let fa_ua = both.rows(0, nu).into_owned();
+    let step = both.rows(nu, sections[0].dim()).into_owned();
     let svd = fa_ua.clone().svd(true, false);
     let u = svd
         .u
@@ -171,18 +186,9 @@ pub fn phase_map(
     h: f64,
 ) -> Result<DMatrix<f64>, StabilityError> {
     let (from, to) = (&sections[k], &sections[(k + 1) % 3]);
-    let read = central_jacobian(from.dim(), h, |z| {
-        let run = walk_one_step(gait, opts, &from.start(gait, z)?);
-        let (t, q, dq) = entry(gait, &run, from.domain)?;
-        Ok(to.coordinates(gait, t, &q, &dq))
-    })?;
-    let before = section_start_coordinates(gait, from, h)?;
-    let inverse = before
-        .try_inverse()
-        .ok_or(StabilityError::SingularContacts {
-            domain: from.domain,
-        })?;
-    Ok(read * inverse)
+    section_map(gait, opts, from, h, |run| {
+        read_entry(gait, run, from.domain, to)
+    })
 }
 
 /// The 13×13 Jacobian of the step-to-step map at the nominal start in section coordinates on
@@ -194,15 +200,9 @@ pub fn poincare_jacobian(
     h: f64,
 ) -> Result<DMatrix<f64>, StabilityError> {
     let section = Section::of_gait(gait);
-    let after = central_jacobian(section.dim(), h, |z| {
-        let run = walk_one_step(gait, opts, &section.start(gait, z)?);
-        let (t, q, dq) = entry(gait, &run, Domain::OA)?;
-        Ok(section.coordinates(gait, t, &q, &dq))
-    })?;
-    let inverse = section_start_coordinates(gait, &section, h)?
-        .try_inverse()
-        .ok_or(StabilityError::SingularContacts { domain: Domain::FA })?;
-    Ok(after * inverse)
+    section_map(gait, opts, &section, h, |run| {
+        read_entry(gait, run, Domain::OA, &section)
+    })
 }
 
 /// ∂section(start(z))/∂z at z = 0 (13×13) for FA's section.

@@ -37,14 +37,13 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::lyapunov::{lyapunov_constants, LyapunovConstants};
-use super::section::Section;
+use super::section::{entry, Section};
 use super::switching::{error_coordinates, ErrorFrame, SwitchLinearization};
 use super::StabilityError;
 use crate::control::outputs::output_kinds;
 use crate::files::gait::Gait;
 use crate::hybrid::{simulate, InitialCondition, SimOptions, SimResult};
 use crate::model::kinematics::Kinematics;
-use crate::model::reset::switch_state;
 use crate::topology::Domain;
 use crate::topology::{ContactPoint, VectorQ};
 
@@ -156,21 +155,10 @@ fn crossings(gait: &Gait, run: &SimResult) -> Result<[Crossing; 3], StabilityErr
             .rev()
             .find(|r| r.step == 0 && r.domain == from && r.t == time)
             .ok_or_else(missing)?;
-        let post = if from == Domain::OA {
-            let (q, dq, _) = switch_state(&gait.robot, from, &pre.q, &pre.dq)
-                .map_err(|source| StabilityError::Switch { from, source })?;
-            (q, dq)
-        } else {
-            let row = run
-                .trace
-                .iter()
-                .find(|r| r.step == 0 && r.domain == from.next() && r.t == time)
-                .ok_or_else(missing)?;
-            (row.q, row.dq)
-        };
+        let (_, q, dq) = entry(gait, run, from)?;
         Ok(Crossing {
             pre: (pre.q, pre.dq),
-            post,
+            post: (q, dq),
             time,
             desired: step.desired_switch_times[k],
         })
