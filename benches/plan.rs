@@ -1,7 +1,8 @@
 //! Planner speed (reduced-space SQP, `gaitlab plan`'s settings): P1 from its automatic seed, and
 //! a warm start at 0.25 m/s from F1's v0.20 member, with the default proximal term and with
 //! `--proximal 0.1`. All must converge; the seed and the warm start's resampling are outside the
-//! timed part.
+//! timed part. Beside them, one evaluation of P1's rows with their Jacobian and of its Hessian
+//! blocks at the seed, the part of an iteration that is the problem's own.
 
 use std::hint::black_box;
 
@@ -54,6 +55,28 @@ fn bench_plan(c: &mut Criterion) {
     });
     group.bench_function("0.25 m/s warm-started from v0.20, proximal 0.1", |b| {
         b.iter(|| solve(black_box(&p025), &warm, &proximal))
+    });
+    group.finish();
+    bench_evaluation(c, &p1, &seed);
+}
+
+fn bench_evaluation(c: &mut Criterion, p1: &GaitProblem, seed: &[f64]) {
+    use gaitlab_planner::solver::nlp::Nlp;
+    let mut g = vec![0.0; p1.n_eq() + p1.n_ineq()];
+    let mut jacobian = vec![0.0; p1.jacobian_pattern().len()];
+    let mut blocks = Vec::new();
+    let mut group = c.benchmark_group("P1 evaluation");
+    group.bench_function("rows and Jacobian", |b| {
+        b.iter(|| {
+            p1.constraints(black_box(seed), &mut g);
+            p1.jacobian_values(black_box(seed), &mut jacobian);
+        })
+    });
+    group.bench_function("Hessian blocks", |b| {
+        b.iter(|| {
+            blocks.clear();
+            p1.hessian(black_box(seed), 1.0, &g, &mut blocks);
+        })
     });
     group.finish();
 }

@@ -5,6 +5,7 @@ mod common;
 
 use common::{dense, random_jacobian, random_matrix};
 use gaitlab_planner::solver::coordinate_basis::CoordinateBasis;
+use gaitlab_planner::solver::nlp::Jacobian;
 use nalgebra::{DMatrix, DVector};
 
 /// The orthogonal projector onto null(J) and J⁺.
@@ -24,7 +25,8 @@ fn assert_matches(got: &[f64], expected: &DVector<f64>, tol: f64, what: &str) {
 
 /// A coordinate basis of J chosen from random directions.
 fn basis(m: usize, n: usize, t: &[(usize, usize, f64)]) -> CoordinateBasis {
-    CoordinateBasis::new(n, m, t, &random_matrix(n, n - m, 1)).expect("factored")
+    CoordinateBasis::new(n, m, &Jacobian::from_triplets(t), &random_matrix(n, n - m, 1))
+        .expect("factored")
 }
 
 /// The random 20 × 35 J, its dense form, projector and pseudo-inverse, and its basis.
@@ -155,7 +157,10 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         .map(|&(i, j, v)| (i, j, v * (1.0 + 0.1 * ((i * j) as f64).cos())))
         .collect();
     let projected = |cb: &mut CoordinateBasis, t: &[(usize, usize, f64)]| {
-        let (z, transport) = cb.refactor(t, &current).expect("refactored").expect("rank");
+        let (z, transport) = cb
+            .refactor(&Jacobian::from_triplets(t), &current)
+            .expect("refactored")
+            .expect("rank");
         let (z_again, transport_again) = cb.orthonormal_projection(&current).expect("rank");
         assert_eq!((&z, &transport), (&z_again, &transport_again));
         let j = dense(m, n, t);
@@ -195,7 +200,8 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
 #[test]
 fn without_equalities_the_basis_is_the_identity() {
     let n = 3;
-    let cb = CoordinateBasis::new(n, 0, &[], &DMatrix::identity(n, n)).expect("built");
+    let none = Jacobian::from_triplets(&[]);
+    let cb = CoordinateBasis::new(n, 0, &none, &DMatrix::identity(n, n)).expect("built");
     let v = vec![1.0, -2.0, 0.5];
     assert_eq!(cb.project_vector(&v), v);
     assert_eq!(cb.minimum_norm(&[]), vec![0.0; n]);

@@ -4,6 +4,30 @@ use gaitlab_planner::solver::check::check_derivatives;
 use gaitlab_planner::solver::nlp::{HessianBlock, Nlp};
 use gaitlab_planner::solver::sqp::{solve, ReducedQpMethod, SqpSettings, SqpStatus, StepSpace};
 use nalgebra::DMatrix;
+use std::sync::Arc;
+
+/// A small problem's Jacobian pattern from its triplets (at a point where none vanish).
+fn pattern_of(triplets: &[(usize, usize, f64)]) -> Arc<[(usize, usize)]> {
+    triplets.iter().map(|&(i, j, _)| (i, j)).collect()
+}
+
+/// The values of the triplets, in their order, into `values`.
+fn values_into(triplets: &[(usize, usize, f64)], values: &mut [f64]) {
+    assert_eq!(triplets.len(), values.len());
+    for (v, t) in values.iter_mut().zip(triplets) {
+        *v = t.2;
+    }
+}
+
+fn hs71_triplets(x: &[f64]) -> Vec<(usize, usize, f64)> {
+    let mut t = Vec::new();
+    for j in 0..4 {
+        t.push((0, j, 2.0 * x[j]));
+        let p: f64 = (0..4).filter(|&k| k != j).map(|k| x[k]).product();
+        t.push((1, j, p));
+    }
+    t
+}
 
 /// Hock–Schittkowski 71: min x₁x₄(x₁+x₂+x₃) + x₃ s.t. x₁x₂x₃x₄ ≥ 25, Σx² = 40, 1 ≤ x ≤ 5.
 /// Optimum f* = 17.0140173 at (1, 4.7430, 3.8211, 1.3794). Non-convex Hessian.
@@ -35,13 +59,11 @@ impl Nlp for Hs71 {
         g[0] = x.iter().map(|v| v * v).sum::<f64>() - 40.0;
         g[1] = x[0] * x[1] * x[2] * x[3] - 25.0;
     }
-    fn jacobian(&self, x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
-        t.clear();
-        for j in 0..4 {
-            t.push((0, j, 2.0 * x[j]));
-            let p: f64 = (0..4).filter(|&k| k != j).map(|k| x[k]).product();
-            t.push((1, j, p));
-        }
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+        pattern_of(&hs71_triplets(&[1.0; 4]))
+    }
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]) {
+        values_into(&hs71_triplets(x), values)
     }
     fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
         let mut h = DMatrix::zeros(4, 4);
@@ -73,6 +95,9 @@ impl Nlp for Hs71 {
 /// Hock–Schittkowski 35: a convex quadratic with one linear inequality; f* = 1/9 at (4/3, 7/9, 4/9).
 struct Hs35;
 
+/// HS35's constraint is linear.
+const HS35_TRIPLETS: [(usize, usize, f64); 3] = [(0, 0, -1.0), (0, 1, -1.0), (0, 2, -2.0)];
+
 impl Nlp for Hs35 {
     fn n(&self) -> usize {
         3
@@ -102,9 +127,11 @@ impl Nlp for Hs35 {
     fn constraints(&self, x: &[f64], g: &mut [f64]) {
         g[0] = 3.0 - x[0] - x[1] - 2.0 * x[2];
     }
-    fn jacobian(&self, _x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
-        t.clear();
-        t.extend([(0, 0, -1.0), (0, 1, -1.0), (0, 2, -2.0)]);
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+        pattern_of(&HS35_TRIPLETS)
+    }
+    fn jacobian_values(&self, _x: &[f64], values: &mut [f64]) {
+        values_into(&HS35_TRIPLETS, values)
     }
     fn hessian(&self, _x: &[f64], sigma: f64, _w: &[f64], blocks: &mut Vec<HessianBlock>) {
         let h =
@@ -148,6 +175,39 @@ impl DoubleIntegrator {
             })
             .collect()
     }
+
+    /// All constraints are linear: g = A z − b; A's triplets.
+    fn triplets(&self) -> Vec<(usize, usize, f64)> {
+        let mut t = Vec::new();
+        let h = self.h();
+        for k in 0..self.intervals {
+            let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
+            // State s = (x, v) with ṡ = (v, u); rows 4k..4k+1 midpoint, 4k+2..4k+3 Simpson.
+            for (s, ds) in [(0usize, 1usize), (1, 2)] {
+                let r = 4 * k + s;
+                // s_c − (s_a + s_b)/2 − h/8 (ṡ_a − ṡ_b) = 0
+                t.push((r, self.var(c, s), 1.0));
+                t.push((r, self.var(a, s), -0.5));
+                t.push((r, self.var(b, s), -0.5));
+                t.push((r, self.var(a, ds), -h / 8.0));
+                t.push((r, self.var(b, ds), h / 8.0));
+                let r = 4 * k + 2 + s;
+                // s_b − s_a − h/6 (ṡ_a + 4 ṡ_c + ṡ_b) = 0
+                t.push((r, self.var(b, s), 1.0));
+                t.push((r, self.var(a, s), -1.0));
+                t.push((r, self.var(a, ds), -h / 6.0));
+                t.push((r, self.var(c, ds), -4.0 * h / 6.0));
+                t.push((r, self.var(b, ds), -h / 6.0));
+            }
+        }
+        let r = 4 * self.intervals;
+        let last = self.points() - 1;
+        t.push((r, self.var(0, 0), 1.0));
+        t.push((r + 1, self.var(0, 1), 1.0));
+        t.push((r + 2, self.var(last, 0), 1.0));
+        t.push((r + 3, self.var(last, 1), 1.0));
+        t
+    }
 }
 
 impl Nlp for DoubleIntegrator {
@@ -180,44 +240,18 @@ impl Nlp for DoubleIntegrator {
         }
     }
     fn constraints(&self, x: &[f64], g: &mut [f64]) {
-        let mut t = Vec::new();
-        self.jacobian(x, &mut t);
+        let t = self.triplets();
         g.iter_mut().for_each(|v| *v = 0.0);
         for (i, j, v) in t {
             g[i] += v * x[j];
         }
         g[4 * self.intervals + 2] -= 1.0; // x(1) = 1
     }
-    fn jacobian(&self, _x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
-        // All constraints are linear: g = A z − b.
-        t.clear();
-        let h = self.h();
-        for k in 0..self.intervals {
-            let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
-            // State s = (x, v) with ṡ = (v, u); rows 4k..4k+1 midpoint, 4k+2..4k+3 Simpson.
-            for (s, ds) in [(0usize, 1usize), (1, 2)] {
-                let r = 4 * k + s;
-                // s_c − (s_a + s_b)/2 − h/8 (ṡ_a − ṡ_b) = 0
-                t.push((r, self.var(c, s), 1.0));
-                t.push((r, self.var(a, s), -0.5));
-                t.push((r, self.var(b, s), -0.5));
-                t.push((r, self.var(a, ds), -h / 8.0));
-                t.push((r, self.var(b, ds), h / 8.0));
-                let r = 4 * k + 2 + s;
-                // s_b − s_a − h/6 (ṡ_a + 4 ṡ_c + ṡ_b) = 0
-                t.push((r, self.var(b, s), 1.0));
-                t.push((r, self.var(a, s), -1.0));
-                t.push((r, self.var(a, ds), -h / 6.0));
-                t.push((r, self.var(c, ds), -4.0 * h / 6.0));
-                t.push((r, self.var(b, ds), -h / 6.0));
-            }
-        }
-        let r = 4 * self.intervals;
-        let last = self.points() - 1;
-        t.push((r, self.var(0, 0), 1.0));
-        t.push((r + 1, self.var(0, 1), 1.0));
-        t.push((r + 2, self.var(last, 0), 1.0));
-        t.push((r + 3, self.var(last, 1), 1.0));
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+        pattern_of(&self.triplets())
+    }
+    fn jacobian_values(&self, _x: &[f64], values: &mut [f64]) {
+        values_into(&self.triplets(), values)
     }
     fn hessian(&self, _x: &[f64], sigma: f64, _w: &[f64], blocks: &mut Vec<HessianBlock>) {
         for (p, w) in self.weights().iter().enumerate() {
@@ -367,8 +401,11 @@ fn an_infeasible_problem_is_reported_as_such() {
         fn constraints(&self, x: &[f64], g: &mut [f64]) {
             Hs35.constraints(x, g)
         }
-        fn jacobian(&self, x: &[f64], t: &mut Vec<(usize, usize, f64)>) {
-            Hs35.jacobian(x, t)
+        fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+            Hs35.jacobian_pattern()
+        }
+        fn jacobian_values(&self, x: &[f64], values: &mut [f64]) {
+            Hs35.jacobian_values(x, values)
         }
         fn hessian(&self, x: &[f64], s: f64, w: &[f64], b: &mut Vec<HessianBlock>) {
             Hs35.hessian(x, s, w, b)

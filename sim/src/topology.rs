@@ -137,6 +137,24 @@ pub enum Cone {
     },
 }
 
+impl Cone {
+    /// The row of the tangential force.
+    pub fn tangential(self) -> usize {
+        match self {
+            Cone::Point { x, .. } | Cone::FlatFoot { x, .. } => x,
+        }
+    }
+    /// The rows of the normal forces (one, or the heel's then the toe's), each ≥ 0; the cone
+    /// bounds the tangential force by μ times their sum.
+    pub fn normals(self) -> impl Iterator<Item = usize> {
+        let (first, second) = match self {
+            Cone::Point { z, .. } => (z, None),
+            Cone::FlatFoot { heel_z, toe_z, .. } => (heel_z, Some(toe_z)),
+        };
+        std::iter::once(first).chain(second)
+    }
+}
+
 /// A set of held contact rows with the cones their forces must lie in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ContactSet {

@@ -11,7 +11,7 @@ use std::collections::BTreeSet;
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::solver::nlp::HessianBlock;
+use crate::solver::nlp::{HessianBlock, Jacobian};
 
 /// The quasi-Newton state of every element.
 #[derive(Clone, Debug)]
@@ -26,12 +26,12 @@ impl PartitionedBfgs {
     /// Builds the elements from the row → element map and the Jacobian pattern.
     pub fn new(
         elements: &[Option<usize>],
-        jacobian: &[(usize, usize, f64)],
+        jacobian: &Jacobian,
         column: impl Fn(usize) -> bool,
     ) -> Self {
         let count = elements.iter().flatten().map(|e| e + 1).max().unwrap_or(0);
         let mut vars: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); count];
-        for &(r, c, _) in jacobian {
+        for &(r, c) in jacobian.pattern() {
             if let Some(e) = elements[r] {
                 if column(c) {
                     vars[e].insert(c);
@@ -50,14 +50,14 @@ impl PartitionedBfgs {
         &mut self,
         step: &[f64],
         w: &[f64],
-        jac_old: &[(usize, usize, f64)],
-        jac_new: &[(usize, usize, f64)],
+        jac_old: &Jacobian,
+        jac_new: &Jacobian,
         elements: &[Option<usize>],
     ) {
         let mut y: Vec<DVector<f64>> = self.vars.iter().map(|v| DVector::zeros(v.len())).collect();
         let position = |e: usize, c: usize, vars: &Vec<Vec<usize>>| vars[e].binary_search(&c).ok();
         for (jac, sign) in [(jac_new, 1.0), (jac_old, -1.0)] {
-            for &(r, c, v) in jac {
+            for (r, c, v) in jac.triplets() {
                 if let Some(e) = elements[r] {
                     if let Some(k) = position(e, c, &self.vars) {
                         y[e][k] += sign * w[r] * v;

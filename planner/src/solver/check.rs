@@ -2,7 +2,7 @@
 //! Jacobian and Lagrangian Hessian (as the sum of its blocks), for tests and for users who
 //! write their own problems.
 
-use crate::solver::nlp::{HessianBlock, Nlp};
+use crate::solver::nlp::{HessianBlock, Jacobian, Nlp};
 
 /// Largest discrepancy of each derivative, relative to 1 + |exact entry|, and the largest
 /// exact entry (to see that the derivative is not zero).
@@ -18,9 +18,7 @@ pub struct DerivativeCheck {
 fn dense_jacobian(nlp: &dyn Nlp, x: &[f64]) -> Vec<Vec<f64>> {
     let m = nlp.n_eq() + nlp.n_ineq();
     let mut jac = vec![vec![0.0; nlp.n()]; m];
-    let mut t = Vec::new();
-    nlp.jacobian(x, &mut t);
-    for (i, j, v) in t {
+    for (i, j, v) in Jacobian::at(nlp, x).triplets() {
         jac[i][j] += v;
     }
     jac

@@ -47,6 +47,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
+use crate::solver::nlp::Jacobian;
 use crate::solver::nullspace::NullSpace;
 
 /// Largest |X| entry kept before the split is chosen anew. κ(G) grows as its square, and the
@@ -118,21 +119,23 @@ impl CoordinateBasis {
     pub fn new(
         n: usize,
         m: usize,
-        triplets: &[(usize, usize, f64)],
+        jacobian: &Jacobian,
         directions: &DMatrix<f64>,
     ) -> Result<Self, BasisError> {
-        let jacobian: Vec<(usize, usize, f64)> =
-            triplets.iter().copied().filter(|t| t.0 < m).collect();
-        let rough = NullSpace::new(n, m, &jacobian)
+        let equalities: Vec<(usize, usize, f64)> =
+            jacobian.triplets().filter(|t| t.0 < m).collect();
+        let rough = NullSpace::new(n, m, &equalities)
             .map_err(|e| BasisError::Pattern(e.to_string()))?
             .rough_projection(directions);
-        Self::with_split(n, m, &jacobian, choose_nonbasic(&rough))
+        Self::with_split(n, m, jacobian, &equalities, choose_nonbasic(&rough))
     }
 
+    /// `equalities`: J_E's triplets (the rows < m of `jacobian`).
     fn with_split(
         n: usize,
         m: usize,
-        jacobian: &[(usize, usize, f64)],
+        jacobian: &Jacobian,
+        equalities: &[(usize, usize, f64)],
         nonbasic: Vec<usize>,
     ) -> Result<Self, BasisError> {
         let mut is_nonbasic = vec![false; n];
@@ -153,7 +156,7 @@ impl CoordinateBasis {
         for (c, &j) in nonbasic.iter().enumerate() {
             place[j] = Place::Nonbasic(c);
         }
-        let (b_symbolic, destinations) = basic_pattern(m, jacobian, &place);
+        let (b_symbolic, destinations) = basic_pattern(m, equalities, &place);
         let lu_symbolic = match m {
             0 => None,
             _ => Some(
@@ -180,7 +183,7 @@ impl CoordinateBasis {
             m,
             basic,
             nonbasic,
-            pattern: jacobian.iter().map(|&(i, j, _)| (i, j)).collect(),
+            pattern: equalities.iter().map(|&(i, j, _)| (i, j)).collect(),
             destinations,
             b_values: vec![0.0; b_symbolic.row_idx().len()],
             b_symbolic,
@@ -205,15 +208,15 @@ impl CoordinateBasis {
     /// ([`CoordinateBasis::orthonormal_projection`]; `None` when the projection lost rank).
     pub fn refactor(
         &mut self,
-        triplets: &[(usize, usize, f64)],
+        jacobian: &Jacobian,
         current: &DMatrix<f64>,
     ) -> Result<Option<ProjectedBasis>, BasisError> {
-        if let Ok(Some(current_basic)) = self.factor(triplets, Some(current)) {
+        if let Ok(Some(current_basic)) = self.factor(jacobian, Some(current)) {
             if self.growth <= GROWTH_LIMIT {
                 return Ok(self.project_gathered(current, &current_basic));
             }
         }
-        *self = CoordinateBasis::new(self.n, self.m, triplets, current)?;
+        *self = CoordinateBasis::new(self.n, self.m, jacobian, current)?;
         Ok(self.orthonormal_projection(current))
     }
 
@@ -235,11 +238,11 @@ impl CoordinateBasis {
     /// are returned; `None` (and no X) when the pattern differs.
     fn factor(
         &mut self,
-        triplets: &[(usize, usize, f64)],
+        jacobian: &Jacobian,
         current: Option<&DMatrix<f64>>,
     ) -> Result<Option<DMatrix<f64>>, BasisError> {
         let (m, r) = (self.m, self.nonbasic.len());
-        let rows = || triplets.iter().filter(|t| t.0 < m).zip(&self.destinations);
+        let rows = || jacobian.triplets().filter(|t| t.0 < m).zip(&self.destinations);
         let (b_values, lu_numeric) = (&mut self.b_values, &mut self.lu_numeric);
         let [lu_scratch, left_scratch, right_scratch] = &mut self.scratch;
         let (symbolic, b_symbolic) = (&self.lu_symbolic, &self.b_symbolic);
@@ -275,7 +278,7 @@ impl CoordinateBasis {
                     }
                 }
                 let gathered = current
-                    .filter(|_| same_pattern(pattern, triplets, m))
+                    .filter(|_| same_pattern(pattern, jacobian.pattern(), m))
                     .map(|v| gather_rows(v, basic));
                 (x, gathered)
             },
@@ -438,13 +441,10 @@ fn gather_rows(v: &DMatrix<f64>, rows: &[usize]) -> DMatrix<f64> {
     DMatrix::from_fn(rows.len(), v.ncols(), |c, k| v[(rows[c], k)])
 }
 
-/// Whether J_E's triplets (the rows < m of `triplets`) have the pattern `pattern`.
-fn same_pattern(pattern: &[(usize, usize)], triplets: &[(usize, usize, f64)], m: usize) -> bool {
-    let mut rows = triplets.iter().filter(|t| t.0 < m);
-    pattern
-        .iter()
-        .all(|&(i, j)| rows.next().is_some_and(|t| (t.0, t.1) == (i, j)))
-        && rows.next().is_none()
+/// Whether J_E's part (the rows < m) of the Jacobian pattern `jacobian` is `pattern`.
+fn same_pattern(pattern: &[(usize, usize)], jacobian: &[(usize, usize)], m: usize) -> bool {
+    let mut rows = jacobian.iter().filter(|t| t.0 < m);
+    pattern.iter().all(|e| rows.next() == Some(e)) && rows.next().is_none()
 }
 
 /// a·b with b's columns in two halves on two threads. Each entry's sum runs in the same order

@@ -2,11 +2,52 @@
 //!
 //! min f(x)  subject to  g_E(x) = 0,  g_I(x) ≥ 0,  lo ≤ x ≤ hi,
 //!
-//! with g = [g_E; g_I]. The Jacobian pattern is fixed (the solver builds its structure once); the
+//! with g = [g_E; g_I]. The Jacobian pattern is fixed: the problem gives it once and then only
+//! the values at each point, in the pattern's order (the solver builds its structure once); the
 //! Hessian of the Lagrangian σ f + Σ w_i g_i comes as a sum of small dense symmetric blocks, each
 //! over its own index set, which is how collocation problems are built (one block per point).
 
+use std::sync::Arc;
+
 use nalgebra::DMatrix;
+
+/// ∂g/∂x at one point: the problem's triplet pattern (row, column), the same at every x and
+/// shared by every point, beside the values in the pattern's order (duplicates add up).
+#[derive(Clone, Debug)]
+pub struct Jacobian {
+    pattern: Arc<[(usize, usize)]>,
+    values: Vec<f64>,
+}
+
+impl Jacobian {
+    /// ∂g/∂x of `nlp` at x.
+    pub fn at(nlp: &dyn Nlp, x: &[f64]) -> Jacobian {
+        let pattern = nlp.jacobian_pattern();
+        let mut values = vec![0.0; pattern.len()];
+        nlp.jacobian_values(x, &mut values);
+        Jacobian { pattern, values }
+    }
+    /// A Jacobian given by its triplets (row, column, value).
+    pub fn from_triplets(triplets: &[(usize, usize, f64)]) -> Jacobian {
+        Jacobian {
+            pattern: triplets.iter().map(|&(i, j, _)| (i, j)).collect(),
+            values: triplets.iter().map(|t| t.2).collect(),
+        }
+    }
+    pub fn pattern(&self) -> &[(usize, usize)] {
+        &self.pattern
+    }
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+    /// The triplets (row, column, value) in the pattern's order.
+    pub fn triplets(&self) -> impl Iterator<Item = (usize, usize, f64)> + Clone + '_ {
+        self.pattern
+            .iter()
+            .zip(&self.values)
+            .map(|(&(i, j), &v)| (i, j, v))
+    }
+}
 
 /// One dense symmetric block of a Hessian: `values` is |indices|×|indices|.
 #[derive(Clone, Debug)]
@@ -30,8 +71,12 @@ pub trait Nlp: Sync {
     fn gradient(&self, x: &[f64], grad: &mut [f64]);
     /// g(x) = [g_E; g_I] into `g`.
     fn constraints(&self, x: &[f64], g: &mut [f64]);
-    /// Triplets (row, column, value) of ∂g/∂x; same pattern at every x (duplicates add up).
-    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>);
+    /// The pattern (row, column) of ∂g/∂x's triplets, the same at every x (duplicates add up):
+    /// computed once by the problem, handed out as a shared copy.
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]>;
+    /// The values of ∂g/∂x at x in the order of [`Nlp::jacobian_pattern`], into `values`
+    /// (its length).
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]);
     /// Blocks whose sum is ∇²(σ f + Σ_i w_i g_i) at x, leaving out the rows that have a
     /// quasi-Newton element (see [`Nlp::quasi_newton_elements`]).
     fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>);

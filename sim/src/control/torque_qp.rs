@@ -56,18 +56,15 @@ fn inequality_rows<const NH: usize>(
     let mu = model.friction_coefficient;
     let g = |k: usize| DVector::from_iterator(NU, G.row(k).iter().copied());
     for cone in domain.contacts().cones {
-        let (x, normals): (usize, Vec<usize>) = match *cone {
-            crate::topology::Cone::Point { x, z } => (x, vec![z]),
-            crate::topology::Cone::FlatFoot { x, heel_z, toe_z } => (x, vec![heel_z, toe_z]),
-        };
-        for &z in &normals {
+        let x = cone.tangential();
+        for z in cone.normals() {
             rows.push((-g(z), lambda0[z]));
         }
-        let gn: DVector<f64> = normals
-            .iter()
-            .map(|&z| g(z))
+        let gn: DVector<f64> = cone
+            .normals()
+            .map(g)
             .fold(DVector::zeros(NU), |a, b| a + b);
-        let ln: f64 = normals.iter().map(|&z| lambda0[z]).sum();
+        let ln: f64 = cone.normals().map(|z| lambda0[z]).sum();
         for sign in [1.0, -1.0] {
             rows.push((-(&gn * mu - g(x) * sign), mu * ln - sign * lambda0[x]));
         }

@@ -1,7 +1,7 @@
 //! Friction cones and margins of the contact sets each domain holds (SPEC §3); the sets themselves
 //! are in [`crate::topology`].
 
-use crate::topology::{Cone, ContactSet};
+use crate::topology::ContactSet;
 
 /// The friction part of the cones alone: the smallest `μ Σλ_z − |λ_x|` over the set's cones (N),
 /// with no condition on the normals themselves (FA's heel normal is its guard and vanishes there
@@ -9,11 +9,9 @@ use crate::topology::{Cone, ContactSet};
 pub fn friction_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
     set.cones
         .iter()
-        .map(|cone| match *cone {
-            Cone::Point { x, z } => mu * forces[z] - forces[x].abs(),
-            Cone::FlatFoot { x, heel_z, toe_z } => {
-                mu * (forces[heel_z] + forces[toe_z]) - forces[x].abs()
-            }
+        .map(|cone| {
+            let normal: f64 = cone.normals().map(|z| forces[z]).sum();
+            mu * normal - forces[cone.tangential()].abs()
         })
         .fold(f64::INFINITY, f64::min)
 }
@@ -21,12 +19,9 @@ pub fn friction_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
 /// How far a force vector of a contact set is from leaving its cones: the smallest of every
 /// normal force and every cone margin `μ Σλ_z − |λ_x|` (N). Non-negative means admissible.
 pub fn cone_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
-    let normals = set.cones.iter().flat_map(|cone| match *cone {
-        Cone::Point { z, .. } => [Some(z), None],
-        Cone::FlatFoot { heel_z, toe_z, .. } => [Some(heel_z), Some(toe_z)],
-    });
-    normals
-        .flatten()
+    set.cones
+        .iter()
+        .flat_map(|cone| cone.normals())
         .map(|z| forces[z])
         .fold(friction_margin(set, forces, mu), f64::min)
 }

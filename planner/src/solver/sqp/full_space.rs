@@ -147,7 +147,7 @@ fn elastic_constraints(
     let (lo, hi) = bounds;
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
     let mut b = Vec::with_capacity(ne + 2 * ni + 2 * n);
-    for &(i, j, v) in &p.jac {
+    for (i, j, v) in p.jac.triplets() {
         ar.push(i);
         ac.push(j);
         av.push(if i < ne { v } else { -v });

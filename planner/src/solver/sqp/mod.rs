@@ -16,7 +16,7 @@ use clarabel::solver::{
 };
 use serde::{Deserialize, Serialize};
 
-use crate::solver::nlp::Nlp;
+use crate::solver::nlp::{Jacobian, Nlp};
 
 mod full_space;
 mod line_search;
@@ -225,7 +225,7 @@ struct Point {
     f: f64,
     grad: Vec<f64>,
     g: Vec<f64>,
-    jac: Vec<(usize, usize, f64)>,
+    jac: Jacobian,
 }
 
 /// Variable bounds (lower, upper; ±∞ where there is none).
@@ -313,14 +313,12 @@ struct Values {
 impl Values {
     fn with_derivatives(self, nlp: &dyn Nlp, x: &[f64]) -> Point {
         let mut grad = vec![0.0; nlp.n()];
-        let mut jac = Vec::new();
         nlp.gradient(x, &mut grad);
-        nlp.jacobian(x, &mut jac);
         Point {
             f: self.f,
             grad,
             g: self.g,
-            jac,
+            jac: Jacobian::at(nlp, x),
         }
     }
 }
@@ -359,7 +357,7 @@ fn infeasibility_l1(nlp: &dyn Nlp, g: &[f64]) -> f64 {
 /// ∇f + Jᵀ w + (bound multipliers): the gradient of the Lagrangian.
 fn lagrangian_gradient(p: &Point, w: &[f64], bound_z: &[f64]) -> Vec<f64> {
     let mut r = p.grad.clone();
-    for &(i, j, v) in &p.jac {
+    for (i, j, v) in p.jac.triplets() {
         r[j] += v * w[i];
     }
     for (ri, zi) in r.iter_mut().zip(bound_z) {
@@ -384,7 +382,7 @@ fn second_order_correction(nlp: &dyn Nlp, p: &Point, g_trial: &[f64]) -> Option<
         row_of[i] = ne + k;
     }
     let (mut ar, mut ac, mut av) = (Vec::new(), Vec::new(), Vec::new());
-    for &(i, j, v) in &p.jac {
+    for (i, j, v) in p.jac.triplets() {
         if i < ne {
             ar.push(i);
             ac.push(j);

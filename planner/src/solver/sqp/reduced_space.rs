@@ -246,7 +246,7 @@ impl StepModel for ReducedSpaceQp {
             return Some(d);
         }
         let mut jd = vec![0.0; nlp.n_ineq()];
-        for &(i, j, v) in &p.jac {
+        for (i, j, v) in p.jac.triplets() {
             if i >= ne {
                 jd[i - ne] += v * d[j];
             }
@@ -298,7 +298,7 @@ impl StepModel for ReducedSpaceQp {
         let dx = DVector::from_iterator(x.len(), x_new.iter().zip(x).map(|(a, b)| a - b));
         let mut dg: Vec<f64> = p_new.grad.iter().zip(&p.grad).map(|(a, b)| a - b).collect();
         for (jac, sign) in [(&p_new.jac, 1.0), (&p.jac, -1.0)] {
-            for &(i, j, v) in jac.iter() {
+            for (i, j, v) in jac.triplets() {
                 dg[j] += sign * v * step.w[i];
             }
         }
@@ -318,7 +318,7 @@ fn equality_multipliers(
     bound_z: &[f64],
 ) {
     let mut c = p.grad.clone();
-    for &(i, j, v) in &p.jac {
+    for (i, j, v) in p.jac.triplets() {
         if i >= ne {
             c[j] += v * w[i];
         }

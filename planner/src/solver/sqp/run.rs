@@ -217,7 +217,7 @@ impl<'a> Run<'a> {
     /// what the linearization leaves (non-zero when the elastic variables are used).
     fn linear_reduction(&self, qp: &Step) -> f64 {
         let mut linear = self.p.g.clone();
-        for &(i, j, v) in &self.p.jac {
+        for (i, j, v) in self.p.jac.triplets() {
             linear[i] += v * qp.d[j];
         }
         (self.infeasibility() - infeasibility_l1(self.nlp, &linear)).max(0.0)

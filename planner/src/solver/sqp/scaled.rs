@@ -1,7 +1,9 @@
 //! The problem in scaled variables and objective: what the SQP iterates on when
 //! [`super::SqpSettings::objective_scale`] or [`super::SqpSettings::scale_variables`] is set.
 
-use crate::solver::nlp::{HessianBlock, Nlp};
+use std::sync::Arc;
+
+use crate::solver::nlp::{HessianBlock, Jacobian, Nlp};
 
 /// `nlp` seen through scaled variables x = D x̃ (D = `columns`) with its objective multiplied
 /// by `objective`.
@@ -45,10 +47,13 @@ impl Nlp for Scaled<'_> {
     fn constraints(&self, x: &[f64], g: &mut [f64]) {
         self.nlp.constraints(&self.unscale(x), g)
     }
-    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
-        self.nlp.jacobian(&self.unscale(x), triplets);
-        for t in triplets.iter_mut() {
-            t.2 *= self.columns[t.1];
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+        self.nlp.jacobian_pattern()
+    }
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]) {
+        self.nlp.jacobian_values(&self.unscale(x), values);
+        for (v, &(_, j)) in values.iter_mut().zip(self.nlp.jacobian_pattern().iter()) {
+            *v *= self.columns[j];
         }
     }
     fn hessian(&self, x: &[f64], sigma: f64, w: &[f64], blocks: &mut Vec<HessianBlock>) {
@@ -74,10 +79,8 @@ impl Nlp for Scaled<'_> {
 /// Column scales D that give every column of the constraint Jacobian at x₀ unit 2-norm, kept
 /// within [1e-3, 1e3]; a column without entries keeps scale 1.
 pub(super) fn column_scales(nlp: &dyn Nlp, x0: &[f64]) -> Vec<f64> {
-    let mut t = Vec::new();
-    nlp.jacobian(x0, &mut t);
     let mut norm = vec![0.0; nlp.n()];
-    for &(_, j, v) in &t {
+    for (_, j, v) in Jacobian::at(nlp, x0).triplets() {
         norm[j] += v * v;
     }
     norm.iter()

@@ -36,11 +36,6 @@ impl Nlp for GaitProblem {
             .torque_limits_u()
             .map(|t| t * (1.0 - self.margins.torque));
         for d in &self.layout.domains {
-            let normals: &[usize] = match d.domain {
-                Domain::FA => &[1, 2],
-                Domain::UA => &[1],
-                Domain::OA => &[1, 3],
-            };
             for p in 0..d.points.len() {
                 for i in 0..6 {
                     let knee = if i == 1 || i == 4 {
@@ -53,7 +48,7 @@ impl Nlp for GaitProblem {
                     lo[d.u(p, i)] = -torques[i];
                     hi[d.u(p, i)] = torques[i];
                 }
-                for &k in normals {
+                for k in d.domain.contacts().cones.iter().flat_map(|c| c.normals()) {
                     // The FA heel's normal force is fixed by its guard row at the last point.
                     if !(d.domain == Domain::FA && p == d.last() && k == 1) {
                         lo[d.lambda(p, k)] = 0.0;
@@ -64,9 +59,9 @@ impl Nlp for GaitProblem {
             lo[d.duration] = a;
             hi[d.duration] = b;
         }
-        let t = self.layout.impulse_toe;
-        lo[t + 1] = 0.0;
-        lo[t + 2] = 0.0;
+        for k in TOE_STRIKE_CONTACTS.cones.iter().flat_map(|c| c.normals()) {
+            lo[self.layout.impulse_toe + k] = 0.0;
+        }
         lo[self.layout.step_length] = self.step_length_bounds[0];
         hi[self.layout.step_length] = self.step_length_bounds[1];
         (lo, hi)
@@ -93,13 +88,19 @@ impl Nlp for GaitProblem {
     }
     fn constraints(&self, x: &[f64], g: &mut [f64]) {
         let mut v = Vec::with_capacity(g.len());
-        self.rows(x, &mut v, None);
+        self.rows(x, &mut v, Entries::None);
         g.copy_from_slice(&v);
     }
-    fn jacobian(&self, x: &[f64], triplets: &mut Vec<(usize, usize, f64)>) {
-        triplets.clear();
-        let mut v = Vec::new();
-        self.rows(x, &mut v, Some(triplets));
+    fn jacobian_pattern(&self) -> Arc<[(usize, usize)]> {
+        Arc::clone(&self.jacobian_pattern)
+    }
+    fn jacobian_values(&self, x: &[f64], values: &mut [f64]) {
+        let mut g = Vec::with_capacity(self.n_eq + self.n_ineq);
+        let out = Entries::Values {
+            out: values,
+            next: 0,
+        };
+        self.rows(x, &mut g, out);
     }
     /// The exact Hessian of the cost; the constraints' curvature comes from the quasi-Newton
     /// elements.

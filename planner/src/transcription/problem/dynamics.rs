@@ -21,9 +21,9 @@ impl GaitProblem {
                 rows.nonlinear();
                 let width = d.point_width();
                 for i in 0..9 + d.n_rows {
-                    let entries: Vec<(usize, f64)> =
-                        (0..width).map(|j| (d.points[p] + j, jac[(i, j)])).collect();
-                    rows.push(r[i], &entries);
+                    let e = rows.entries();
+                    e.extend((0..width).map(|j| (d.points[p] + j, jac[(i, j)])));
+                    rows.push_entries(r[i]);
                 }
             }
         }
@@ -99,21 +99,18 @@ impl GaitProblem {
                         }
                     };
                     let axis = r.axis as usize;
-                    let mut e: Vec<(usize, f64)> = Vec::with_capacity(18);
+                    let e = rows.entries();
                     for j in 0..9 {
                         e.push((d.q(p, j), c.J[(axis, j)]));
                         e.push((d.q(0, j), -c0.J[(axis, j)]));
                     }
-                    rows.push(c.p[axis] - c0.p[axis], &e);
-                    let e: Vec<(usize, f64)> = (0..9)
-                        .flat_map(|j| {
-                            [
-                                (d.q(p, j), c.dv_dq[(axis, j)]),
-                                (d.dq(p, j), c.J[(axis, j)]),
-                            ]
-                        })
-                        .collect();
-                    rows.push(c.v[axis], &e);
+                    rows.push_entries(c.p[axis] - c0.p[axis]);
+                    let e = rows.entries();
+                    for j in 0..9 {
+                        e.push((d.q(p, j), c.dv_dq[(axis, j)]));
+                        e.push((d.dq(p, j), c.J[(axis, j)]));
+                    }
+                    rows.push_entries(c.v[axis]);
                 }
             }
         }

@@ -40,7 +40,7 @@ impl GaitProblem {
         let (r2, j2) = point_residual_jacobian(&self.model, set, &z2);
         rows.nonlinear();
         for i in 0..9 {
-            let mut e = Vec::with_capacity(27 + nf);
+            let e = rows.entries();
             for j in 0..9 {
                 e.push((d.q(pre, j), j1[(i, j)] - j0[(i, j)]));
                 e.push((dq_plus_column(j), j1[(i, 18 + j)]));
@@ -49,15 +49,15 @@ impl GaitProblem {
             for k in 0..nf {
                 e.push((impulse + k, j1[(i, 33 + k)]));
             }
-            rows.push(r1[i] - r0[i], &e);
+            rows.push_entries(r1[i] - r0[i]);
         }
         for r in 0..nf {
-            let mut e = Vec::with_capacity(18);
+            let e = rows.entries();
             for j in 0..9 {
                 e.push((d.q(pre, j), j2[(9 + r, j)]));
                 e.push((dq_plus_column(j), j2[(9 + r, 18 + j)]));
             }
-            rows.push(r2[9 + r], &e);
+            rows.push_entries(r2[9 + r]);
         }
     }
 
@@ -93,11 +93,12 @@ impl GaitProblem {
         for i in 0..9 {
             let (cf, co) = (f.q(0, i), o.q(o.last(), relabel_index(i)));
             let shift = if i == 0 { x[l] } else { 0.0 };
-            let mut e = vec![(cf, 1.0), (co, -1.0)];
+            let e = rows.entries();
+            e.extend([(cf, 1.0), (co, -1.0)]);
             if i == 0 {
                 e.push((l, 1.0));
             }
-            rows.push(x[cf] - x[co] + shift, &e);
+            rows.push_entries(x[cf] - x[co] + shift);
         }
         // The toe strike (Eq. 5) with every row held after it (sw heel x, z; sw toe z), into
         // FA's first point through the relabel: q̇⁺ = relabel(q̇_F,0).
@@ -127,8 +128,9 @@ impl GaitProblem {
     ) {
         let q = self.q_at(x, d, p);
         let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros()).contact(&self.model, c);
-        let e: Vec<(usize, f64)> = (0..9).map(|j| (d.q(p, j), pk.J[(axis, j)])).collect();
-        rows.push(pk.p[axis] - offset, &e);
+        let e = rows.entries();
+        e.extend((0..9).map(|j| (d.q(p, j), pk.J[(axis, j)])));
+        rows.push_entries(pk.p[axis] - offset);
     }
 
     pub(super) fn kinematic_equality_rows(&self, x: &[f64], rows: &mut Rows) {
@@ -141,13 +143,14 @@ impl GaitProblem {
                 let q = self.q_at(x, d, p);
                 let pk = Kinematics::new(&self.model, &q, &VectorQ::zeros())
                     .contact(&self.model, ContactPoint::StToe);
-                let mut e = vec![(var, 1.0)];
+                rows.nonlinear();
+                let e = rows.entries();
+                e.push((var, 1.0));
                 for j in 0..9 {
                     let dtheta = if j == 0 { 1.0 } else { 0.0 } - pk.J[(0, j)];
                     e.push((d.q(p, j), -dtheta));
                 }
-                rows.nonlinear();
-                rows.push(x[var] - (q[0] - pk.p.x), &e);
+                rows.push_entries(x[var] - (q[0] - pk.p.x));
             }
         }
         rows.linear();

@@ -10,25 +10,27 @@ impl GaitProblem {
     }
 
     pub(super) fn friction_rows(&self, x: &[f64], rows: &mut Rows) {
-        let mu = self.planned_friction();
         rows.linear();
         for d in &self.layout.domains {
-            let cones: &[(usize, &[usize])] = match d.domain {
-                Domain::FA => &[(0, &[1, 2])],
-                Domain::UA => &[(0, &[1])],
-                Domain::OA => &[(0, &[1]), (2, &[3])],
-            };
             for p in 0..d.points.len() {
-                for &(tx, normals) in cones {
-                    let n: f64 = normals.iter().map(|&k| x[d.lambda(p, k)]).sum();
-                    for sign in [1.0, -1.0] {
-                        let mut e: Vec<(usize, f64)> =
-                            normals.iter().map(|&k| (d.lambda(p, k), mu)).collect();
-                        e.push((d.lambda(p, tx), -sign));
-                        rows.push(mu * n - sign * x[d.lambda(p, tx)], &e);
-                    }
+                for cone in d.domain.contacts().cones {
+                    self.cone_rows(x, rows, cone, &|k| d.lambda(p, k));
                 }
             }
+        }
+    }
+
+    /// The two rows μ' Σ λ_z ± λ_x ≥ 0 of `cone` (μ' the planned friction coefficient) over
+    /// the variables `column(row)` of its contact set's rows (forces or impulses).
+    fn cone_rows(&self, x: &[f64], rows: &mut Rows, cone: &Cone, column: &dyn Fn(usize) -> usize) {
+        let mu = self.planned_friction();
+        let n: f64 = cone.normals().map(|k| x[column(k)]).sum();
+        let tx = column(cone.tangential());
+        for sign in [1.0, -1.0] {
+            let e = rows.entries();
+            e.extend(cone.normals().map(|k| (column(k), mu)));
+            e.push((tx, -sign));
+            rows.push_entries(mu * n - sign * x[tx]);
         }
     }
 
@@ -67,22 +69,17 @@ impl GaitProblem {
     }
 
     pub(super) fn impact_admissibility_rows(&self, x: &[f64], rows: &mut Rows) {
-        let mu = self.planned_friction();
-        let h = self.layout.impulse_heel;
+        // The impacts' impulses in the cones of the rows they hold: the heel strike's in OA's
+        // two point cones, the toe strike's in the landing foot's whole-foot cone (its normals
+        // ≥ 0 are bounds).
         rows.linear();
-        for (tx, nz) in [(h, h + 1), (h + 2, h + 3)] {
-            for sign in [1.0, -1.0] {
-                rows.push(mu * x[nz] - sign * x[tx], &[(nz, mu), (tx, -sign)]);
+        for (set, first) in [
+            (Domain::OA.contacts(), self.layout.impulse_heel),
+            (&TOE_STRIKE_CONTACTS, self.layout.impulse_toe),
+        ] {
+            for cone in set.cones {
+                self.cone_rows(x, rows, cone, &|k| first + k);
             }
-        }
-        // The toe strike's impulses in the landing foot's whole-foot cone (normals ≥ 0 are
-        // bounds): |δF_heel,x| ≤ μ (δF_heel,z + δF_toe,z).
-        let t = self.layout.impulse_toe;
-        for sign in [1.0, -1.0] {
-            rows.push(
-                mu * (x[t + 1] + x[t + 2]) - sign * x[t],
-                &[(t + 1, mu), (t + 2, mu), (t, -sign)],
-            );
         }
         // Transversal touch-downs (SPEC §3): the landing point descends at ≥ v_td just before.
         let (u, o, f) = (
@@ -109,15 +106,12 @@ impl GaitProblem {
     ) {
         let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
         let cd = contact_derivatives(&self.model, point, &q, &dq, &VectorQ::zeros());
-        let e: Vec<(usize, f64)> = (0..9)
-            .flat_map(|j| {
-                [
-                    (d.q(p, j), sign * cd.dv_dq[(1, j)]),
-                    (d.dq(p, j), sign * cd.J[(1, j)]),
-                ]
-            })
-            .collect();
         rows.nonlinear();
-        rows.push(sign * cd.v[1] - offset, &e);
+        let e = rows.entries();
+        for j in 0..9 {
+            e.push((d.q(p, j), sign * cd.dv_dq[(1, j)]));
+            e.push((d.dq(p, j), sign * cd.J[(1, j)]));
+        }
+        rows.push_entries(sign * cd.v[1] - offset);
     }
 }

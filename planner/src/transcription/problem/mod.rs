@@ -59,11 +59,12 @@ use gaitlab_sim::model::derivatives::{
 };
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::topology::ContactPoint;
-use gaitlab_sim::topology::{ContactSet, PerDomain, TOE_STRIKE_CONTACTS};
+use gaitlab_sim::topology::{Cone, ContactSet, PerDomain, TOE_STRIKE_CONTACTS};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
 use nalgebra::DMatrix;
 use num_dual::DualSVec64;
 use rayon::prelude::*;
+use std::sync::Arc;
 
 use crate::solver::nlp::{HessianBlock, Nlp};
 use crate::solver::sqp::{Globalization, SqpSettings, StepSpace};
@@ -101,6 +102,8 @@ pub struct GaitProblem {
     n_ineq: usize,
     elements: Vec<Option<usize>>,
     blocks: RowBlocks,
+    /// The Jacobian's pattern (the rows' entries in the order [`GaitProblem::rows`] gives them).
+    jacobian_pattern: Arc<[(usize, usize)]>,
 }
 
 /// (block name, first row) of each block of constraint rows, in order.
@@ -130,31 +133,83 @@ const ROW_BLOCKS: [(&str, RowBlock); 11] = [
 ];
 const EQUALITY_BLOCKS: usize = 8;
 
-/// One point's rows: each row's value and its Jacobian entries (variable, derivative).
-type PointRows = Vec<(f64, Vec<(usize, f64)>)>;
+/// Rows built apart from [`Rows`] (one point's, on another thread): their values and their
+/// Jacobian entries (variable, derivative) end to end, row k's ending at `ends[k]`.
+#[derive(Default)]
+struct PointRows {
+    values: Vec<f64>,
+    ends: Vec<usize>,
+    entries: Vec<(usize, f64)>,
+}
+
+impl PointRows {
+    /// Ends the row whose entries were appended to `entries` since the last one.
+    fn finish(&mut self, value: f64) {
+        self.values.push(value);
+        self.ends.push(self.entries.len());
+    }
+    /// Pushes every row onto `rows`, in order.
+    fn push_onto(&self, rows: &mut Rows) {
+        let mut start = 0;
+        for (&value, &end) in self.values.iter().zip(&self.ends) {
+            rows.push(value, &self.entries[start..end]);
+            start = end;
+        }
+    }
+}
+
+/// Where [`Rows`] writes the Jacobian's entries.
+enum Entries<'a> {
+    /// Nowhere: the values of g alone (a line-search trial).
+    None,
+    /// The pattern (row, column), once per problem ([`GaitProblem::new`]).
+    Pattern(&'a mut Vec<(usize, usize)>),
+    /// The values, in the pattern's order, from `out[next]` on.
+    Values { out: &'a mut [f64], next: usize },
+}
 
 /// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
 struct Rows<'a> {
     g: &'a mut Vec<f64>,
-    jac: Option<&'a mut Vec<(usize, usize, f64)>>,
+    jac: Entries<'a>,
     elements: Vec<Option<usize>>,
     element: Option<usize>,
     next_element: usize,
     blocks: RowBlocks,
+    /// The next row's Jacobian entries ([`Rows::entries`]), kept between rows.
+    scratch: Vec<(usize, f64)>,
 }
 
 impl Rows<'_> {
+    /// The (cleared) buffer for the next row's entries, which [`Rows::push_entries`] pushes.
+    fn entries(&mut self) -> &mut Vec<(usize, f64)> {
+        self.scratch.clear();
+        &mut self.scratch
+    }
+    /// Pushes a row of value `value` whose entries are in [`Rows::entries`]' buffer.
+    fn push_entries(&mut self, value: f64) {
+        let entries = std::mem::take(&mut self.scratch);
+        self.push(value, &entries);
+        self.scratch = entries;
+    }
     fn push(&mut self, value: f64, entries: &[(usize, f64)]) {
         let r = self.g.len();
         self.g.push(value);
-        if let Some(j) = self.jac.as_mut() {
-            j.extend(entries.iter().map(|&(c, v)| (r, c, v)));
+        match &mut self.jac {
+            Entries::None => {}
+            Entries::Pattern(pattern) => pattern.extend(entries.iter().map(|&(c, _)| (r, c))),
+            Entries::Values { out, next } => {
+                for (slot, &(_, v)) in out[*next..*next + entries.len()].iter_mut().zip(entries) {
+                    *slot = v;
+                }
+                *next += entries.len();
+            }
         }
         self.elements.push(self.element);
     }
     /// Whether the Jacobian is wanted (a line-search trial needs only the values).
     fn derivatives(&self) -> bool {
-        self.jac.is_some()
+        !matches!(self.jac, Entries::None)
     }
     /// Following rows form one new nonlinear element.
     fn nonlinear(&mut self) {
@@ -349,10 +404,13 @@ impl GaitProblem {
             n_ineq: 0,
             elements: Vec::new(),
             blocks: Vec::new(),
+            jacobian_pattern: Arc::new([]),
         };
         let x = vec![0.1; p.layout.n];
         let mut g = Vec::new();
-        let (n_eq, elements, blocks) = p.rows(&x, &mut g, None);
+        let mut pattern = Vec::new();
+        let (n_eq, elements, blocks) = p.rows(&x, &mut g, Entries::Pattern(&mut pattern));
+        p.jacobian_pattern = pattern.into();
         p.blocks = blocks;
         p.n_eq = n_eq;
         p.n_ineq = g.len() - n_eq;
@@ -446,7 +504,7 @@ impl GaitProblem {
         &self,
         x: &[f64],
         g: &mut Vec<f64>,
-        jac: Option<&mut Vec<(usize, usize, f64)>>,
+        jac: Entries,
     ) -> (usize, Vec<Option<usize>>, RowBlocks) {
         g.clear();
         let mut rows = Rows {
@@ -456,6 +514,7 @@ impl GaitProblem {
             element: None,
             next_element: 0,
             blocks: Vec::new(),
+            scratch: Vec::with_capacity(64),
         };
         let mut n_eq = 0;
         for (k, &(name, block)) in ROW_BLOCKS.iter().enumerate() {
@@ -464,6 +523,9 @@ impl GaitProblem {
             }
             rows.block(name);
             block(self, x, &mut rows);
+        }
+        if let Entries::Values { out, next } = &rows.jac {
+            assert_eq!(*next, out.len(), "the Jacobian's values fill its pattern");
         }
         (n_eq, rows.elements, rows.blocks)
     }

@@ -54,9 +54,7 @@ impl GaitProblem {
             .collect();
         for point_rows in per_point {
             rows.nonlinear();
-            for (value, entries) in point_rows {
-                rows.push(value, &entries);
-            }
+            point_rows.push_onto(rows);
         }
     }
 
@@ -89,7 +87,7 @@ impl GaitProblem {
         let out = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
         let ddy = out.H * ddq + out.drift;
         let (base, unit) = self.unit_alpha_outputs(x, d, p, t);
-        let mut point_rows = Vec::with_capacity(3 * n_out);
+        let mut point_rows = PointRows::default();
         // (kind 0: y, 1: ẏ, 2: ÿ)
         for kind in 0..3 {
             for i in 0..n_out {
@@ -99,7 +97,7 @@ impl GaitProblem {
                     _ => ddy[i],
                 };
                 let eps = v.eps.unwrap_generic(nalgebra::Const::<21>, nalgebra::U1);
-                let mut e = Vec::with_capacity(40);
+                let e = &mut point_rows.entries;
                 for j in 0..9 {
                     let by_ddq = if kind == 2 { out.H[(i, j)].re } else { 0.0 };
                     e.push((d.q(p, j), eps[j]));
@@ -124,7 +122,7 @@ impl GaitProblem {
                         e.push((d.alpha_index(i - skip, k), pick(unit_k) - pick(&base)));
                     }
                 }
-                point_rows.push((v.re, e));
+                point_rows.finish(v.re);
             }
         }
         point_rows

@@ -75,7 +75,7 @@ impl<'a> ReducedQp<'a> {
         let (lo, hi) = bounds;
         let mut jz = DMatrix::<f64>::zeros(ni, r);
         let mut jpy = vec![0.0; ni];
-        for &(i, j, v) in &p.jac {
+        for (i, j, v) in p.jac.triplets() {
             if i >= ne {
                 for k in 0..r {
                     jz[(i - ne, k)] += v * z[(j, k)];
