@@ -21,14 +21,12 @@
 //!    velocity zero (the first point's come from the previous domain, its guard or its impact);
 //! 4. FA → UA continuity of (q, q̇);
 //! 5. UA → OA: q continuous, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF = 0`, `J q̇⁺ = 0` with all OA rows (Eq. 5);
-//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, `q̇_F,0 = relabel(q̇_O,N)` and
-//!    the swing toe arriving at rest. The toe strike is impulse-free, necessarily: the swing heel
-//!    is already held in OA, so the impact could only stop the toe's vertical velocity, and any
-//!    such impulse changes ẋ_b, which impact invariance (Eq. 12: ẋ_b = v both before, in OA, and
-//!    after, in FA) forbids. Written with impulses and a released-toe separation row (first
-//!    version), the equalities pinned the impulse at 0 exactly and made those rows linearly
-//!    dependent on them (measured: the separation row lay in the equality rows' span to 1e-15);
-//!    a transversal-toe-strike row could never hold;
+//! 6. OA → FA with periodicity: `q_F,0 = relabel(q_O,N) − L e_x`, and the toe strike (Eq. 5)
+//!    into FA's first point, `M(q)(q̇⁺ − q̇⁻) − Jᵀ δF_toe = 0`, `J q̇⁺ = 0` with the swing heel
+//!    (x, z) and toe (z) held, `q̇⁺ = relabel(q̇_F,0)`. The swing heel is already held in OA, so
+//!    the impact stops only the toe's descent ż⁻ (≥ v_td, an inequality below), and FA's impact
+//!    invariance of ẋ_b − v then asks that the toe's impulse leave ẋ_b alone: k(q⁻) ż⁻ = 0 with
+//!    k the hip's speed change per m/s of landing speed, so k(q⁻) = 0 on a transversal strike;
 //! 7. the stance toe at x = 0 at the start of the step;
 //! 8. θ_d⁺ = θ(q_d,0), θ_d⁻ = θ(q_d,N);
 //! 9. guards at domain ends: λ_heel,z = 0 (FA), sw heel z = 0 (UA), sw toe z = 0 (OA);
@@ -37,8 +35,9 @@
 //!
 //! Inequality rows (≥ 0): friction cones at every point (FA's whole-foot cone), clearance of every
 //! free foot point (the swing toe ≥ 0.03 m at the end of FA), admissible impacts (impulses in
-//! their cones), a transversal heel strike (the heel descending at ≥ 0.01 m/s). Bounds: joint and torque limits, normal forces ≥ 0,
-//! durations and step length.
+//! their cones), transversal touch-downs (the swing heel at UA → OA and the swing toe at OA → FA
+//! descending at ≥ v_td) and the released stance toe rising. Bounds: joint and torque limits,
+//! normal forces ≥ 0, durations and step length.
 //!
 //! Redundant rows left out (SPEC §7 notes 1–3): contact positions and velocities at domain starts
 //! already implied by a guard, an impact row or a contact held in the previous domain; the speed
