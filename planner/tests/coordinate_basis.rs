@@ -25,8 +25,13 @@ fn assert_matches(got: &[f64], expected: &DVector<f64>, tol: f64, what: &str) {
 
 /// A coordinate basis of J chosen from random directions.
 fn basis(m: usize, n: usize, t: &[(usize, usize, f64)]) -> CoordinateBasis {
-    CoordinateBasis::new(n, m, &Jacobian::from_triplets(t), &random_matrix(n, n - m, 1))
-        .expect("factored")
+    CoordinateBasis::new(
+        n,
+        m,
+        &Jacobian::from_triplets(t),
+        &random_matrix(n, n - m, 1),
+    )
+    .expect("factored")
 }
 
 /// The random 20 × 35 J, its dense form, projector and pseudo-inverse, and its basis.

@@ -60,10 +60,7 @@ fn inequality_rows<const NH: usize>(
         for z in cone.normals() {
             rows.push((-g(z), lambda0[z]));
         }
-        let gn: DVector<f64> = cone
-            .normals()
-            .map(g)
-            .fold(DVector::zeros(NU), |a, b| a + b);
+        let gn: DVector<f64> = cone.normals().map(g).fold(DVector::zeros(NU), |a, b| a + b);
         let ln: f64 = cone.normals().map(|z| lambda0[z]).sum();
         for sign in [1.0, -1.0] {
             rows.push((-(&gn * mu - g(x) * sign), mu * ln - sign * lambda0[x]));
