@@ -390,7 +390,12 @@ fn scaled_defaults_are_printed_and_the_worst_rows_named() {
         stdout.contains("toe clearance 0.0400 m (--toe-clearance)"),
         "{stdout}"
     );
-    assert!(stdout.contains("most violated rows: "), "{stdout}");
+    // Each row is named by its block and where it belongs: a point and output, or a condition.
+    assert!(
+        stdout.contains("most violated rows (feasibility tolerance 1e-6): "),
+        "{stdout}"
+    );
+    assert!(stdout.contains(" point "), "{stdout}");
     let gait = Gait::from_file(&out).unwrap();
     assert_eq!(gait.planner.as_ref().unwrap().toe_clearance, Some(0.04));
 }

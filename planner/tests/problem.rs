@@ -3,7 +3,7 @@
 use gaitlab_planner::solver::check::check_derivatives;
 use gaitlab_planner::solver::nlp::Nlp;
 use gaitlab_planner::transcription::problem::GaitProblem;
-use gaitlab_sim::RobotModel;
+use gaitlab_sim::{Domain, RobotModel};
 
 /// A point away from every singularity: joints mid-range, hip 0.8 m up, distinct phase bounds.
 fn probe(p: &GaitProblem) -> Vec<f64> {
@@ -70,6 +70,66 @@ fn p1_has_the_expected_size_and_few_degrees_of_freedom() {
     assert_eq!(p.row_label(m + p.n_ineq() - 1).0, "impact admissibility");
 }
 
+/// Every row says where it belongs: the virtual constraints by point, derivative and output;
+/// the touch-down speeds by name, with the option that sets them.
+#[test]
+fn rows_are_named_by_point_output_and_condition() {
+    use gaitlab_planner::transcription::problem::{RowPlace, RowViolation};
+    let p = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
+    let named = |row: usize| {
+        let (block, index) = p.row_label(row);
+        let (place, offset, rows_there) = p.row_place(row).expect("every row has a place");
+        let v = RowViolation {
+            block,
+            index,
+            place: Some(place),
+            offset,
+            rows_there,
+            amount: 1.0,
+        };
+        (place, v.to_string())
+    };
+    let first_output = (0..p.n_eq())
+        .find(|&r| p.row_label(r).0 == "virtual constraints")
+        .unwrap();
+    let (place, text) = named(first_output);
+    assert_eq!(
+        place,
+        RowPlace::Point {
+            domain: Domain::FA,
+            point: 0,
+            last: 20
+        }
+    );
+    assert_eq!(
+        text,
+        "virtual constraints at FA point 0 (0–20), y of x_b by 1.000e0"
+    );
+    // FA has 6 outputs: row 6 + 3 of the point is ẏ of its fourth output.
+    assert!(named(first_output + 9).1.contains("ẏ of sw_ankle_x"));
+    let (_, text) = named(p.n_eq() + p.n_ineq() - 2);
+    assert_eq!(
+        text,
+        "impact admissibility: the swing toe landing at ≥ v_td at OA → FA (--touchdown-speed) by 1.000e0"
+    );
+    // A place of several rows says which.
+    let (_, text) = named(0);
+    assert_eq!(
+        text,
+        "dynamics at FA point 0 (0–20), equation of motion of q0 by 1.000e0"
+    );
+    let cones = (0..p.n_eq() + p.n_ineq())
+        .find(|&r| p.row_label(r).0 == "impact admissibility")
+        .unwrap();
+    assert!(
+        named(cones)
+            .1
+            .ends_with("friction cones, row 1 of 4 by 1.000e0"),
+        "{}",
+        named(cones).1
+    );
+}
+
 /// FA and OA are fixed by their outputs (as many outputs plus held rows as coordinates), so
 /// only UA has collocation defects: 4 per interval, on x_b and ẋ_b, over its N·UA_REFINEMENT
 /// intervals.
@@ -95,7 +155,7 @@ fn the_seed_is_a_kinematically_consistent_walk() {
     use gaitlab_planner::seed::{seed, SeedShape};
     use gaitlab_sim::model::kinematics::Kinematics;
     use gaitlab_sim::topology::ContactPoint;
-    use gaitlab_sim::{Domain, VectorQ};
+    use gaitlab_sim::VectorQ;
     let model = RobotModel::planar7();
     let p = GaitProblem::new(model.clone(), 0.2, -0.14, 10, 5);
     let x = seed(&p, &SeedShape::default());

@@ -363,10 +363,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     let planned = &stages.last().expect("a stage").planned;
     write_atomic(&args.out, planned.gait.to_json().as_bytes())?;
     println!("{}; wrote {}", summary(planned), args.out.display());
-    if planned.status != SqpStatus::Converged && !planned.worst_rows.is_empty() {
-        let rows: Vec<String> = planned.worst_rows.iter().map(|r| r.to_string()).collect();
-        println!("most violated rows: {}", rows.join("; "));
-    }
+    print_worst_rows(planned);
     if many {
         let seconds: f64 = stages.iter().map(|s| s.planned.seconds).sum();
         println!(
@@ -500,6 +497,18 @@ pub fn from_p1_if_the_seed_fails(
         kept: true,
         planned: retry,
     }])
+}
+
+/// An unconverged plan's most violated rows, each by where it belongs and by how much.
+fn print_worst_rows(planned: &Planned) {
+    if planned.status != SqpStatus::Converged && !planned.worst_rows.is_empty() {
+        let rows: Vec<String> = planned.worst_rows.iter().map(|r| r.to_string()).collect();
+        println!(
+            "most violated rows (feasibility tolerance {:.0e}): {}",
+            SqpSettings::default().tol_feasibility,
+            rows.join("; ")
+        );
+    }
 }
 
 /// Prints `gaitlab verify`'s verdict recorded in a planned gait; whether it verified.

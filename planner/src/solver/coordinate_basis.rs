@@ -242,12 +242,8 @@ impl CoordinateBasis {
         current: Option<&DMatrix<f64>>,
     ) -> Result<Option<DMatrix<f64>>, BasisError> {
         let (m, r) = (self.m, self.nonbasic.len());
-        let rows = || {
-            jacobian
-                .triplets()
-                .filter(|t| t.0 < m)
-                .zip(&self.destinations)
-        };
+        let destinations = &self.destinations;
+        let rows = || jacobian.triplets().filter(|t| t.0 < m).zip(destinations);
         let (b_values, lu_numeric) = (&mut self.b_values, &mut self.lu_numeric);
         let [lu_scratch, left_scratch, right_scratch] = &mut self.scratch;
         let (symbolic, b_symbolic) = (&self.lu_symbolic, &self.b_symbolic);

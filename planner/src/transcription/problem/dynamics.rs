@@ -8,6 +8,7 @@ impl GaitProblem {
     pub(super) fn dynamics_rows(&self, x: &[f64], rows: &mut Rows) {
         for d in &self.layout.domains {
             for p in 0..d.points.len() {
+                rows.at(RowPlace::point(d, p));
                 let z = self.z_at(x, d, p);
                 if !rows.derivatives() {
                     let r = point_residuals(&self.model, d.domain.contacts(), &z);
@@ -36,6 +37,7 @@ impl GaitProblem {
             let t = x[d.duration];
             for k in 0..d.intervals {
                 let (a, c, b) = (2 * k, 2 * k + 1, 2 * k + 2);
+                rows.at(RowPlace::point(d, c));
                 rows.nonlinear();
                 for (state, rate) in [(0usize, 9usize), (9, 18)] {
                     {
@@ -83,6 +85,7 @@ impl GaitProblem {
                 .map(|r| start.contact(&self.model, r.point))
                 .collect();
             for p in 1..d.points.len() {
+                rows.at(RowPlace::point(d, p));
                 let kin =
                     VelocityKinematics::new(&self.model, &self.q_at(x, d, p), &self.dq_at(x, d, p));
                 rows.nonlinear();
@@ -121,6 +124,7 @@ impl GaitProblem {
             self.layout.domain(Domain::FA),
             self.layout.domain(Domain::UA),
         );
+        rows.at(RowPlace::Condition("q and q̇ continuous from FA into UA"));
         rows.linear();
         for i in 0..18 {
             let (cu, cf) = (u.points[0] + i, f.points[f.last()] + i);

@@ -66,12 +66,14 @@ impl GaitProblem {
             self.layout.domain(Domain::UA),
             self.layout.domain(Domain::OA),
         );
+        rows.at(RowPlace::Condition("q continuous through the heel strike"));
         rows.linear();
         for i in 0..9 {
             let (co, cu) = (o.q(0, i), u.q(u.last(), i));
             rows.push(x[co] - x[cu], &[(co, 1.0), (cu, -1.0)]);
         }
         let plus = |i: usize| o.dq(0, i);
+        rows.at(RowPlace::Condition("the heel strike's reset map (Eq. 5)"));
         self.impact_rows(
             x,
             rows,
@@ -89,6 +91,9 @@ impl GaitProblem {
             self.layout.domain(Domain::FA),
         );
         let l = self.layout.step_length;
+        rows.at(RowPlace::Condition(
+            "periodicity of q (relabelled, shifted by L)",
+        ));
         rows.linear();
         for i in 0..9 {
             let (cf, co) = (f.q(0, i), o.q(o.last(), relabel_index(i)));
@@ -103,6 +108,9 @@ impl GaitProblem {
         // The toe strike (Eq. 5) with every row held after it (sw heel x, z; sw toe z), into
         // FA's first point through the relabel: q̇⁺ = relabel(q̇_F,0).
         let plus = |i: usize| f.dq(0, relabel_index(i));
+        rows.at(RowPlace::Condition(
+            "the toe strike's reset map (Eq. 5) into FA's first q̇",
+        ));
         self.impact_rows(
             x,
             rows,
@@ -135,8 +143,14 @@ impl GaitProblem {
 
     pub(super) fn kinematic_equality_rows(&self, x: &[f64], rows: &mut Rows) {
         let f = self.layout.domain(Domain::FA);
+        rows.at(RowPlace::Condition(
+            "the stance toe at x = 0 at the step's start",
+        ));
         rows.nonlinear();
         self.point_row(x, rows, f, 0, ContactPoint::StToe, 0, 0.0);
+        rows.at(RowPlace::Condition(
+            "θ⁺ and θ⁻ of FA, UA and OA (the phase range)",
+        ));
         for d in &self.layout.domains {
             for (p, var) in [(0, d.theta_plus), (d.last(), d.theta_minus)] {
                 // θ_var − θ(q) with θ = x_b − x_st_toe.
@@ -153,13 +167,22 @@ impl GaitProblem {
                 rows.push_entries(x[var] - (q[0] - pk.p.x));
             }
         }
+        rows.at(RowPlace::Condition(
+            "FA's guard: the stance heel's normal force at 0",
+        ));
         rows.linear();
         let heel_z = f.lambda(f.last(), 1);
         rows.push(x[heel_z], &[(heel_z, 1.0)]);
         let u = self.layout.domain(Domain::UA);
+        rows.at(RowPlace::Condition(
+            "UA's guard: the swing heel on the ground",
+        ));
         rows.nonlinear();
         self.point_row(x, rows, u, u.last(), ContactPoint::SwHeel, 1, 0.0);
         let o = self.layout.domain(Domain::OA);
+        rows.at(RowPlace::Condition(
+            "OA's guard: the swing toe on the ground",
+        ));
         rows.nonlinear();
         self.point_row(x, rows, o, o.last(), ContactPoint::SwToe, 1, 0.0);
     }

@@ -13,6 +13,7 @@ impl GaitProblem {
         rows.linear();
         for d in &self.layout.domains {
             for p in 0..d.points.len() {
+                rows.at(RowPlace::point(d, p));
                 for cone in d.domain.contacts().cones {
                     self.cone_rows(x, rows, cone, &|k| d.lambda(p, k));
                 }
@@ -53,6 +54,7 @@ impl GaitProblem {
                         .filter(|&c| !(p == last && c == SwToe))
                         .collect(),
                 };
+                rows.at(RowPlace::point(d, p));
                 rows.nonlinear();
                 for c in points {
                     let offset = if d.domain == Domain::FA && p == last && c == SwToe {
@@ -73,10 +75,19 @@ impl GaitProblem {
         // two point cones, the toe strike's in the landing foot's whole-foot cone (its normals
         // ≥ 0 are bounds).
         rows.linear();
-        for (set, first) in [
-            (Domain::OA.contacts(), self.layout.impulse_heel),
-            (&TOE_STRIKE_CONTACTS, self.layout.impulse_toe),
+        for (set, first, what) in [
+            (
+                Domain::OA.contacts(),
+                self.layout.impulse_heel,
+                "the heel strike's impulses in their friction cones",
+            ),
+            (
+                &TOE_STRIKE_CONTACTS,
+                self.layout.impulse_toe,
+                "the toe strike's impulses in the foot's friction cone",
+            ),
         ] {
+            rows.at(RowPlace::Condition(what));
             for cone in set.cones {
                 self.cone_rows(x, rows, cone, &|k| first + k);
             }
@@ -88,9 +99,18 @@ impl GaitProblem {
             self.layout.domain(Domain::FA),
         );
         let v_td = self.touchdown_speed;
+        rows.at(RowPlace::Condition(
+            "the swing heel landing at ≥ v_td at UA → OA (--touchdown-speed)",
+        ));
         self.vertical_speed_row(x, rows, (u, u.last()), ContactPoint::SwHeel, -1.0, v_td);
+        rows.at(RowPlace::Condition(
+            "the swing toe landing at ≥ v_td at OA → FA (--touchdown-speed)",
+        ));
         self.vertical_speed_row(x, rows, (o, o.last()), ContactPoint::SwToe, -1.0, v_td);
         // The released stance toe separates: after the relabel it is FA's swing toe.
+        rows.at(RowPlace::Condition(
+            "the released stance toe rising after OA → FA",
+        ));
         self.vertical_speed_row(x, rows, (f, 0), ContactPoint::SwToe, 1.0, 0.0);
     }
 

@@ -49,7 +49,10 @@ mod cost;
 mod dynamics;
 mod impact;
 mod inequalities;
+mod labels;
 mod virtual_constraints;
+
+pub use labels::{RowPlace, RowViolation};
 
 use gaitlab_sim::control::outputs::{outputs_at, tracks_global_position, DesiredPosition};
 use gaitlab_sim::model::derivatives::{
@@ -101,6 +104,8 @@ pub struct GaitProblem {
     n_ineq: usize,
     elements: Vec<Option<usize>>,
     blocks: RowBlocks,
+    /// (first row, place) of each run of rows, in order ([`RowPlace`]).
+    places: Vec<(usize, RowPlace)>,
     /// The Jacobian's pattern (the rows' entries in the order [`GaitProblem::rows`] gives them).
     jacobian_pattern: Arc<[(usize, usize)]>,
 }
@@ -177,6 +182,8 @@ struct Rows<'a> {
     blocks: RowBlocks,
     /// The next row's Jacobian entries ([`Rows::entries`]), kept between rows.
     scratch: Vec<(usize, f64)>,
+    /// (first row, place) of each run of rows ([`Rows::at`]).
+    places: Vec<(usize, RowPlace)>,
 }
 
 impl Rows<'_> {
@@ -214,6 +221,10 @@ impl Rows<'_> {
     fn nonlinear(&mut self) {
         self.element = Some(self.next_element);
         self.next_element += 1;
+    }
+    /// Following rows belong to `place` (a point of a domain or a condition of the step).
+    fn at(&mut self, place: RowPlace) {
+        self.places.push((self.g.len(), place));
     }
     /// Following rows belong to the block `name`.
     fn block(&mut self, name: &'static str) {
@@ -284,25 +295,6 @@ impl ScaledDefaults {
             toe_clearance: TOE_CLEARANCE * s,
             swing_heel_clearance: SWING_HEEL_CLEARANCE * s,
         }
-    }
-}
-
-/// A violated constraint row: its block (e.g. `touch-down speed`), its index within the block
-/// and by how much it is violated (the block's SI unit).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RowViolation {
-    pub block: &'static str,
-    pub index: usize,
-    pub amount: f64,
-}
-
-impl std::fmt::Display for RowViolation {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} row {} by {:.3e}",
-            self.block, self.index, self.amount
-        )
     }
 }
 
@@ -403,17 +395,19 @@ impl GaitProblem {
             n_ineq: 0,
             elements: Vec::new(),
             blocks: Vec::new(),
+            places: Vec::new(),
             jacobian_pattern: Arc::new([]),
         };
         let x = vec![0.1; p.layout.n];
         let mut g = Vec::new();
         let mut pattern = Vec::new();
-        let (n_eq, elements, blocks) = p.rows(&x, &mut g, Entries::Pattern(&mut pattern));
+        let rows = p.rows(&x, &mut g, Entries::Pattern(&mut pattern));
         p.jacobian_pattern = pattern.into();
-        p.blocks = blocks;
-        p.n_eq = n_eq;
-        p.n_ineq = g.len() - n_eq;
-        p.elements = elements;
+        p.blocks = rows.blocks;
+        p.places = rows.places;
+        p.n_eq = rows.n_eq;
+        p.n_ineq = g.len() - rows.n_eq;
+        p.elements = rows.elements;
         p
     }
 
@@ -441,46 +435,6 @@ impl GaitProblem {
         }
     }
 
-    /// The block a constraint row belongs to and its index within the block.
-    pub fn row_label(&self, row: usize) -> (&'static str, usize) {
-        let &(name, first) = self
-            .blocks
-            .iter()
-            .rev()
-            .find(|&&(_, first)| first <= row)
-            .expect("row 0 starts the first block");
-        (name, row - first)
-    }
-
-    /// The `k` constraint rows of `x` that are violated most (|g_E| or max(0, −g_I), SI units),
-    /// largest first, with their block and index: what an unconverged plan reports, so that
-    /// a user knows which requirement the solver could not meet and by how much.
-    pub fn worst_rows(&self, x: &[f64], k: usize) -> Vec<RowViolation> {
-        let mut g = vec![0.0; self.n_eq + self.n_ineq];
-        self.constraints(x, &mut g);
-        let mut rows: Vec<RowViolation> = g
-            .iter()
-            .enumerate()
-            .map(|(row, &v)| {
-                let (block, index) = self.row_label(row);
-                let amount = if row < self.n_eq {
-                    v.abs()
-                } else {
-                    (-v).max(0.0)
-                };
-                RowViolation {
-                    block,
-                    index,
-                    amount,
-                }
-            })
-            .filter(|r| r.amount > 0.0)
-            .collect();
-        rows.sort_by(|a, b| b.amount.total_cmp(&a.amount));
-        rows.truncate(k);
-        rows
-    }
-
     fn z_at(&self, x: &[f64], d: &DomainLayout, p: usize) -> PointVariables {
         let mut z = PointVariables::zeros();
         let o = d.points[p];
@@ -499,12 +453,7 @@ impl GaitProblem {
     }
 
     /// Evaluates every row; returns the number of equality rows and the element ids.
-    fn rows(
-        &self,
-        x: &[f64],
-        g: &mut Vec<f64>,
-        jac: Entries,
-    ) -> (usize, Vec<Option<usize>>, RowBlocks) {
+    fn rows(&self, x: &[f64], g: &mut Vec<f64>, jac: Entries) -> RowStructure {
         g.clear();
         let mut rows = Rows {
             g,
@@ -514,6 +463,7 @@ impl GaitProblem {
             next_element: 0,
             blocks: Vec::new(),
             scratch: Vec::with_capacity(64),
+            places: Vec::new(),
         };
         let mut n_eq = 0;
         for (k, &(name, block)) in ROW_BLOCKS.iter().enumerate() {
@@ -526,6 +476,20 @@ impl GaitProblem {
         if let Entries::Values { out, next } = &rows.jac {
             assert_eq!(*next, out.len(), "the Jacobian's values fill its pattern");
         }
-        (n_eq, rows.elements, rows.blocks)
+        RowStructure {
+            n_eq,
+            elements: rows.elements,
+            blocks: rows.blocks,
+            places: rows.places,
+        }
     }
+}
+
+/// What [`GaitProblem::rows`] learns of the rows besides their values: the number of equality
+/// rows, each row's quasi-Newton element, the blocks and the places.
+struct RowStructure {
+    n_eq: usize,
+    elements: Vec<Option<usize>>,
+    blocks: RowBlocks,
+    places: Vec<(usize, RowPlace)>,
 }

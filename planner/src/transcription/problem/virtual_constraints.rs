@@ -38,6 +38,7 @@ impl GaitProblem {
                 for p in 0..d.points.len() {
                     let tc = self.time_coefficients(d.domain, p);
                     let t: f64 = tc.iter().map(|&(i, c)| c * x[i]).sum();
+                    rows.at(RowPlace::point(d, p));
                     self.output_values(x, d, p, t, alpha, rows);
                 }
             }
@@ -52,7 +53,8 @@ impl GaitProblem {
             .with_min_len(8)
             .map(|&(k, p)| self.output_point_rows(x, &self.layout.domains[k], p, &alphas[k]))
             .collect();
-        for point_rows in per_point {
+        for (&(k, p), point_rows) in points.iter().zip(per_point) {
+            rows.at(RowPlace::point(&self.layout.domains[k], p));
             rows.nonlinear();
             point_rows.push_onto(rows);
         }
