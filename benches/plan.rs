@@ -14,7 +14,6 @@ use gaitlab_planner::solver::sqp::{solve, SqpSettings, SqpStatus, StepSpace};
 use gaitlab_planner::transcription::problem::GaitProblem;
 
 fn bench_plan(c: &mut Criterion) {
-    gaitlab::allocator::retain_freed_memory();
     let settings = GaitProblem::sqp_settings(StepSpace::Reduced, 200);
     let p1 = GaitProblem::new(RobotModel::planar7(), 0.2, -0.14, 10, 5);
     let seed = simulated_seed(&p1, &SeedShape::for_problem(&p1)).expect("the seed walks");

@@ -8,7 +8,6 @@
 pub use gaitlab_planner as planner;
 pub use gaitlab_sim as sim;
 
-pub mod allocator;
 pub mod batch;
 pub mod cli;
 pub mod commands;

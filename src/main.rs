@@ -72,7 +72,6 @@ fn reads_gait(command: &Command) -> Option<&'static str> {
 }
 
 fn main() {
-    gaitlab::allocator::retain_freed_memory();
     restore_sigpipe();
     let cli = Cli::parse();
     gaitlab::logging::init(cli.verbose, cli.quiet);

@@ -99,6 +99,7 @@ impl Nlp for GaitProblem {
         let out = Entries::Values {
             out: values,
             next: 0,
+            pattern: &self.jacobian_pattern,
         };
         self.rows(x, &mut g, out);
     }

@@ -168,8 +168,13 @@ enum Entries<'a> {
     None,
     /// The pattern (row, column), once per problem ([`GaitProblem::new`]).
     Pattern(&'a mut Vec<(usize, usize)>),
-    /// The values, in the pattern's order, from `out[next]` on.
-    Values { out: &'a mut [f64], next: usize },
+    /// The values, in the order of `pattern` (whose columns debug builds check), from
+    /// `out[next]` on.
+    Values {
+        out: &'a mut [f64],
+        next: usize,
+        pattern: &'a [(usize, usize)],
+    },
 }
 
 /// Accumulates rows of g with their Jacobian entries and quasi-Newton element ids.
@@ -204,8 +209,16 @@ impl Rows<'_> {
         match &mut self.jac {
             Entries::None => {}
             Entries::Pattern(pattern) => pattern.extend(entries.iter().map(|&(c, _)| (r, c))),
-            Entries::Values { out, next } => {
-                for (slot, &(_, v)) in out[*next..*next + entries.len()].iter_mut().zip(entries) {
+            Entries::Values { out, next, pattern } => {
+                let at = *next..*next + entries.len();
+                debug_assert!(
+                    pattern[at.clone()]
+                        .iter()
+                        .zip(entries)
+                        .all(|(&(i, j), &(c, _))| (i, j) == (r, c)),
+                    "row {r}'s entries follow the Jacobian's pattern"
+                );
+                for (slot, &(_, v)) in out[at].iter_mut().zip(entries) {
                     *slot = v;
                 }
                 *next += entries.len();
@@ -473,7 +486,7 @@ impl GaitProblem {
             rows.block(name);
             block(self, x, &mut rows);
         }
-        if let Entries::Values { out, next } = &rows.jac {
+        if let Entries::Values { out, next, .. } = &rows.jac {
             assert_eq!(*next, out.len(), "the Jacobian's values fill its pattern");
         }
         RowStructure {
