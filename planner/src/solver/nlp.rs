@@ -22,10 +22,22 @@ pub struct Jacobian {
 impl Jacobian {
     /// ∂g/∂x of `nlp` at x.
     pub fn at(nlp: &dyn Nlp, x: &[f64]) -> Jacobian {
+        Jacobian::at_into(nlp, x, Vec::new())
+    }
+    /// ∂g/∂x of `nlp` at x, its values written into `storage` (a previous point's, from
+    /// [`Jacobian::into_values`]; resized to the pattern).
+    pub fn at_into(nlp: &dyn Nlp, x: &[f64], mut storage: Vec<f64>) -> Jacobian {
         let pattern = nlp.jacobian_pattern();
-        let mut values = vec![0.0; pattern.len()];
-        nlp.jacobian_values(x, &mut values);
-        Jacobian { pattern, values }
+        storage.resize(pattern.len(), 0.0);
+        nlp.jacobian_values(x, &mut storage);
+        Jacobian {
+            pattern,
+            values: storage,
+        }
+    }
+    /// The values' storage, for the next point's [`Jacobian::at_into`].
+    pub fn into_values(self) -> Vec<f64> {
+        self.values
     }
     /// A Jacobian given by its triplets (row, column, value).
     pub fn from_triplets(triplets: &[(usize, usize, f64)]) -> Jacobian {

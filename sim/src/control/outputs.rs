@@ -235,6 +235,19 @@ pub struct DesiredPosition<T = f64> {
     pub ddx: T,
 }
 
+impl<T: Scalar> DesiredPosition<T> {
+    /// x_d(t) = v t + x_0 (SPEC §4): walking at speed v (m/s) from x_0 (m), so ẋ_d = v and
+    /// ẍ_d = 0; t (s) in the scalar type (the planner differentiates through it).
+    pub fn walking(speed: f64, x0: f64, t: T) -> Self {
+        let v: T = nalgebra::convert(speed);
+        DesiredPosition {
+            x: t * v + nalgebra::convert(x0),
+            dx: v,
+            ddx: T::zero(),
+        }
+    }
+}
+
 /// Tracking errors of one domain at (t, q, q̇), with what the controller needs:
 /// ÿ = H q̈ + drift, H = ∂y/∂q, drift = ∂/∂q(H q̇) q̇ − ∂²h_d/∂t² (Eq. 13).
 #[derive(Clone, Copy, Debug)]

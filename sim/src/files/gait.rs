@@ -232,11 +232,7 @@ impl Gait {
 
     /// x_d(t) = v t + x_0 with its derivatives.
     pub fn desired_position(&self, t: f64) -> DesiredPosition {
-        DesiredPosition {
-            x: self.speed * t + self.x0,
-            dx: self.speed,
-            ddx: 0.0,
-        }
+        DesiredPosition::walking(self.speed, self.x0, t)
     }
 }
 

@@ -187,12 +187,17 @@ pub fn reset_map(
 /// Relabel stance ↔ swing (SPEC §1): swaps the joint triples q3..q5 ↔ q6..q8; the base
 /// (x_b, z_b, θ_b), shared by both legs, is unchanged. Applies to q, q̇ and q̈ alike.
 pub fn relabel(v: &VectorQ) -> VectorQ {
-    let mut out = *v;
-    for i in 0..3 {
-        out[3 + i] = v[6 + i];
-        out[6 + i] = v[3 + i];
+    VectorQ::from_fn(|i, _| v[relabel_index(i)])
+}
+
+/// The relabel as a permutation of coordinate indices: component i of a relabelled vector is
+/// component `relabel_index(i)` of the original (an involution).
+pub fn relabel_index(i: usize) -> usize {
+    match i {
+        3..=5 => i + 3,
+        6..=8 => i - 3,
+        _ => i,
     }
-    out
 }
 
 /// Relabels a torque vector (u0..u2 ↔ u3..u5).

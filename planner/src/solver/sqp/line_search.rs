@@ -58,9 +58,10 @@ pub(super) struct Trial {
 }
 
 impl Trial {
-    pub fn with_derivatives(mut self, nlp: &dyn Nlp) -> Trial {
+    /// The trial with its derivatives, the Jacobian's values written into `storage`.
+    pub fn with_derivatives(mut self, nlp: &dyn Nlp, storage: Vec<f64>) -> Trial {
         let values = self.values.take().expect("the trial's values");
-        self.point = Some(values.with_derivatives(nlp, &self.x));
+        self.point = Some(values.with_derivatives(nlp, &self.x, storage));
         self
     }
 }

@@ -300,7 +300,7 @@ trait StepModel {
 }
 
 fn evaluate(nlp: &dyn Nlp, x: &[f64]) -> Point {
-    evaluate_values(nlp, x).with_derivatives(nlp, x)
+    evaluate_values(nlp, x).with_derivatives(nlp, x, Vec::new())
 }
 
 /// The objective and the constraints at a line-search trial; the derivatives follow only for
@@ -311,14 +311,15 @@ struct Values {
 }
 
 impl Values {
-    fn with_derivatives(self, nlp: &dyn Nlp, x: &[f64]) -> Point {
+    /// The point with its gradient and Jacobian, the Jacobian's values written into `storage`.
+    fn with_derivatives(self, nlp: &dyn Nlp, x: &[f64], storage: Vec<f64>) -> Point {
         let mut grad = vec![0.0; nlp.n()];
         nlp.gradient(x, &mut grad);
         Point {
             f: self.f,
             grad,
             g: self.g,
-            jac: Jacobian::at(nlp, x),
+            jac: Jacobian::at_into(nlp, x, storage),
         }
     }
 }

@@ -26,6 +26,9 @@ struct Run<'a> {
     search: LineSearch,
     model: Box<dyn StepModel>,
     log: Vec<IterationLog>,
+    /// The Jacobian values' storage of the point before the current one, which the next
+    /// accepted point's Jacobian is written into.
+    spare: Vec<f64>,
 }
 
 /// The point's first-order measures: violation (∞-norm) and relative optimality.
@@ -89,6 +92,7 @@ impl<'a> Run<'a> {
             search: LineSearch::new(settings),
             model,
             log: Vec::new(),
+            spare: Vec::new(),
         }
     }
 
@@ -230,7 +234,7 @@ impl<'a> Run<'a> {
         let trial = self
             .search
             .search(nlp, &self.x, &self.p, qp, bounds, &*self.model)?;
-        Some(trial.with_derivatives(nlp))
+        Some(trial.with_derivatives(nlp, std::mem::take(&mut self.spare)))
     }
 
     /// Moves to the accepted trial and updates the model and the filter.
@@ -242,7 +246,7 @@ impl<'a> Run<'a> {
         self.model
             .accepted(&self.x, &trial.x, &self.p, &point, &qp, trial.alpha);
         self.x = trial.x;
-        self.p = point;
+        self.spare = std::mem::replace(&mut self.p, point).jac.into_values();
         self.w = qp.w;
         self.bound_z = qp.bound_z;
         self.have_multipliers = true;

@@ -60,6 +60,7 @@ use gaitlab_sim::model::derivatives::{
     PointVariables, VelocityKinematics,
 };
 use gaitlab_sim::model::kinematics::Kinematics;
+use gaitlab_sim::model::reset::relabel_index;
 use gaitlab_sim::topology::ContactPoint;
 use gaitlab_sim::topology::{Cone, ContactSet, PerDomain, TOE_STRIKE_CONTACTS};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
@@ -308,15 +309,6 @@ impl ScaledDefaults {
             toe_clearance: TOE_CLEARANCE * s,
             swing_heel_clearance: SWING_HEEL_CLEARANCE * s,
         }
-    }
-}
-
-/// Relabel permutation of q (SPEC §1).
-fn relabel_index(i: usize) -> usize {
-    match i {
-        3..=5 => i + 3,
-        6..=8 => i - 3,
-        _ => i,
     }
 }
 

@@ -81,11 +81,7 @@ impl GaitProblem {
         let ddq: VectorQ<D> = VectorQ::from_fn(|i, _| D::from_re(x[d.ddq(p, i)]));
         let range = (var(d.theta_plus, 18), var(d.theta_minus, 19));
         let td = D::from_re(t).derivative(20);
-        let xd = DesiredPosition {
-            x: td * self.speed + D::from_re(self.x0),
-            dx: D::from_re(self.speed),
-            ddx: D::from_re(0.0),
-        };
+        let xd = DesiredPosition::walking(self.speed, self.x0, td);
         let out = outputs_at(&self.model, dom, alpha, range, &q, &dq, &xd);
         let ddy = out.H * ddq + out.drift;
         let (base, unit) = self.unit_alpha_outputs(x, d, p, t);
@@ -167,11 +163,7 @@ impl GaitProblem {
         t: f64,
         alpha: &[Vec<f64>],
     ) -> (OutputVector, OutputVector, OutputVector) {
-        let xd = DesiredPosition {
-            x: self.speed * t + self.x0,
-            dx: self.speed,
-            ddx: 0.0,
-        };
+        let xd = DesiredPosition::walking(self.speed, self.x0, t);
         let range = (x[d.theta_plus], x[d.theta_minus]);
         let (q, dq) = (self.q_at(x, d, p), self.dq_at(x, d, p));
         let o = outputs_at(&self.model, d.domain, alpha, range, &q, &dq, &xd);
