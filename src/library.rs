@@ -59,15 +59,8 @@ impl LibraryIndex {
     pub fn from_file(path: &Path) -> Result<Self, String> {
         let at = |e: String| format!("{}: {e}", path.display());
         let text = schema::read_text(path).map_err(|e| at(e.to_string()))?;
-        let value = schema::parse_json(&text, "library index").map_err(|e| at(e.to_string()))?;
-        let index: LibraryIndex =
-            schema::deserialize_value(value, "library index").map_err(|e| at(e.to_string()))?;
-        if index.schema != LIBRARY_SCHEMA {
-            return Err(at(format!(
-                "field `schema`: `{}`, expected `{LIBRARY_SCHEMA}`",
-                index.schema
-            )));
-        }
+        let index: LibraryIndex = schema::parse_versioned(&text, LIBRARY_SCHEMA, "library index")
+            .map_err(|e| at(e.to_string()))?;
         index.check_members().map_err(at)?;
         Ok(index)
     }

@@ -11,7 +11,7 @@ use gaitlab_planner::transcription::problem::{GaitProblem, Margins, ScaledDefaul
 use gaitlab_planner::transcription::solution::to_gait;
 use gaitlab_sim::analysis::stability::poincare;
 use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
-use gaitlab_sim::files::gait::{Gait, PlannerRecord};
+use gaitlab_sim::files::gait::{Gait, Margin, PlannerRecord};
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 
@@ -72,14 +72,6 @@ fn check_solver(model: &RobotModel, solver: &SolverArgs) -> Result<(), CliError>
     if let Some(p) = solver.proximal.filter(|p| !(p.is_finite() && *p >= 0.0)) {
         return bad("proximal", p.to_string(), "a finite number ≥ 0");
     }
-    for (name, v) in [
-        ("friction-margin", solver.friction_margin),
-        ("torque-margin", solver.torque_margin),
-    ] {
-        if !(0.0..1.0).contains(&v) {
-            return bad(name, v.to_string(), "a fraction in [0, 1)");
-        }
-    }
     let v_td = solver.touchdown_speed;
     let v_max = model.max_touchdown_speed();
     if !(v_td.is_finite() && (0.0..=v_max).contains(&v_td)) {
@@ -101,16 +93,15 @@ fn check_solver(model: &RobotModel, solver: &SolverArgs) -> Result<(), CliError>
         );
     }
     let half_range = 0.5 * model.narrowest_joint_range();
-    for (name, v) in [
-        ("joint-margin", solver.joint_margin),
-        ("knee-margin", solver.knee_margin),
-    ] {
-        if v.is_nan() || v < 0.0 || v >= half_range {
-            return bad(
-                name,
-                v.to_string(),
-                &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
-            );
+    let margins = [
+        ("friction-margin", solver.friction_margin, Margin::Fraction),
+        ("torque-margin", solver.torque_margin, Margin::Fraction),
+        ("joint-margin", solver.joint_margin, Margin::Angle),
+        ("knee-margin", solver.knee_margin, Margin::Angle),
+    ];
+    for (name, v, kind) in margins {
+        if let Err(expected) = kind.check(v, half_range) {
+            return bad(name, v.to_string(), &expected);
         }
     }
     Ok(())

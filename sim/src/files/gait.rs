@@ -236,6 +236,32 @@ impl Gait {
     }
 }
 
+/// The kinds of planning margin (SPEC §7's limits kept unused), as `gaitlab plan` takes them and
+/// a gait's planner record stores them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Margin {
+    /// Of the friction coefficient or the torque limits: a fraction in [0, 1).
+    Fraction,
+    /// Inside the joint limits (rad): in [0, half the narrowest joint range).
+    Angle,
+}
+
+impl Margin {
+    /// `Err(what was expected)` unless `value` is admissible; `half_range` is half the robot's
+    /// narrowest joint range (rad).
+    pub fn check(self, value: f64, half_range: f64) -> std::result::Result<(), String> {
+        match self {
+            Margin::Fraction if !(0.0..1.0).contains(&value) => {
+                Err("a fraction in [0, 1)".to_string())
+            }
+            Margin::Angle if value.is_nan() || value < 0.0 || value >= half_range => Err(format!(
+                "rad in [0, {half_range}) (half the narrowest joint range)"
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// The error of a field `field` holding `value` where `expected` was.
 fn bad(field: &str, value: String, expected: &str) -> SimError {
     SimError::InvalidField {
@@ -311,25 +337,23 @@ impl PlannerRecord {
                 "a finite height ≥ 0 (m)",
             ));
         }
-        for (name, v) in [
-            ("planner.friction_margin", self.friction_margin),
-            ("planner.torque_margin", self.torque_margin),
-        ] {
-            if !(0.0..1.0).contains(&v) {
-                return Err(bad(name, v.to_string(), "a fraction in [0, 1)"));
-            }
-        }
-        for (name, m) in [
-            ("planner.joint_margin", self.joint_margin),
-            ("planner.knee_margin", self.knee_margin),
-        ] {
-            if m.is_nan() || m < 0.0 || m >= half_range {
-                return Err(bad(
-                    name,
-                    m.to_string(),
-                    &format!("rad in [0, {half_range}) (half the narrowest joint range)"),
-                ));
-            }
+        let margins = [
+            (
+                "planner.friction_margin",
+                self.friction_margin,
+                Margin::Fraction,
+            ),
+            (
+                "planner.torque_margin",
+                self.torque_margin,
+                Margin::Fraction,
+            ),
+            ("planner.joint_margin", self.joint_margin, Margin::Angle),
+            ("planner.knee_margin", self.knee_margin, Margin::Angle),
+        ];
+        for (name, v, kind) in margins {
+            kind.check(v, half_range)
+                .map_err(|expected| bad(name, v.to_string(), &expected))?;
         }
         Ok(())
     }
