@@ -137,6 +137,22 @@ pub enum Cone {
     },
 }
 
+impl ContactSet {
+    /// The index of the held row (point, axis) in the set; panics (at compile time in a
+    /// constant) when the set does not hold it.
+    pub const fn index_of(&self, point: ContactPoint, axis: Axis) -> usize {
+        let mut i = 0;
+        while i < self.rows.len() {
+            let r = self.rows[i];
+            if r.point as u8 == point as u8 && r.axis as u8 == axis as u8 {
+                return i;
+            }
+            i += 1;
+        }
+        panic!("the contact set does not hold the row");
+    }
+}
+
 impl Cone {
     /// The row of the tangential force.
     pub fn tangential(self) -> usize {
@@ -193,6 +209,9 @@ pub const TOE_STRIKE_CONTACTS: ContactSet = ContactSet {
         toe_z: 2,
     }],
 };
+
+/// FA's guard row (SPEC §3): FA ends when the stance heel's normal force reaches zero.
+pub const FA_GUARD_ROW: usize = FA_CONTACTS.index_of(StHeel, Z);
 
 /// Maximum number of held rows in any domain.
 pub const MAX_ROWS: usize = 4;

@@ -6,7 +6,7 @@ use crate::hybrid::integrator::State;
 use crate::hybrid::reference::ModifiedPosition;
 use crate::hybrid::run::Run;
 use crate::hybrid::sample::SampleData;
-use crate::topology::{ContactPoint, Domain};
+use crate::topology::{ContactPoint, Domain, FA_GUARD_ROW};
 
 /// Where an integration step starts: (t, x), f(t, x) and the blend in force.
 #[derive(Clone, Copy)]
@@ -25,7 +25,7 @@ impl Run<'_> {
     /// the crossing time moves smoothly with a perturbation.
     pub(super) fn guard(&self, domain: Domain, data: &SampleData) -> f64 {
         match domain {
-            Domain::FA => data.ctrl.dynamics.lambda.as_slice()[1],
+            Domain::FA => data.ctrl.dynamics.lambda.as_slice()[FA_GUARD_ROW],
             Domain::UA => self.height_above_landing(ContactPoint::SwHeel, &data.kin),
             Domain::OA => self.height_above_landing(ContactPoint::SwToe, &data.kin),
         }

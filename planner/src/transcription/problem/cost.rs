@@ -50,7 +50,7 @@ impl Nlp for GaitProblem {
                 }
                 for k in d.domain.contacts().cones.iter().flat_map(|c| c.normals()) {
                     // The FA heel's normal force is fixed by its guard row at the last point.
-                    if !(d.domain == Domain::FA && p == d.last() && k == 1) {
+                    if !(d.domain == Domain::FA && p == d.last() && k == FA_GUARD_ROW) {
                         lo[d.lambda(p, k)] = 0.0;
                     }
                 }

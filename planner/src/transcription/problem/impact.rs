@@ -171,7 +171,7 @@ impl GaitProblem {
             "FA's guard: the stance heel's normal force at 0",
         ));
         rows.linear();
-        let heel_z = f.lambda(f.last(), 1);
+        let heel_z = f.lambda(f.last(), FA_GUARD_ROW);
         rows.push(x[heel_z], &[(heel_z, 1.0)]);
         let u = self.layout.domain(Domain::UA);
         rows.at(RowPlace::Condition(

@@ -62,7 +62,7 @@ use gaitlab_sim::model::derivatives::{
 use gaitlab_sim::model::kinematics::Kinematics;
 use gaitlab_sim::model::reset::relabel_index;
 use gaitlab_sim::topology::ContactPoint;
-use gaitlab_sim::topology::{Cone, ContactSet, PerDomain, TOE_STRIKE_CONTACTS};
+use gaitlab_sim::topology::{Cone, ContactSet, PerDomain, FA_GUARD_ROW, TOE_STRIKE_CONTACTS};
 use gaitlab_sim::{Domain, RobotModel, VectorQ};
 use nalgebra::DMatrix;
 use num_dual::DualSVec64;
