@@ -64,6 +64,7 @@ fn bench_evaluation(c: &mut Criterion, p1: &GaitProblem, seed: &[f64]) {
     let mut g = vec![0.0; p1.n_eq() + p1.n_ineq()];
     let mut jacobian = vec![0.0; p1.jacobian_pattern().len()];
     let mut blocks = Vec::new();
+    let multipliers = vec![0.0; g.len()];
     let mut group = c.benchmark_group("P1 evaluation");
     group.bench_function("rows and Jacobian", |b| {
         b.iter(|| {
@@ -74,7 +75,7 @@ fn bench_evaluation(c: &mut Criterion, p1: &GaitProblem, seed: &[f64]) {
     group.bench_function("Hessian blocks", |b| {
         b.iter(|| {
             blocks.clear();
-            p1.hessian(black_box(seed), 1.0, &g, &mut blocks);
+            p1.hessian(black_box(seed), 1.0, &multipliers, &mut blocks);
         })
     });
     group.finish();

@@ -151,6 +151,10 @@ impl ContactSet {
         }
         panic!("the contact set does not hold the row");
     }
+    /// The rows of the normal forces of every cone, each ≥ 0.
+    pub fn normal_rows(&self) -> impl Iterator<Item = usize> + '_ {
+        self.cones.iter().flat_map(|cone| cone.normals())
+    }
 }
 
 impl Cone {

@@ -49,9 +49,6 @@ impl Jacobian {
     pub fn pattern(&self) -> &[(usize, usize)] {
         &self.pattern
     }
-    pub fn values(&self) -> &[f64] {
-        &self.values
-    }
     /// The triplets (row, column, value) in the pattern's order.
     pub fn triplets(&self) -> impl Iterator<Item = (usize, usize, f64)> + Clone + '_ {
         self.pattern

@@ -19,9 +19,7 @@ pub fn friction_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
 /// How far a force vector of a contact set is from leaving its cones: the smallest of every
 /// normal force and every cone margin `μ Σλ_z − |λ_x|` (N). Non-negative means admissible.
 pub fn cone_margin(set: &ContactSet, forces: &[f64], mu: f64) -> f64 {
-    set.cones
-        .iter()
-        .flat_map(|cone| cone.normals())
+    set.normal_rows()
         .map(|z| forces[z])
         .fold(friction_margin(set, forces, mu), f64::min)
 }

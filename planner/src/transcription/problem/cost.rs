@@ -48,7 +48,7 @@ impl Nlp for GaitProblem {
                     lo[d.u(p, i)] = -torques[i];
                     hi[d.u(p, i)] = torques[i];
                 }
-                for k in d.domain.contacts().cones.iter().flat_map(|c| c.normals()) {
+                for k in d.domain.contacts().normal_rows() {
                     // The FA heel's normal force is fixed by its guard row at the last point.
                     if !(d.domain == Domain::FA && p == d.last() && k == FA_GUARD_ROW) {
                         lo[d.lambda(p, k)] = 0.0;
@@ -59,7 +59,7 @@ impl Nlp for GaitProblem {
             lo[d.duration] = a;
             hi[d.duration] = b;
         }
-        for k in TOE_STRIKE_CONTACTS.cones.iter().flat_map(|c| c.normals()) {
+        for k in TOE_STRIKE_CONTACTS.normal_rows() {
             lo[self.layout.impulse_toe + k] = 0.0;
         }
         lo[self.layout.step_length] = self.step_length_bounds[0];

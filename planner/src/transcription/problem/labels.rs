@@ -49,15 +49,13 @@ impl RowViolation {
     /// of which output; dynamics: which equation).
     fn detail(&self, domain: Domain) -> Option<String> {
         match self.block {
-            "virtual constraints" => {
+            VIRTUAL_CONSTRAINTS => {
                 let names = output_names(domain);
                 let kind = ["y", "ẏ", "ÿ"].get(self.offset / names.len())?;
                 Some(format!("{kind} of {}", names[self.offset % names.len()]))
             }
-            "dynamics" if self.offset < 9 => {
-                Some(format!("equation of motion of q{}", self.offset))
-            }
-            "dynamics" => {
+            DYNAMICS if self.offset < 9 => Some(format!("equation of motion of q{}", self.offset)),
+            DYNAMICS => {
                 let row = domain.contacts().rows.get(self.offset - 9)?;
                 let axis = match row.axis {
                     Axis::X => "x",
@@ -142,17 +140,28 @@ impl GaitProblem {
     pub fn worst_rows(&self, x: &[f64], k: usize) -> Vec<RowViolation> {
         let mut g = vec![0.0; self.n_eq + self.n_ineq];
         self.constraints(x, &mut g);
-        let mut rows: Vec<RowViolation> = g
+        let mut violated: Vec<(usize, f64)> = g
             .iter()
             .enumerate()
             .map(|(row, &v)| {
+                (
+                    row,
+                    if row < self.n_eq {
+                        v.abs()
+                    } else {
+                        (-v).max(0.0)
+                    },
+                )
+            })
+            .filter(|&(_, amount)| amount > 0.0)
+            .collect();
+        violated.sort_by(|a, b| b.1.total_cmp(&a.1));
+        violated.truncate(k);
+        violated
+            .into_iter()
+            .map(|(row, amount)| {
                 let (block, index) = self.row_label(row);
                 let place = self.row_place(row);
-                let amount = if row < self.n_eq {
-                    v.abs()
-                } else {
-                    (-v).max(0.0)
-                };
                 RowViolation {
                     block,
                     index,
@@ -162,10 +171,6 @@ impl GaitProblem {
                     amount,
                 }
             })
-            .filter(|r| r.amount > 0.0)
-            .collect();
-        rows.sort_by(|a, b| b.amount.total_cmp(&a.amount));
-        rows.truncate(k);
-        rows
+            .collect()
     }
 }

@@ -118,7 +118,7 @@ type RowBlocks = Vec<(&'static str, usize)>;
 /// ([`EQUALITY_BLOCKS`] of them), then the inequality blocks.
 type RowBlock = fn(&GaitProblem, &[f64], &mut Rows);
 const ROW_BLOCKS: [(&str, RowBlock); 11] = [
-    ("dynamics", GaitProblem::dynamics_rows),
+    (DYNAMICS, GaitProblem::dynamics_rows),
     ("UA x_b defects", GaitProblem::collocation_rows),
     ("held contacts", GaitProblem::held_contact_rows),
     ("FA-UA continuity", GaitProblem::junction_rows),
@@ -128,7 +128,7 @@ const ROW_BLOCKS: [(&str, RowBlock); 11] = [
         "toe x, phase range, guards",
         GaitProblem::kinematic_equality_rows,
     ),
-    ("virtual constraints", GaitProblem::output_rows),
+    (VIRTUAL_CONSTRAINTS, GaitProblem::output_rows),
     ("friction", GaitProblem::friction_rows),
     ("clearance", GaitProblem::clearance_rows),
     (
@@ -137,6 +137,9 @@ const ROW_BLOCKS: [(&str, RowBlock); 11] = [
     ),
 ];
 const EQUALITY_BLOCKS: usize = 8;
+/// The names of the blocks whose rows [`RowViolation`] decodes further.
+const DYNAMICS: &str = "dynamics";
+const VIRTUAL_CONSTRAINTS: &str = "virtual constraints";
 
 /// Rows built apart from [`Rows`] (one point's, on another thread): their values and their
 /// Jacobian entries (variable, derivative) end to end, row k's ending at `ends[k]`.
