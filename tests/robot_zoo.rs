@@ -197,3 +197,35 @@ fn a_new_robot_gets_a_verified_library() {
         assert!((x0 - (-0.14 * 0.4652 / 0.8660)).abs() < 1e-3, "{x0}");
     }
 }
+
+/// The long foot's stall is named: the toe lands at (about) zero speed with k(q⁻) ≠ 0, the
+/// grazing branch of k ż⁻ = 0 (docs/decisions/047-toe-strike-k.md). Ten iterations reach it.
+#[test]
+fn long_foot_stall_names_the_toe_strike() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("long-foot.json");
+    let robot = zoo("long-foot");
+    let gait_arg = gait.to_str().unwrap();
+    let args = ["--robot", &robot, "-q", "plan", "--max-iterations", "10"];
+    let plan = gaitlab(&[&args[..], &["--out", gait_arg]].concat());
+    let out = text(&plan);
+    assert_eq!(plan.status.code(), Some(1), "{out}");
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("toe strike: lands at "))
+        .unwrap_or_else(|| panic!("no toe-strike report: {out}"));
+    let number = |after: &str| -> f64 {
+        let rest = &line[line.find(after).unwrap() + after.len()..];
+        rest.split_whitespace()
+            .next()
+            .unwrap()
+            .trim_end_matches(',')
+            .parse()
+            .unwrap()
+    };
+    let (landing, k) = (number("lands at "), number("k(q⁻) = "));
+    // Reported only where the toe lands slower than v_td = 0.05 m/s with |k| v_td > 1e-6.
+    assert!(landing < 0.05, "{line}");
+    assert!(k.abs() * 0.05 > 1e-6, "{line}");
+    assert!(line.contains("--touchdown-speed 0"), "{line}");
+}

@@ -30,6 +30,13 @@ fn p1_converges_from_its_seed_to_a_gait_that_the_simulator_walks_as_planned() {
         "violation {eq:e} / {ineq:e} ({:?})",
         r.status
     );
+    // The toe strike is transversal and leaves ẋ_b unchanged: k(q⁻) = 0 to the invariance rows'
+    // tolerance over the landing speed (|k| ≤ 2e-6 / 0.05 m/s), where the seed's is −0.008.
+    let strike = p.toe_strike(&r.x).expect("a regular impact");
+    assert!(strike.landing_speed >= 0.05 - 1e-6, "{strike:?}");
+    assert!(strike.k.abs() <= 4e-5, "{strike:?}");
+    let seeded = p.toe_strike(&x0).expect("a regular impact");
+    assert!(seeded.k.abs() > 1e-3, "{seeded:?}");
     // Walk three steps with the default controller: every switch comes at its planned time, the
     // outputs stay on their virtual constraints, no check fails.
     let gait = to_gait(&p, &r.x);

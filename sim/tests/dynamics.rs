@@ -366,3 +366,59 @@ fn other(l: Leg) -> Leg {
         Leg::Swing => Leg::Stance,
     }
 }
+
+#[test]
+fn toe_strike_response_is_the_reset_jump_per_unit_landing_speed() {
+    use gaitlab_sim::model::reset::toe_strike_response;
+    let m = RobotModel::planar7();
+    let mut r = rng(11);
+    for _ in 0..50 {
+        let q = random_q(&m, &mut r);
+        let response = toe_strike_response(&m, &q).unwrap();
+        assert!(response.amax() > 1e-3, "a landing moves the robot");
+        let kin = Kinematics::new(&m, &q, &VectorQ::zeros());
+        let (J, _) = held_rows::<f64, 3>(&m, &kin, Impact::ToeStrike.held());
+        // The response stops a landing of 1 m/s: the heel rows stay at rest, the toe row rises.
+        let jr = J * response;
+        let scale = 1.0 + response.amax();
+        assert!(
+            (jr - nalgebra::Vector3::new(0.0, 0.0, 1.0)).amax() < 1e-10 * scale,
+            "{jr}"
+        );
+        // A random q̇⁻ with the swing heel at rest and the toe landing at ż⁻: Eq. (5)'s jump is
+        // −ż⁻ times the response, whatever q̇⁻'s other components.
+        let dz: f64 = -rand::Rng::random_range(&mut r, 0.02..0.5);
+        let raw = random_vector::<9>(&mut r, 2.0);
+        let wanted = nalgebra::Vector3::new(0.0, 0.0, dz);
+        let fix = J.transpose()
+            * (J * J.transpose())
+                .cholesky()
+                .unwrap()
+                .solve(&(J * raw - wanted));
+        let dq = raw - fix;
+        let out = reset_map(&m, Impact::ToeStrike, &q, &dq).unwrap();
+        let jump = out.dq_plus - dq;
+        assert!((jump + response * dz).amax() < 1e-10 * scale);
+    }
+}
+
+#[test]
+fn the_shipped_p1_toe_strike_leaves_the_hip_speed_unchanged() {
+    use gaitlab_sim::files::gait::Gait;
+    use gaitlab_sim::model::reset::toe_strike_response;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../gaits/p1-planar7-v0.20.json"
+    );
+    let gait = Gait::from_file(std::path::Path::new(path)).unwrap();
+    // FA's first posture is OA's last, relabelled (periodicity; k does not depend on x_b).
+    let (q0, _) = gait.initial();
+    let k = toe_strike_response(&gait.robot, &relabel(&q0)).unwrap()[0];
+    // The plan holds ẋ_b = v at OA's end and at FA's start to its 1e-6 tolerance each and the
+    // toe lands at ≥ 0.05 m/s, so |k| ≤ 2e-6 / 0.05 = 4e-5 (measured: 3e-15).
+    assert!(k.abs() <= 4e-5, "k = {k}");
+    // Away from the orbit k is not zero: the upright standing posture with its heels apart.
+    let standing = gaitlab_sim::model::kinematics::standing_configuration(&gait.robot);
+    let k_standing = toe_strike_response(&gait.robot, &standing).unwrap()[0];
+    assert!(k_standing.abs() > 1e-3, "k standing = {k_standing}");
+}

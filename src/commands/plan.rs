@@ -220,6 +220,7 @@ fn plan_gait_from(
         status: result.status,
         seconds,
         worst_rows: problem.worst_rows(&result.x, 3),
+        toe_strike: problem.toe_strike(&result.x),
     }))
 }
 
@@ -354,7 +355,7 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
     let planned = &stages.last().expect("a stage").planned;
     write_atomic(&args.out, planned.gait.to_json().as_bytes())?;
     println!("{}; wrote {}", summary(planned), args.out.display());
-    print_worst_rows(planned);
+    print_worst_rows(planned, req.solver.touchdown_speed);
     if many {
         let seconds: f64 = stages.iter().map(|s| s.planned.seconds).sum();
         println!(
@@ -491,13 +492,30 @@ pub fn from_p1_if_the_seed_fails(
 }
 
 /// An unconverged plan's most violated rows, each by where it belongs and by how much.
-fn print_worst_rows(planned: &Planned) {
-    if planned.status != SqpStatus::Converged && !planned.worst_rows.is_empty() {
-        let rows: Vec<String> = planned.worst_rows.iter().map(|r| r.to_string()).collect();
+fn print_worst_rows(planned: &Planned, touchdown_speed: f64) {
+    if planned.status == SqpStatus::Converged || planned.worst_rows.is_empty() {
+        return;
+    }
+    let tolerance = SqpSettings::default().tol_feasibility;
+    let rows: Vec<String> = planned.worst_rows.iter().map(|r| r.to_string()).collect();
+    println!(
+        "most violated rows (feasibility tolerance {tolerance:.0e}): {}",
+        rows.join("; ")
+    );
+    // The hip's speed change at the toe strike is k ż⁻: a toe short of v_td with k ≠ 0 is the
+    // grazing branch of k ż⁻ = 0.
+    let Some(strike) = planned.toe_strike else {
+        return;
+    };
+    let short = strike.landing_speed < touchdown_speed - tolerance;
+    if short && (strike.k * touchdown_speed).abs() > tolerance {
         println!(
-            "most violated rows (feasibility tolerance {:.0e}): {}",
-            SqpSettings::default().tol_feasibility,
-            rows.join("; ")
+            "toe strike: lands at {:.3e} m/s with k(q⁻) = {:.3e}, the hip's change of forward \
+             speed per m/s of landing speed. FA's position output stays invariant at a landing \
+             of ≥ v_td only where k = 0, so the plan is held on the other branch of k ż⁻ = 0, \
+             the grazing strike (docs/decisions/047-toe-strike-k.md). --touchdown-speed 0 plans a grazing \
+             strike; a gait of a similar robot as --init starts elsewhere",
+            strike.landing_speed, strike.k
         );
     }
 }

@@ -17,6 +17,8 @@ pub struct Planned {
     pub seconds: f64,
     /// The constraint rows the last iterate violates most (largest first; empty when none is).
     pub worst_rows: Vec<crate::transcription::problem::RowViolation>,
+    /// The last iterate's toe strike (`None` where singular or not computed).
+    pub toe_strike: Option<crate::transcription::problem::ToeStrike>,
 }
 
 /// One plan of a continuation.
@@ -230,6 +232,7 @@ mod tests {
                 status,
                 seconds: 0.0,
                 worst_rows: Vec::new(),
+                toe_strike: None,
             }
         }
     }

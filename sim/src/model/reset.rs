@@ -50,10 +50,11 @@ impl Impact {
 }
 
 /// Impulse (N·s) and released-point velocity (m/s) below which an impact's admissibility is not
-/// contested: the planner's feasibility tolerance (1e-6 in SI units, SPEC §7). A planned toe
-/// strike is impulse-free (impact invariance forbids any change of ẋ_b; see the planner), so the
-/// released toe's velocity is zero up to round-off (measured: −1e-12 to −2e-10 m/s over 40
-/// steps), and a planned heel impulse may sit on its cone's edge (measured margin −1.6e-8 N·s).
+/// contested: the planner's feasibility tolerance (1e-6 in SI units, SPEC §7), to which a plan
+/// holds its impulses inside their cones and the released toe rising. Both can be small on a
+/// planned orbit: P1's toe strike releases its stance toe at 1.3e-5 m/s (the x_b-free
+/// [`toe_strike_response`] at its 0.05 m/s landing), and a heel impulse may sit on its cone's
+/// edge.
 pub const IMPULSE_TOLERANCE: f64 = 1e-6;
 pub const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-6;
 
@@ -208,6 +209,24 @@ pub fn relabel_torques(u: &crate::topology::VectorU) -> crate::topology::VectorU
         out[3 + i] = u[i];
     }
     out
+}
+
+/// The toe strike's velocity jump per m/s of landing speed at the posture `q` (OA's last,
+/// before the relabel; dim NQ, (m/s or rad/s) per (m/s)). Before the strike the swing heel is
+/// held, so the only non-zero velocity on the rows held after it (swing heel x, z; swing toe z)
+/// is the toe's ż⁻, and Eq. (5) makes every jump linear in it: Δq̇ = −ż⁻ · (this response).
+/// Its x_b entry k(q) is the hip's change of forward speed. FA's position output needs
+/// ẋ_b = v on both sides of the strike (Eq. 12), so a toe strike landing at ż⁻ ≤ −v_td < 0 is
+/// impact invariant only where k(q⁻) = 0. `None` where M or the impact matrix is singular.
+pub fn toe_strike_response(model: &RobotModel, q: &VectorQ) -> Option<VectorQ> {
+    let kin = Kinematics::new(model, q, &VectorQ::zeros());
+    let (M, _) = mass_matrix_and_bias(model, &kin);
+    let (J, _) = held_rows::<f64, 3>(model, &kin, Impact::ToeStrike.held());
+    // Any q̇⁻ with J q̇⁻ = (0, 0, −1): the least-norm one.
+    let landing = SVector::<f64, 3>::new(0.0, 0.0, -1.0);
+    let dq_minus = J.transpose() * (J * J.transpose()).cholesky()?.solve(&landing);
+    let (dq_plus, _) = impact_solve(&M, &J, &dq_minus)?;
+    Some(dq_plus - dq_minus)
 }
 
 /// Projects a velocity onto the held rows of `domain` as an impact would (Eq. 5 with the

@@ -4,9 +4,19 @@
 //! which requirement the solver could not meet and by how much.
 
 use gaitlab_sim::control::outputs::output_names;
+use gaitlab_sim::model::reset::toe_strike_response;
 use gaitlab_sim::topology::Axis;
 
 use super::*;
+
+/// A plan's toe strike ([`GaitProblem::toe_strike`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToeStrike {
+    /// −ż⁻ of the swing toe (m/s).
+    pub landing_speed: f64,
+    /// k(q⁻): Δẋ_b per m/s of landing speed ((m/s)/(m/s)).
+    pub k: f64,
+}
 
 /// Where a run of constraint rows belongs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -132,6 +142,24 @@ impl GaitProblem {
             .get(k)
             .map_or(block_end, |&(next, _)| next.min(block_end));
         (first >= block_start).then_some((place, row - first, end - first))
+    }
+
+    /// `x`'s toe strike at OA's last point: the swing toe's landing speed and k(q⁻), the hip's
+    /// change of forward speed per m/s of it ([`toe_strike_response`]). A toe landing at
+    /// ≥ v_td > 0 keeps FA's position output invariant only at k = 0, so a plan stopped with
+    /// the toe landing slower than v_td and k ≠ 0 is held on the other branch of k ż⁻ = 0, the
+    /// grazing strike (docs/decisions/047-toe-strike-k.md). `None` where the impact matrix is singular.
+    pub fn toe_strike(&self, x: &[f64]) -> Option<ToeStrike> {
+        let oa = self.layout.domain(Domain::OA);
+        let last = oa.last();
+        let q = VectorQ::from_fn(|i, _| x[oa.q(last, i)]);
+        let dq = VectorQ::from_fn(|i, _| x[oa.dq(last, i)]);
+        let kin = Kinematics::new(&self.model, &q, &dq);
+        let toe = kin.contact(&self.model, ContactPoint::SwToe);
+        Some(ToeStrike {
+            landing_speed: -toe.velocity(&dq).y,
+            k: toe_strike_response(&self.model, &q)?[0],
+        })
     }
 
     /// The `k` constraint rows of `x` that are violated most (|g_E| or max(0, −g_I), SI units),

@@ -52,7 +52,7 @@ mod inequalities;
 mod labels;
 mod virtual_constraints;
 
-pub use labels::{RowPlace, RowViolation};
+pub use labels::{RowPlace, RowViolation, ToeStrike};
 
 use gaitlab_sim::control::outputs::{outputs_at, tracks_global_position, DesiredPosition};
 use gaitlab_sim::model::derivatives::{
