@@ -1,10 +1,11 @@
 //! Small dense linear solves on the stack, for the simulator's hot path.
 //!
-//! Against nalgebra's `LU` (`cargo bench --bench model -- "dense LU"`, the 9×9 system of FA and
-//! OA and the 11×11 of UA, on 2 shared cores): 9×9 416 ns here against 424 ns, 11×11 633 ns
-//! against 530 ns. Whole walks (40 steps of P1) measured 33.3 ms with this elimination against
-//! 38.5 ms with nalgebra's `LU`. The isolated solves do not show that margin, so the kernel's case
-//! rests on the whole-walk figure alone: re-measure it on an idle machine before keeping it.
+//! Why a kernel of our own: a whole walk (40 steps of P1, `gaitlab simulate … --no-stability`)
+//! executes 391 M instructions with this elimination and 415 M with nalgebra's `LU` at the two
+//! call sites (callgrind, 2026-12-22; an instruction count does not depend on the machine's
+//! load). The isolated solves (`cargo bench --bench model -- "dense LU"`, the 9×9 system of FA
+//! and OA and the 11×11 of UA) were within noise of nalgebra's on 2 shared cores. The pivot row
+//! swap moves only the columns still to be eliminated (396 M instructions with whole rows).
 
 /// Solves A x = b (N×N) by Gaussian elimination with partial (row) pivoting, in place: `a` is
 /// destroyed and `b` becomes x. Returns `false` when a pivot is zero or not finite (A singular
@@ -12,8 +13,10 @@
 pub fn solve_in_place<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
     for col in 0..N {
         let mut pivot = col;
-        for row in col + 1..N {
-            if a[row][col].abs() > a[pivot][col].abs() {
+        let mut largest = a[col][col].abs();
+        for (row, a_row) in a.iter().enumerate().skip(col + 1) {
+            if a_row[col].abs() > largest {
+                largest = a_row[col].abs();
                 pivot = row;
             }
         }
@@ -21,30 +24,35 @@ pub fn solve_in_place<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -
         if p == 0.0 || !p.is_finite() {
             return false;
         }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
+        if pivot != col {
+            // Entries left of `col` are never read again: swap the rest only.
+            for j in col..N {
+                let t = a[col][j];
+                a[col][j] = a[pivot][j];
+                a[pivot][j] = t;
+            }
+            b.swap(col, pivot);
+        }
         let inv = 1.0 / p;
         let (upper, lower) = a.split_at_mut(col + 1);
-        let pivot_row = &upper[col][col + 1..];
+        let pivot_row = &upper[col];
         let (b_upper, b_lower) = b.split_at_mut(col + 1);
         for (row, bi) in lower.iter_mut().zip(b_lower.iter_mut()) {
             let factor = row[col] * inv;
             if factor != 0.0 {
-                for (x, &y) in row[col + 1..].iter_mut().zip(pivot_row) {
-                    *x -= factor * y;
+                for j in col + 1..N {
+                    row[j] -= factor * pivot_row[j];
                 }
                 *bi -= factor * b_upper[col];
             }
         }
     }
     for col in (0..N).rev() {
-        let row = &a[col];
-        let tail: f64 = row[col + 1..]
-            .iter()
-            .zip(&b[col + 1..])
-            .map(|(x, y)| x * y)
-            .sum();
-        b[col] = (b[col] - tail) / row[col];
+        let mut tail = 0.0;
+        for j in col + 1..N {
+            tail += a[col][j] * b[j];
+        }
+        b[col] = (b[col] - tail) / a[col][col];
     }
     true
 }
