@@ -491,7 +491,8 @@ pub fn from_p1_if_the_seed_fails(
     }])
 }
 
-/// An unconverged plan's most violated rows, each by where it belongs and by how much.
+/// An unconverged plan's most violated rows, each by where it belongs and by how much, and its
+/// toe strike when the toe lands short of v_td where k(q⁻) ≠ 0 (decision 047).
 fn print_worst_rows(planned: &Planned, touchdown_speed: f64) {
     if planned.status == SqpStatus::Converged || planned.worst_rows.is_empty() {
         return;

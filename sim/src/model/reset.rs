@@ -52,9 +52,9 @@ impl Impact {
 /// Impulse (N·s) and released-point velocity (m/s) below which an impact's admissibility is not
 /// contested: the planner's feasibility tolerance (1e-6 in SI units, SPEC §7), to which a plan
 /// holds its impulses inside their cones and the released toe rising. Both can be small on a
-/// planned orbit: P1's toe strike releases its stance toe at 1.3e-5 m/s (the x_b-free
-/// [`toe_strike_response`] at its 0.05 m/s landing), and a heel impulse may sit on its cone's
-/// edge.
+/// planned orbit: P1's toe strike releases its stance toe at 1.3e-5 m/s (its 0.05 m/s landing
+/// times the toe's rise per m/s of landing, by [`toe_strike_response`]), and a heel impulse may
+/// sit on its cone's edge.
 pub const IMPULSE_TOLERANCE: f64 = 1e-6;
 pub const RELEASE_VELOCITY_TOLERANCE: f64 = 1e-6;
 

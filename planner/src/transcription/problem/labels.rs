@@ -1,7 +1,8 @@
 //! What each constraint row is, in the user's terms: its block, the collocation point or the
 //! condition it belongs to, and for a point's virtual constraints and dynamics which output or
 //! equation. An unconverged plan names its most violated rows this way, so that a stall says
-//! which requirement the solver could not meet and by how much.
+//! which requirement the solver could not meet and by how much, and its toe strike (landing
+//! speed and k(q⁻)) says whether the stall is the grazing branch of k ż⁻ = 0.
 
 use gaitlab_sim::control::outputs::output_names;
 use gaitlab_sim::model::reset::toe_strike_response;
