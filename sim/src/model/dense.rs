@@ -1,11 +1,13 @@
 //! Small dense linear solves on the stack, for the simulator's hot path.
 //!
 //! Why a kernel of our own: a whole walk (40 steps of P1, `gaitlab simulate … --no-stability`)
-//! executes 391 M instructions with this elimination and 415 M with nalgebra's `LU` at the two
+//! executes 396 M instructions with this elimination and 415 M with nalgebra's `LU` at the two
 //! call sites (callgrind, 2026-12-22; an instruction count does not depend on the machine's
-//! load). The isolated solves (`cargo bench --bench model -- "dense LU"`, the 9×9 system of FA
-//! and OA and the 11×11 of UA) were within noise of nalgebra's on 2 shared cores. The pivot row
-//! swap moves only the columns still to be eliminated (396 M instructions with whole rows).
+//! load, and the walk's output differs in its last digits). The isolated solves (`cargo bench
+//! --bench model -- "dense LU"`, the 9×9 system of FA and OA and the 11×11 of UA) were within
+//! noise of nalgebra's on 2 shared cores. Swapping only the uneliminated columns of the pivot
+//! rows saved 0.4–1.3 % of the walk's instructions (the more with index loops), too little to
+//! keep.
 
 /// Solves A x = b (N×N) by Gaussian elimination with partial (row) pivoting, in place: `a` is
 /// destroyed and `b` becomes x. Returns `false` when a pivot is zero or not finite (A singular
@@ -13,10 +15,8 @@
 pub fn solve_in_place<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
     for col in 0..N {
         let mut pivot = col;
-        let mut largest = a[col][col].abs();
-        for (row, a_row) in a.iter().enumerate().skip(col + 1) {
-            if a_row[col].abs() > largest {
-                largest = a_row[col].abs();
+        for row in col + 1..N {
+            if a[row][col].abs() > a[pivot][col].abs() {
                 pivot = row;
             }
         }
@@ -24,35 +24,30 @@ pub fn solve_in_place<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -
         if p == 0.0 || !p.is_finite() {
             return false;
         }
-        if pivot != col {
-            // Entries left of `col` are never read again: swap the rest only.
-            for j in col..N {
-                let t = a[col][j];
-                a[col][j] = a[pivot][j];
-                a[pivot][j] = t;
-            }
-            b.swap(col, pivot);
-        }
+        a.swap(col, pivot);
+        b.swap(col, pivot);
         let inv = 1.0 / p;
         let (upper, lower) = a.split_at_mut(col + 1);
-        let pivot_row = &upper[col];
+        let pivot_row = &upper[col][col + 1..];
         let (b_upper, b_lower) = b.split_at_mut(col + 1);
         for (row, bi) in lower.iter_mut().zip(b_lower.iter_mut()) {
             let factor = row[col] * inv;
             if factor != 0.0 {
-                for j in col + 1..N {
-                    row[j] -= factor * pivot_row[j];
+                for (x, &y) in row[col + 1..].iter_mut().zip(pivot_row) {
+                    *x -= factor * y;
                 }
                 *bi -= factor * b_upper[col];
             }
         }
     }
     for col in (0..N).rev() {
-        let mut tail = 0.0;
-        for j in col + 1..N {
-            tail += a[col][j] * b[j];
-        }
-        b[col] = (b[col] - tail) / a[col][col];
+        let row = &a[col];
+        let tail: f64 = row[col + 1..]
+            .iter()
+            .zip(&b[col + 1..])
+            .map(|(x, y)| x * y)
+            .sum();
+        b[col] = (b[col] - tail) / row[col];
     }
     true
 }
