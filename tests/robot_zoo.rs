@@ -104,6 +104,15 @@ fn heavy_torso_light_legs_from_p1() {
     planned_again_from_p1("heavy-torso");
 }
 
+/// long-foot has no gait on P1's branch within planar7's ankle range: for feet longer than
+/// about ×1.44 that branch needs the ankles past −0.8 rad of dorsiflexion (measured: −0.99 rad
+/// at ×1.6). With the limit at −1.0 rad the same foot plans through the P1 fallback, verifies
+/// with a stable orbit and walks (docs/measurements/robot-zoo.md).
+#[test]
+fn long_foot_with_a_wider_ankle_from_p1() {
+    planned_again_from_p1("long-foot-wide-ankle");
+}
+
 /// `plan` for zoo robot `name` (it must converge, and print `said` when given), then the
 /// README's refinement step (20 intervals, warm-started from it), which must verify, be stable
 /// and walk.

@@ -46,6 +46,11 @@ def thigh_over_shank(robot, ratio):
     scale_link(robot["shank"], (leg - thigh) / robot["shank"]["length"])
 
 
+def ankle_dorsiflexion(robot, lower):
+    """The ankle's lower limit (dorsiflexion, toe up) at `lower` rad."""
+    robot["joint_limits"]["ankle"][0] = lower
+
+
 def torso_com(robot, z):
     robot["torso"]["com"] = [0.0, z]
 
@@ -59,6 +64,8 @@ VARIANTS = {
     "long-thigh": lambda r: thigh_over_shank(r, 1.7),
     "short-foot": lambda r: scale_foot(r, 0.6),
     "long-foot": lambda r: scale_foot(r, 1.6),
+    # long-foot with 0.2 rad more dorsiflexion: the limit that ends P1's branch for a long foot.
+    "long-foot-wide-ankle": lambda r: (scale_foot(r, 1.6), ankle_dorsiflexion(r, -1.0)),
     "low-torso-com": lambda r: torso_com(r, -0.10),
     "high-torso-com": lambda r: torso_com(r, 0.60),
     "weak": lambda r: scale_torques(r, 0.4),
