@@ -21,7 +21,8 @@ fn text(o: &std::process::Output) -> String {
 }
 
 /// `plan` (with `extra` options) for zoo robot `name` into `gait`; it must converge and verify.
-fn plan(name: &str, gait: &str, extra: &[&str]) {
+/// Returns what it printed.
+fn plan(name: &str, gait: &str, extra: &[&str]) -> String {
     let robot = zoo(name);
     let mut args = vec!["--robot", &robot, "-q", "plan", "--out", gait];
     args.extend(extra);
@@ -41,6 +42,7 @@ fn plan(name: &str, gait: &str, extra: &[&str]) {
         "{out}"
     );
     eprintln!("{name} {extra:?}: planned in {seconds:.2} s (this build)");
+    out
 }
 
 /// `verify --stability` and a 40-step walk of `gait`, each exit 0.
@@ -113,49 +115,32 @@ fn long_foot_with_a_wider_ankle_from_p1() {
     planned_again_from_p1("long-foot-wide-ankle");
 }
 
-/// `plan` for zoo robot `name` (it must converge, and print `said` when given), then the
-/// README's refinement step (20 intervals, warm-started from it), which must verify, be stable
-/// and walk.
-fn refined(name: &str, said: Option<&str>) {
-    let dir = tempfile::tempdir().unwrap();
-    let coarse = dir.path().join("coarse.json");
-    let fine = dir.path().join("fine.json");
-    let robot = zoo(name);
-    let o = gaitlab(&[
-        "--robot",
-        &robot,
-        "-q",
-        "plan",
-        "--out",
-        coarse.to_str().unwrap(),
-    ]);
-    let out = text(&o);
-    assert!(out.contains("converged:"), "{name}: {out}");
-    if let Some(said) = said {
-        assert!(out.contains(said), "{name}: {out}");
-    }
-    let fine = fine.to_str().unwrap();
-    plan(
-        name,
-        fine,
-        &["--intervals", "20", "--init", coarse.to_str().unwrap()],
-    );
-    verifies_stable_and_walks(name, fine);
-}
-
-/// Legs ×1.5: the seed fails at its first step, the plan from P1 converges but its toe strike
-/// misses invariance by 1.8e-6 (collocation error); refined at 20 intervals it verifies.
+/// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges but its toe
+/// strike misses invariance by 1.8e-6 (collocation error). `plan` then plans again at 20
+/// intervals from it, which verifies, is stable and walks.
 #[test]
-fn long_legs_from_p1_after_refinement() {
-    refined("long-legs", Some("planning again from the built-in P1"));
+fn long_legs_from_p1_refined_by_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("gait.json");
+    let gait = gait.to_str().unwrap();
+    let out = plan("long-legs", gait, &[]);
+    for said in [
+        "planning again from the built-in P1",
+        "converged but does not verify at 10 intervals per domain; planning again at 20 from it",
+    ] {
+        assert!(out.contains(said), "{out}");
+    }
+    let file = gaitlab_sim::files::gait::Gait::from_file(std::path::Path::new(gait)).unwrap();
+    assert_eq!(file.planner.unwrap().intervals, 20);
+    verifies_stable_and_walks("long-legs", gait);
 }
 
 /// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
 /// its collocation error lets the walked OA torques differ from the plan by 2.0e-3 of the
-/// limits; the README's refinement step verifies.
+/// limits; the plan from P1 verifies.
 #[test]
-fn torso_com_far_above_the_hip_after_refinement() {
-    refined("high-torso-com", None);
+fn torso_com_far_above_the_hip_from_p1() {
+    planned_again_from_p1("high-torso-com");
 }
 
 zoo_tests! {

@@ -47,7 +47,7 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
             ),
         );
     }
-    if !(1..=100).contains(&args.intervals) {
+    if !(1..=MAX_INTERVALS).contains(&args.intervals) {
         return bad("intervals", args.intervals.to_string(), "1 to 100");
     }
     if !(3..=12).contains(&args.bezier_order) {
@@ -340,7 +340,8 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
         None => {
             check_continuation(&continuation, req.speed)?;
             let stages = plan_from_seed(&model, &req, continuation)?;
-            from_p1_if_the_seed_fails(&model, &req, stages)?
+            let stages = from_p1_if_the_seed_fails(&model, &req, stages)?;
+            refine_if_unverified(&model, &req, stages)?
         }
     };
     let many = stages.len() > 1;
@@ -481,7 +482,7 @@ pub fn from_p1_if_the_seed_fails(
         return Ok(stages);
     }
     if let Some(s) = retry_shortfall {
-        println!("from P1: {s}; keeping it (`plan --intervals 20 --init` it to refine)");
+        println!("from P1: {s}; keeping it");
     }
     Ok(vec![Stage {
         speed: req.speed,
@@ -489,6 +490,43 @@ pub fn from_p1_if_the_seed_fails(
         kept: true,
         planned: retry,
     }])
+}
+
+/// The most intervals per domain `plan` takes (`--intervals`).
+const MAX_INTERVALS: usize = 100;
+
+/// A converged plan that misses a verify tolerance is planned again at twice the intervals per
+/// domain, warm-started from it, and the refined plan replaces it when it converges, verifies
+/// and is stable. Collocation error falls by about 2⁴ per doubling: the zoo's long-legs and
+/// high-torso-com miss invariance or the planned OA torques at 10 intervals by that error alone
+/// and verify at 20 (docs/measurements/robot-zoo.md). An unstable orbit is not refined (more
+/// intervals do not change it), nor is an unconverged plan.
+pub fn refine_if_unverified(
+    model: &RobotModel,
+    req: &PlanRequest,
+    mut stages: Vec<Stage>,
+) -> Result<Vec<Stage>, CliError> {
+    let last = &stages.last().expect("a stage").planned;
+    let fine = PlanRequest {
+        intervals: 2 * req.intervals,
+        ..req.clone()
+    };
+    if !matches!(shortfall(last), Some(Shortfall::NotVerified)) || fine.intervals > MAX_INTERVALS {
+        return Ok(stages);
+    }
+    println!(
+        "converged but does not verify at {} intervals per domain; planning again at {} from it",
+        req.intervals, fine.intervals
+    );
+    let refined = plan_gait(model.clone(), &fine, Some((&last.gait, "the coarser plan")))?;
+    match shortfall(&refined) {
+        None => stages.last_mut().expect("a stage").planned = refined,
+        Some(s) => println!(
+            "at {} intervals: {s}; keeping the plan at {}",
+            fine.intervals, req.intervals
+        ),
+    }
+    Ok(stages)
 }
 
 /// An unconverged plan's most violated rows, each by where it belongs and by how much, and its
