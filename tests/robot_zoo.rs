@@ -220,6 +220,8 @@ fn long_foot_stall_names_the_toe_strike() {
     let (landing, k) = (number("lands at "), number("k(q⁻) = "));
     // Reported only where the toe lands slower than v_td = 0.05 m/s with |k| v_td > 1e-6.
     assert!(landing < 0.05, "{line}");
+    // The grazing branch: the toe lands at zero speed, not merely short of v_td.
+    assert!(landing.abs() < 1e-3, "{line}");
     assert!(k.abs() * 0.05 > 1e-6, "{line}");
     assert!(line.contains("--touchdown-speed 0"), "{line}");
 }

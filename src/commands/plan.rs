@@ -48,7 +48,11 @@ pub fn check(model: &RobotModel, args: &PlanRequest) -> Result<(), CliError> {
         );
     }
     if !(1..=MAX_INTERVALS).contains(&args.intervals) {
-        return bad("intervals", args.intervals.to_string(), "1 to 100");
+        return bad(
+            "intervals",
+            args.intervals.to_string(),
+            &format!("1 to {MAX_INTERVALS}"),
+        );
     }
     if !(3..=12).contains(&args.bezier_order) {
         return bad("bezier-order", args.bezier_order.to_string(), "3 to 12");
@@ -501,7 +505,7 @@ const MAX_INTERVALS: usize = 100;
 /// high-torso-com miss invariance or the planned OA torques at 10 intervals by that error alone
 /// and verify at 20 (docs/measurements/robot-zoo.md). An unstable orbit is not refined (more
 /// intervals do not change it), nor is an unconverged plan.
-pub fn refine_if_unverified(
+fn refine_if_unverified(
     model: &RobotModel,
     req: &PlanRequest,
     mut stages: Vec<Stage>,
@@ -515,8 +519,10 @@ pub fn refine_if_unverified(
         return Ok(stages);
     }
     println!(
-        "converged but does not verify at {} intervals per domain; planning again at {} from it",
-        req.intervals, fine.intervals
+        "{} at {} intervals per domain; planning again at {} from it",
+        Shortfall::NotVerified,
+        req.intervals,
+        fine.intervals
     );
     let refined = plan_gait(model.clone(), &fine, Some((&last.gait, "the coarser plan")))?;
     match shortfall(&refined) {
@@ -541,13 +547,10 @@ fn print_worst_rows(planned: &Planned, touchdown_speed: f64) {
         "most violated rows (feasibility tolerance {tolerance:.0e}): {}",
         rows.join("; ")
     );
-    // The hip's speed change at the toe strike is k ż⁻: a toe short of v_td with k ≠ 0 is the
-    // grazing branch of k ż⁻ = 0.
     let Some(strike) = planned.toe_strike else {
         return;
     };
-    let short = strike.landing_speed < touchdown_speed - tolerance;
-    if short && (strike.k * touchdown_speed).abs() > tolerance {
+    if strike.grazing_branch(touchdown_speed, tolerance) {
         println!(
             "toe strike: lands at {:.3e} m/s with k(q⁻) = {:.3e}, the hip's change of forward \
              speed per m/s of landing speed. FA's position output stays invariant at a landing \

@@ -19,6 +19,16 @@ pub struct ToeStrike {
     pub k: f64,
 }
 
+impl ToeStrike {
+    /// Whether the strike is held on the grazing branch of k ż⁻ = 0: the toe lands slower than
+    /// v_td (m/s) by more than `tolerance`, and landing at v_td would change ẋ_b by more than
+    /// `tolerance` (the invariance rows' feasibility tolerance, m/s).
+    pub fn grazing_branch(&self, touchdown_speed: f64, tolerance: f64) -> bool {
+        self.landing_speed < touchdown_speed - tolerance
+            && (self.k * touchdown_speed).abs() > tolerance
+    }
+}
+
 /// Where a run of constraint rows belongs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum RowPlace {
