@@ -115,9 +115,9 @@ fn long_foot_with_a_wider_ankle_from_p1() {
     planned_again_from_p1("long-foot-wide-ankle");
 }
 
-/// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges but its toe
-/// strike misses invariance by 1.8e-6 (collocation error). `plan` then plans again at 20
-/// intervals from it, which verifies, is stable and walks.
+/// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges at 10 intervals
+/// but does not verify (it does not walk a step: UA's decoupling turns singular). That plan is
+/// no warm start, so `plan` plans P1 again at 20 intervals, which verifies, is stable and walks.
 #[test]
 fn long_legs_from_p1_refined_by_plan() {
     let dir = tempfile::tempdir().unwrap();
@@ -127,6 +127,7 @@ fn long_legs_from_p1_refined_by_plan() {
     for said in [
         "planning again from the built-in P1",
         "converged but does not verify at 10 intervals per domain; planning again at 20 from it",
+        "planning again at 20 from the built-in P1",
     ] {
         assert!(out.contains(said), "{out}");
     }
@@ -224,4 +225,35 @@ fn long_foot_stall_names_the_toe_strike() {
     assert!(landing.abs() < 1e-3, "{line}");
     assert!(k.abs() * 0.05 > 1e-6, "{line}");
     assert!(line.contains("--touchdown-speed 0"), "{line}");
+}
+
+/// A seed's plan whose last iterate is not a gait (here long-legs' one full-space step, after
+/// which OA's phase no longer increases) is a shortfall like any other: `plan` says why and
+/// plans again from P1, and writes that plan, instead of ending with the error and no gait.
+#[test]
+fn a_seed_plan_that_is_no_gait_goes_on_from_p1() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("long-legs.json");
+    let robot = zoo("long-legs");
+    let gait_arg = gait.to_str().unwrap();
+    let args = ["--robot", &robot, "-q", "plan", "--step-space", "full"];
+    let plan = gaitlab(&[&args[..], &["--max-iterations", "1", "--out", gait_arg]].concat());
+    let out = text(&plan);
+    let line = out
+        .lines()
+        .find(|l| l.starts_with("the seed's plan: "))
+        .unwrap_or_else(|| panic!("no report of the seed's plan: {out}"));
+    assert!(line.contains("last iterate is not a gait"), "{line}");
+    assert!(
+        line.contains("planning again from the built-in P1"),
+        "{line}"
+    );
+    // One iteration from P1 does not converge: exit 1, and the plan from P1 is written.
+    assert_eq!(plan.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("from P1: iteration_limit; keeping it"),
+        "{out}"
+    );
+    let written = std::fs::read_to_string(&gait).expect("the plan from P1 is written");
+    assert!(written.contains("\"iteration_limit\""), "{written}");
 }

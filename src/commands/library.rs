@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::load_gait;
 use super::plan::{
     check, from_p1_if_the_seed_fails, plan_from_seed, plan_gait, scaled_defaults_text, PlanRequest,
-    SeedContinuation,
+    SeedContinuation, MAX_INTERVALS,
 };
 use super::verify::POINCARE_STEP;
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
@@ -18,6 +18,7 @@ use crate::error::CliError;
 use crate::figures::{family, FamilyPoint};
 use crate::files::{refuse_output_equal_input, write_atomic, StagedDir};
 use crate::library::{check_file_stem, LibraryIndex, LibraryMember, LIBRARY_SCHEMA};
+use gaitlab_planner::solver::sqp::SqpStatus;
 use gaitlab_planner::transcription::problem::ScaledDefaults;
 
 /// `gaitlab library …`.
@@ -270,9 +271,14 @@ impl Context<'_> {
                 vec!["copy".to_string()],
             ),
             Some((g, name)) => {
-                continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?
+                let (gait, chain) =
+                    continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?;
+                (refined_if_unverified(self.model, &req, gait)?, chain)
             }
-            None => from_seed(self.model, &req)?,
+            None => {
+                let (gait, chain) = from_seed(self.model, &req)?;
+                (refined_if_unverified(self.model, &req, gait)?, chain)
+            }
         };
         Ok(Planned {
             index: i,
@@ -361,9 +367,16 @@ fn verifies(gait: &Gait) -> bool {
     verification_of(gait).verified
 }
 
+/// Whether the planner converged on `gait`.
+fn converged(gait: &Gait) -> bool {
+    gait.planner
+        .as_ref()
+        .is_some_and(|r| r.status == "converged")
+}
+
 /// The gait at `speed` planned by continuation from `from` (named `from_name`), and the chain of
 /// gaits it was warm-started through, `from_name` first: warm-started from `from`; when that does
-/// not verify, through the midpoint speed first (up to `depth` halvings). A neighbour that does
+/// not converge or verify, through the midpoint speed first (up to `depth` halvings). A neighbour that does
 /// not walk a step is no warm start: then the seed.
 fn continue_to(
     model: &RobotModel,
@@ -379,7 +392,7 @@ fn continue_to(
         Err(CliError::BadInput(_)) => from_seed(model, &req)?,
         other => (other?.gait, vec![from_name.to_string()]),
     };
-    if depth == 0 || verifies(&direct.0) {
+    if depth == 0 || (converged(&direct.0) && verifies(&direct.0)) {
         return Ok(direct);
     }
     let mid = ((speed + from.speed) / 2.0 * 1e6).round() / 1e6;
@@ -388,7 +401,8 @@ fn continue_to(
     chain.extend(rest);
     let violation = |g: &Gait| g.planner.as_ref().map_or(f64::INFINITY, |r| r.violation);
     Ok(
-        if verifies(&refined) || violation(&refined) < violation(&direct.0) {
+        if (converged(&refined) && verifies(&refined)) || violation(&refined) < violation(&direct.0)
+        {
             (refined, chain)
         } else {
             direct
@@ -396,11 +410,37 @@ fn continue_to(
     )
 }
 
+/// A converged member that misses a verify tolerance, planned again at twice the intervals per
+/// domain from itself, as `plan` does (docs/decisions/048-plan-refines-an-unverified-plan.md);
+/// the refined plan is kept when it converges and verifies. Measured: short-legs' v0.15 left its
+/// friction cones by 0.03 N at 10 intervals and verifies at 20.
+fn refined_if_unverified(
+    model: &RobotModel,
+    req: &PlanRequest,
+    gait: Gait,
+) -> Result<Gait, CliError> {
+    let fine = PlanRequest {
+        intervals: 2 * req.intervals,
+        ..req.clone()
+    };
+    if !converged(&gait) || verifies(&gait) || fine.intervals > MAX_INTERVALS {
+        return Ok(gait);
+    }
+    // A coarse plan that does not walk a step is no warm start (BadInput): the member stays.
+    let refined = match plan_gait(model.clone(), &fine, Some((&gait, "the coarser plan"))) {
+        Ok(refined) => refined,
+        Err(CliError::BadInput(_)) => return Ok(gait),
+        Err(e) => return Err(e),
+    };
+    let kept = refined.status == SqpStatus::Converged && verifies(&refined.gait);
+    Ok(if kept { refined.gait } else { gait })
+}
+
 /// The gait at `req.speed` from the automatic seed ([`plan_from_seed`]) and its chain: `seed`
 /// when planned directly, else the continuation's kept stages, e.g. `seed v0.20`, `v0.25`.
 fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>), CliError> {
-    let stages = plan_from_seed(model, req, SeedContinuation::default())?;
-    let mut stages = from_p1_if_the_seed_fails(model, req, stages)?;
+    let seeded = plan_from_seed(model, req, SeedContinuation::default());
+    let mut stages = from_p1_if_the_seed_fails(model, req, seeded)?;
     let last = stages.pop().expect("a continuation has a stage");
     if last.from.is_some() && stages.is_empty() {
         return Ok((last.planned.gait, vec!["P1".into()]));

@@ -44,6 +44,11 @@ const RELATIVE_FLOOR: f64 = 1e-6;
 const ABSOLUTE_FLOOR: f64 = 1e-8;
 /// Smallest trust radius.
 const TRUST_FLOOR: f64 = 1e-8;
+/// The most a shortened step cuts the trust region by: to α‖p_z‖∞ for α ≥ 1/10, else to a tenth.
+/// A bounded cut is the textbook rule (1/4 in Nocedal and Wright, [1/16, 1/2] in Conn, Gould and
+/// Toint). Cut to α = 1/256, the region of the light robot's plan took 40 iterations to double
+/// back (docs/decisions/049-bounded-trust-region-cut.md).
+const TRUST_CUT: f64 = 0.1;
 /// Smallest screening radius (so that a zero step does not drop every row).
 const RADIUS_FLOOR: f64 = 1e-6;
 /// Seed of the first basis' random directions.
@@ -286,7 +291,7 @@ impl StepModel for ReducedSpaceQp {
         // curvature, and a shrinking region would only stop p_z from mending the inequalities.
         if alpha < 1.0 {
             if self.last_step >= self.last_range {
-                self.trust = (alpha * self.last_step).max(TRUST_FLOOR);
+                self.trust = (alpha.max(TRUST_CUT) * self.last_step).max(TRUST_FLOOR);
             }
         } else if self.last_step >= 0.99 * self.trust {
             self.trust *= 2.0;

@@ -9,17 +9,18 @@ use gaitlab_planner::solver::sqp::{
 };
 use gaitlab_planner::transcription::problem::{GaitProblem, Margins, ScaledDefaults};
 use gaitlab_planner::transcription::solution::to_gait;
-use gaitlab_sim::analysis::stability::poincare;
-use gaitlab_sim::analysis::verify::{verify, walk_options, VerifyTolerances};
+use gaitlab_sim::analysis::verify::{verify, VerifyTolerances};
 use gaitlab_sim::files::gait::{Gait, Margin, PlannerRecord};
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
 
-use super::verify::POINCARE_STEP;
-use super::SHIPPED_P1;
 use crate::cli::{LineSearch, PlanArgs, ReducedQpArg, SolverArgs, StepSpaceArg};
 use crate::error::CliError;
 use crate::files::write_atomic;
+
+mod recovery;
+use recovery::refine_if_unverified;
+pub use recovery::{from_p1_if_the_seed_fails, MAX_INTERVALS};
 
 /// Walking speeds the planner accepts (m/s): far beyond any biped at either end, and inside
 /// the scale its seed fit and SQP are conditioned for (1e-300 or 1e308 stalled them).
@@ -211,11 +212,8 @@ fn plan_gait_from(
         proximal: req.solver.proximal,
         continuation: Vec::new(),
     });
-    gait.validate().map_err(|e| {
-        CliError::Failed(format!(
-            "the planner's last iterate is not a valid gait ({e}); nothing written"
-        ))
-    })?;
+    gait.validate()
+        .map_err(|e| CliError::Failed(format!("the planner's last iterate is not a gait ({e})")))?;
     gait.verification =
         Some(verify(&gait, &SimOptions::default(), &VerifyTolerances::default()).record());
     Ok(Ok(Planned {
@@ -339,12 +337,15 @@ pub fn run(model: RobotModel, args: &PlanArgs) -> Result<i32, CliError> {
             speed: req.speed,
             from: Some(gait.speed),
             kept: true,
-            planned: plan_gait(model, &req, Some((gait, label.as_str())))?,
+            planned: plan_gait(model, &req, Some((gait, label.as_str()))).map_err(|e| match e {
+                CliError::Failed(why) => CliError::Failed(format!("{why}; nothing written")),
+                e => e,
+            })?,
         }],
         None => {
             check_continuation(&continuation, req.speed)?;
-            let stages = plan_from_seed(&model, &req, continuation)?;
-            let stages = from_p1_if_the_seed_fails(&model, &req, stages)?;
+            let seeded = plan_from_seed(&model, &req, continuation);
+            let stages = from_p1_if_the_seed_fails(&model, &req, seeded)?;
             refine_if_unverified(&model, &req, stages)?
         }
     };
@@ -400,139 +401,6 @@ pub fn scaled_defaults_text(model: &RobotModel, req: &PlanRequest) -> String {
         b.oa[0],
         b.oa[1],
     )
-}
-
-/// What keeps a plan from being a gait to walk, if anything.
-enum Shortfall {
-    NotConverged(SqpStatus),
-    NotVerified,
-    /// Converged and verified, but its orbit is not stable under the default controller
-    /// (the Poincaré spectral radius, ∞ when it could not be computed).
-    Unstable(f64),
-}
-
-impl std::fmt::Display for Shortfall {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Shortfall::NotConverged(status) => write!(f, "{}", status.as_str()),
-            Shortfall::NotVerified => write!(f, "converged but does not verify"),
-            Shortfall::Unstable(r) => write!(
-                f,
-                "converged and verifies, but its orbit is unstable (Poincaré spectral radius {r:.3})"
-            ),
-        }
-    }
-}
-
-/// The plan's shortfall; `None` when it converged, verifies and its orbit is stable.
-fn shortfall(planned: &Planned) -> Option<Shortfall> {
-    if planned.status != SqpStatus::Converged {
-        return Some(Shortfall::NotConverged(planned.status));
-    }
-    if !planned
-        .gait
-        .verification
-        .as_ref()
-        .is_some_and(|v| v.verified)
-    {
-        return Some(Shortfall::NotVerified);
-    }
-    let base = SimOptions::default();
-    let radius = poincare(&planned.gait, &walk_options(&base), POINCARE_STEP)
-        .map_or(f64::INFINITY, |p| p.spectral_radius);
-    (radius >= 1.0).then_some(Shortfall::Unstable(radius))
-}
-
-/// The seed's stages, or, when their last plan for a robot other than planar7 did not converge,
-/// verify or reach a stable orbit, the plan warm-started from the built-in P1 if that one does
-/// better: the motion of a walking robot of the same topology is a better start than a
-/// kinematic seed for proportions the seed was not shaped on (docs/decisions/042-p1-fallback.md).
-/// Says which it keeps.
-pub fn from_p1_if_the_seed_fails(
-    model: &RobotModel,
-    req: &PlanRequest,
-    stages: Vec<Stage>,
-) -> Result<Vec<Stage>, CliError> {
-    if *model == RobotModel::planar7() {
-        return Ok(stages);
-    }
-    let Some(seed_shortfall) = shortfall(&stages.last().expect("a stage").planned) else {
-        return Ok(stages);
-    };
-    let what = if stages.len() > 1 {
-        "the seed's continuation"
-    } else {
-        "the seed's plan"
-    };
-    println!(
-        "{what}: {seed_shortfall}; planning again from the built-in P1 (planar7's gait at \
-         0.2 m/s) as the warm start"
-    );
-    let p1 = Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads");
-    let retry = plan_gait(model.clone(), req, Some((&p1, "the built-in P1")))?;
-    let retry_shortfall = shortfall(&retry);
-    let better = match (&retry_shortfall, &seed_shortfall) {
-        (None, _) => true,
-        (Some(Shortfall::NotConverged(_)), _) => false,
-        (Some(_), Shortfall::NotConverged(_)) => true,
-        (Some(Shortfall::Unstable(_)), Shortfall::NotVerified) => true,
-        _ => false,
-    };
-    if !better {
-        println!(
-            "from P1: {}; keeping {what} (a gait of a robot closer to this one may serve as --init)",
-            retry_shortfall.map_or_else(String::new, |s| s.to_string())
-        );
-        return Ok(stages);
-    }
-    if let Some(s) = retry_shortfall {
-        println!("from P1: {s}; keeping it");
-    }
-    Ok(vec![Stage {
-        speed: req.speed,
-        from: Some(p1.speed),
-        kept: true,
-        planned: retry,
-    }])
-}
-
-/// The most intervals per domain `plan` takes (`--intervals`).
-const MAX_INTERVALS: usize = 100;
-
-/// A converged plan that misses a verify tolerance is planned again at twice the intervals per
-/// domain, warm-started from it, and the refined plan replaces it when it converges, verifies
-/// and is stable. Collocation error falls by about 2⁴ per doubling: the zoo's long-legs and
-/// high-torso-com miss invariance or the planned OA torques at 10 intervals by that error alone
-/// and verify at 20 (docs/measurements/robot-zoo.md). An unstable orbit is not refined (more
-/// intervals do not change it), nor is an unconverged plan.
-fn refine_if_unverified(
-    model: &RobotModel,
-    req: &PlanRequest,
-    mut stages: Vec<Stage>,
-) -> Result<Vec<Stage>, CliError> {
-    let last = &stages.last().expect("a stage").planned;
-    let fine = PlanRequest {
-        intervals: 2 * req.intervals,
-        ..req.clone()
-    };
-    if !matches!(shortfall(last), Some(Shortfall::NotVerified)) || fine.intervals > MAX_INTERVALS {
-        return Ok(stages);
-    }
-    println!(
-        "{} at {} intervals per domain; planning again at {} from it",
-        Shortfall::NotVerified,
-        req.intervals,
-        fine.intervals
-    );
-    let refined = plan_gait(model.clone(), &fine, Some((&last.gait, "the coarser plan")))?;
-    match shortfall(&refined) {
-        None => stages.last_mut().expect("a stage").planned = refined,
-        Some(s) => println!(
-            "at {} intervals: {s}; keeping the plan at {}",
-            fine.intervals, req.intervals
-        ),
-    }
-    Ok(stages)
 }
 
 /// An unconverged plan's most violated rows, each by where it belongs and by how much, and its

@@ -1,0 +1,221 @@
+//! What `plan` does when the seed's plan falls short of a gait to walk: plan again from the
+//! built-in P1 ([`from_p1_if_the_seed_fails`]), or at twice the intervals
+//! ([`refine_if_unverified`]).
+
+use gaitlab_planner::solver::sqp::SqpStatus;
+use gaitlab_sim::analysis::stability::poincare;
+use gaitlab_sim::analysis::verify::walk_options;
+use gaitlab_sim::files::gait::Gait;
+use gaitlab_sim::hybrid::SimOptions;
+use gaitlab_sim::RobotModel;
+
+use super::{plan_gait, PlanRequest, Planned, Stage};
+use crate::commands::verify::POINCARE_STEP;
+use crate::commands::SHIPPED_P1;
+use crate::error::CliError;
+
+/// What keeps a plan from being a gait to walk, if anything.
+enum Shortfall {
+    /// The last iterate is not a gait (e.g. OA's phase does not increase along it): why.
+    NoGait(String),
+    NotConverged(SqpStatus),
+    NotVerified,
+    /// Converged and verified, but its orbit is not stable under the default controller
+    /// (the Poincaré spectral radius, ∞ when it could not be computed).
+    Unstable(f64),
+}
+
+impl std::fmt::Display for Shortfall {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Shortfall::NoGait(why) => write!(f, "{why}"),
+            Shortfall::NotConverged(status) => write!(f, "{}", status.as_str()),
+            Shortfall::NotVerified => write!(f, "converged but does not verify"),
+            Shortfall::Unstable(r) => write!(
+                f,
+                "converged and verifies, but its orbit is unstable (Poincaré spectral radius {r:.3})"
+            ),
+        }
+    }
+}
+
+/// The plan's shortfall; `None` when it converged, verifies and its orbit is stable.
+fn shortfall(planned: &Planned) -> Option<Shortfall> {
+    if planned.status != SqpStatus::Converged {
+        return Some(Shortfall::NotConverged(planned.status));
+    }
+    if !planned
+        .gait
+        .verification
+        .as_ref()
+        .is_some_and(|v| v.verified)
+    {
+        return Some(Shortfall::NotVerified);
+    }
+    let base = SimOptions::default();
+    let radius = poincare(&planned.gait, &walk_options(&base), POINCARE_STEP)
+        .map_or(f64::INFINITY, |p| p.spectral_radius);
+    (radius >= 1.0).then_some(Shortfall::Unstable(radius))
+}
+
+/// The seed's stages, or, when their last plan for a robot other than planar7 did not converge,
+/// verify or reach a stable orbit, the plan warm-started from the built-in P1 if that one does
+/// better: the motion of a walking robot of the same topology is a better start than a
+/// kinematic seed for proportions the seed was not shaped on (docs/decisions/042-p1-fallback.md).
+/// Says which it keeps.
+pub fn from_p1_if_the_seed_fails(
+    model: &RobotModel,
+    req: &PlanRequest,
+    seeded: Result<Vec<Stage>, CliError>,
+) -> Result<Vec<Stage>, CliError> {
+    if *model == RobotModel::planar7() {
+        return seeded;
+    }
+    let (stages, seed_shortfall) = match seeded {
+        Ok(stages) => match shortfall(&stages.last().expect("a stage").planned) {
+            None => return Ok(stages),
+            Some(s) => (Some(stages), s),
+        },
+        Err(CliError::Failed(why)) => (None, Shortfall::NoGait(why)),
+        Err(e) => return Err(e),
+    };
+    let what = match &stages {
+        Some(stages) if stages.len() > 1 => "the seed's continuation",
+        _ => "the seed's plan",
+    };
+    println!(
+        "{what}: {seed_shortfall}; planning again from the built-in P1 (planar7's gait at \
+         0.2 m/s) as the warm start"
+    );
+    let p1 = Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads");
+    let (retry, retry_shortfall) =
+        match plan_gait(model.clone(), req, Some((&p1, "the built-in P1"))) {
+            Ok(planned) => {
+                let s = shortfall(&planned);
+                (Some(planned), s)
+            }
+            Err(CliError::Failed(why)) => (None, Some(Shortfall::NoGait(why))),
+            Err(e) => return Err(e),
+        };
+    match (retry, stages) {
+        (Some(retry), Some(stages)) => Ok(if better(retry_shortfall.as_ref(), &seed_shortfall) {
+            vec![from_p1(req, &p1, retry, retry_shortfall)]
+        } else {
+            keep_the_seed(what, stages, retry_shortfall)
+        }),
+        (Some(retry), None) => Ok(vec![from_p1(req, &p1, retry, retry_shortfall)]),
+        (None, Some(stages)) => Ok(keep_the_seed(what, stages, retry_shortfall)),
+        (None, None) => Err(CliError::Failed(format!(
+            "{what}: {seed_shortfall}; from P1: {}; nothing written",
+            retry_shortfall.map_or_else(String::new, |s| s.to_string())
+        ))),
+    }
+}
+
+/// Whether the plan from P1, short by `retry` (none: a gait to walk), beats the seed's.
+fn better(retry: Option<&Shortfall>, seed: &Shortfall) -> bool {
+    match (retry, seed) {
+        (None, _) | (Some(_), Shortfall::NoGait(_)) => true,
+        (Some(Shortfall::NoGait(_) | Shortfall::NotConverged(_)), _) => false,
+        (Some(_), Shortfall::NotConverged(_)) => true,
+        (Some(Shortfall::Unstable(_)), Shortfall::NotVerified) => true,
+        _ => false,
+    }
+}
+
+/// The plan from P1 as the one stage, saying what it still lacks.
+fn from_p1(req: &PlanRequest, p1: &Gait, retry: Planned, shortfall: Option<Shortfall>) -> Stage {
+    if let Some(s) = shortfall {
+        println!("from P1: {s}; keeping it");
+    }
+    Stage {
+        speed: req.speed,
+        from: Some(p1.speed),
+        kept: true,
+        planned: retry,
+    }
+}
+
+/// The seed's stages, saying why the plan from P1 was not kept.
+fn keep_the_seed(what: &str, stages: Vec<Stage>, retry: Option<Shortfall>) -> Vec<Stage> {
+    println!(
+        "from P1: {}; keeping {what} (a gait of a robot closer to this one may serve as --init)",
+        retry.map_or_else(String::new, |s| s.to_string())
+    );
+    stages
+}
+
+/// The most intervals per domain `plan` takes (`--intervals`).
+pub const MAX_INTERVALS: usize = 100;
+
+/// A converged plan that misses a verify tolerance is planned again at twice the intervals per
+/// domain, warm-started from it, and the refined plan replaces it when it converges, verifies
+/// and is stable. Collocation error falls by about 2⁴ per doubling: the zoo's long-legs and
+/// high-torso-com miss invariance or the planned OA torques at 10 intervals by that error alone
+/// and verify at 20 (docs/measurements/robot-zoo.md). An unstable orbit is not refined (more
+/// intervals do not change it), nor is an unconverged plan.
+pub(super) fn refine_if_unverified(
+    model: &RobotModel,
+    req: &PlanRequest,
+    mut stages: Vec<Stage>,
+) -> Result<Vec<Stage>, CliError> {
+    let last = &stages.last().expect("a stage").planned;
+    let fine = PlanRequest {
+        intervals: 2 * req.intervals,
+        ..req.clone()
+    };
+    if !matches!(shortfall(last), Some(Shortfall::NotVerified)) || fine.intervals > MAX_INTERVALS {
+        return Ok(stages);
+    }
+    println!(
+        "{} at {} intervals per domain; planning again at {} from it",
+        Shortfall::NotVerified,
+        req.intervals,
+        fine.intervals
+    );
+    let mut refined = plan_finer(model, &fine, &last.gait, "the coarser plan")?;
+    // A coarse plan that does not walk a step is no warm start. When it came from P1 (the
+    // fallback's single stage), P1 is planned again at the finer intervals instead.
+    let from_p1 = stages.len() == 1 && stages[0].from.is_some();
+    if let (Err(Refinement::NoWarmStart(why)), true) = (&refined, from_p1) {
+        println!(
+            "at {} intervals: {why}; planning again at {} from the built-in P1",
+            fine.intervals, fine.intervals
+        );
+        let p1 = Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads");
+        refined = plan_finer(model, &fine, &p1, "the built-in P1")?;
+    }
+    match refined {
+        Ok(refined) => stages.last_mut().expect("a stage").planned = refined,
+        Err(Refinement::NoWarmStart(why) | Refinement::Short(why)) => println!(
+            "at {} intervals: {why}; keeping the plan at {}",
+            fine.intervals, req.intervals
+        ),
+    }
+    Ok(stages)
+}
+
+/// Why a finer plan is not kept.
+enum Refinement {
+    /// The warm start does not walk a step (the planner's message).
+    NoWarmStart(String),
+    /// The finer plan falls short (its [`Shortfall`]).
+    Short(String),
+}
+
+/// `fine` planned from `init`; the plan when it converges, verifies and is stable.
+fn plan_finer(
+    model: &RobotModel,
+    fine: &PlanRequest,
+    init: &Gait,
+    label: &str,
+) -> Result<Result<Planned, Refinement>, CliError> {
+    match plan_gait(model.clone(), fine, Some((init, label))) {
+        Ok(planned) => Ok(match shortfall(&planned) {
+            None => Ok(planned),
+            Some(s) => Err(Refinement::Short(s.to_string())),
+        }),
+        Err(CliError::BadInput(why)) => Ok(Err(Refinement::NoWarmStart(why))),
+        Err(e) => Err(e),
+    }
+}
