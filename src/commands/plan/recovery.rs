@@ -219,3 +219,23 @@ fn plan_finer(
         Err(e) => Err(e),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Anything beats no gait; a plan from P1 that is no gait or did not converge never beats
+    /// the seed's plan; an unstable but verified orbit beats an unverified one.
+    #[test]
+    fn the_plan_from_p1_is_kept_only_when_it_is_further_along() {
+        let no_gait = || Shortfall::NoGait("not a gait".into());
+        let unconverged = || Shortfall::NotConverged(SqpStatus::NumericalFailure);
+        assert!(better(None, &Shortfall::NotVerified));
+        assert!(better(Some(&unconverged()), &no_gait()));
+        assert!(!better(Some(&no_gait()), &unconverged()));
+        assert!(!better(Some(&unconverged()), &Shortfall::NotVerified));
+        assert!(better(Some(&Shortfall::NotVerified), &unconverged()));
+        assert!(better(Some(&Shortfall::Unstable(2.0)), &Shortfall::NotVerified));
+        assert!(!better(Some(&Shortfall::NotVerified), &Shortfall::Unstable(2.0)));
+    }
+}
