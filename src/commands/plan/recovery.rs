@@ -235,7 +235,13 @@ mod tests {
         assert!(!better(Some(&no_gait()), &unconverged()));
         assert!(!better(Some(&unconverged()), &Shortfall::NotVerified));
         assert!(better(Some(&Shortfall::NotVerified), &unconverged()));
-        assert!(better(Some(&Shortfall::Unstable(2.0)), &Shortfall::NotVerified));
-        assert!(!better(Some(&Shortfall::NotVerified), &Shortfall::Unstable(2.0)));
+        assert!(better(
+            Some(&Shortfall::Unstable(2.0)),
+            &Shortfall::NotVerified
+        ));
+        assert!(!better(
+            Some(&Shortfall::NotVerified),
+            &Shortfall::Unstable(2.0)
+        ));
     }
 }

@@ -182,6 +182,14 @@ impl StepModel for ReducedSpaceQp {
                 self.hessian[(k, k)] += self.proximal;
             }
         }
+        // Damped BFGS keeps B positive definite in exact arithmetic, but a transport through a
+        // nearly rank-deficient basis change can leave it indefinite in round-off. The dense
+        // active-set QP then fails its Cholesky factorization and every later QP falls back to
+        // clarabel (short-foot's seed: 41 of 75 QPs, 3.6 s of its 6.5 s). Raising B's
+        // eigenvalues to the floor once restores it (docs/decisions/052-reduced-hessian-floor.md).
+        if self.hessian.clone().cholesky().is_none() {
+            self.hessian = convexified(std::mem::take(&mut self.hessian));
+        }
         let cb = self.coordinates.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
         let p_y = within_bounds(p_y, z, x, bounds);
