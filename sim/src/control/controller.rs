@@ -333,7 +333,7 @@ impl Controller<'_> {
 ///
 /// Below it the normal equations stay: the planner's seed walks a simulated step, and the QR's
 /// ~1e-15 different torques there send P1's SQP from its seed to another optimum (cost 16 026
-/// against the shipped 15 651, measured).
+/// against 15 651 from the same solver, measured on 2026-12-22).
 const QR_FROM_CONDITION: f64 = 1e6;
 
 /// The minimum-norm solution u of A u = rhs for A (N×6, full row rank; the first N rows of `A`),
