@@ -9,8 +9,8 @@ use rayon::prelude::*;
 
 use super::load_gait;
 use super::plan::{
-    check, from_p1_if_the_seed_fails, plan_from_seed, plan_gait, scaled_defaults_text, PlanRequest,
-    SeedContinuation, MAX_INTERVALS,
+    check, finer_request, from_p1_if_the_seed_fails, plan_from_seed, plan_gait,
+    scaled_defaults_text, PlanRequest, SeedContinuation,
 };
 use super::verify::POINCARE_STEP;
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
@@ -371,7 +371,12 @@ fn verifies(gait: &Gait) -> bool {
 fn converged(gait: &Gait) -> bool {
     gait.planner
         .as_ref()
-        .is_some_and(|r| r.status == "converged")
+        .is_some_and(|r| r.status == SqpStatus::Converged.as_str())
+}
+
+/// Whether `gait` is a member as planned should be: converged and verified.
+fn planned_well(gait: &Gait) -> bool {
+    converged(gait) && verifies(gait)
 }
 
 /// The gait at `speed` planned by continuation from `from` (named `from_name`), and the chain of
@@ -392,7 +397,7 @@ fn continue_to(
         Err(CliError::BadInput(_)) => from_seed(model, &req)?,
         other => (other?.gait, vec![from_name.to_string()]),
     };
-    if depth == 0 || (converged(&direct.0) && verifies(&direct.0)) {
+    if depth == 0 || planned_well(&direct.0) {
         return Ok(direct);
     }
     let mid = ((speed + from.speed) / 2.0 * 1e6).round() / 1e6;
@@ -401,8 +406,7 @@ fn continue_to(
     chain.extend(rest);
     let violation = |g: &Gait| g.planner.as_ref().map_or(f64::INFINITY, |r| r.violation);
     Ok(
-        if (converged(&refined) && verifies(&refined)) || violation(&refined) < violation(&direct.0)
-        {
+        if planned_well(&refined) || violation(&refined) < violation(&direct.0) {
             (refined, chain)
         } else {
             direct
@@ -419,11 +423,10 @@ fn refined_if_unverified(
     req: &PlanRequest,
     gait: Gait,
 ) -> Result<Gait, CliError> {
-    let fine = PlanRequest {
-        intervals: 2 * req.intervals,
-        ..req.clone()
+    let Some(fine) = finer_request(req) else {
+        return Ok(gait);
     };
-    if !converged(&gait) || verifies(&gait) || fine.intervals > MAX_INTERVALS {
+    if !converged(&gait) || verifies(&gait) {
         return Ok(gait);
     }
     // A coarse plan that does not walk a step is no warm start (BadInput): the member stays.
@@ -432,8 +435,11 @@ fn refined_if_unverified(
         Err(CliError::BadInput(_)) => return Ok(gait),
         Err(e) => return Err(e),
     };
-    let kept = refined.status == SqpStatus::Converged && verifies(&refined.gait);
-    Ok(if kept { refined.gait } else { gait })
+    Ok(if planned_well(&refined.gait) {
+        refined.gait
+    } else {
+        gait
+    })
 }
 
 /// The gait at `req.speed` from the automatic seed ([`plan_from_seed`]) and its chain: `seed`

@@ -19,8 +19,8 @@ use crate::error::CliError;
 use crate::files::write_atomic;
 
 mod recovery;
-use recovery::refine_if_unverified;
-pub use recovery::{from_p1_if_the_seed_fails, MAX_INTERVALS};
+pub use recovery::{finer_request, from_p1_if_the_seed_fails};
+use recovery::{refine_if_unverified, MAX_INTERVALS};
 
 /// Walking speeds the planner accepts (m/s): far beyond any biped at either end, and inside
 /// the scale its seed fit and SQP are conditioned for (1e-300 or 1e308 stalled them).

@@ -148,6 +148,15 @@ fn keep_the_seed(what: &str, stages: Vec<Stage>, retry: Option<Shortfall>) -> Ve
 /// The most intervals per domain `plan` takes (`--intervals`).
 pub const MAX_INTERVALS: usize = 100;
 
+/// `req` at twice its intervals per domain; `None` past [`MAX_INTERVALS`].
+pub fn finer_request(req: &PlanRequest) -> Option<PlanRequest> {
+    let fine = PlanRequest {
+        intervals: 2 * req.intervals,
+        ..req.clone()
+    };
+    (fine.intervals <= MAX_INTERVALS).then_some(fine)
+}
+
 /// A converged plan that misses a verify tolerance is planned again at twice the intervals per
 /// domain, warm-started from it, and the refined plan replaces it when it converges, verifies
 /// and is stable. Collocation error falls by about 2⁴ per doubling: the zoo's long-legs and
@@ -160,11 +169,10 @@ pub(super) fn refine_if_unverified(
     mut stages: Vec<Stage>,
 ) -> Result<Vec<Stage>, CliError> {
     let last = &stages.last().expect("a stage").planned;
-    let fine = PlanRequest {
-        intervals: 2 * req.intervals,
-        ..req.clone()
+    let Some(fine) = finer_request(req) else {
+        return Ok(stages);
     };
-    if !matches!(shortfall(last), Some(Shortfall::NotVerified)) || fine.intervals > MAX_INTERVALS {
+    if !matches!(shortfall(last), Some(Shortfall::NotVerified)) {
         return Ok(stages);
     }
     println!(
