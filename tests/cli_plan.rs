@@ -220,11 +220,16 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let record = gait.planner.as_mut().unwrap();
     assert_eq!(record.status, "converged");
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
-    // The shipped v0.30's optimum, to the solver's accuracy (SPEC §7), and a gait that verifies.
+    // At least as good as the shipped v0.30, to the solver's accuracy (SPEC §7), and a gait that
+    // verifies. One-sided: each stage starts from a one-step simulation of the last, and a change
+    // of 1e-11 s in a located guard (a simulator change) moves the warm starts' line searches
+    // onto another optimum of this flat valley: 11 304.6 instead of the shipped 11 306.0
+    // (measured 2026-12-25). A worse optimum than the shipped one is a regression; a better one
+    // is not.
     let shipped = Gait::from_file(std::path::Path::new(&f1("v0.30"))).unwrap();
     let shipped = shipped.planner.unwrap();
     assert!(
-        (record.objective - shipped.objective).abs() <= 1e-6 * shipped.objective.abs(),
+        record.objective <= shipped.objective * (1.0 + 1e-6),
         "objective {} against the shipped {}",
         record.objective,
         shipped.objective

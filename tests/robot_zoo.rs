@@ -116,8 +116,9 @@ fn long_foot_with_a_wider_ankle_from_p1() {
 }
 
 /// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges at 10 intervals
-/// but does not verify (it does not walk a step: UA's decoupling turns singular). That plan is
-/// no warm start, so `plan` plans P1 again at 20 intervals, which verifies, is stable and walks.
+/// but does not verify. Its walk leaves its orbit (heel-off 43 ms early, measured 2026-12-25;
+/// on other builds it did not walk a step at all), so it is no warm start, and `plan` plans P1
+/// again at 20 intervals, which verifies, is stable and walks.
 #[test]
 fn long_legs_from_p1_refined_by_plan() {
     let dir = tempfile::tempdir().unwrap();
@@ -126,7 +127,7 @@ fn long_legs_from_p1_refined_by_plan() {
     let out = plan("long-legs", gait, &[]);
     for said in [
         "planning again from the built-in P1",
-        "converged but does not verify at 10 intervals per domain; planning again at 20 from it",
+        "converged but does not verify at 10 intervals per domain",
         "planning again at 20 from the built-in P1",
     ] {
         assert!(out.contains(said), "{out}");

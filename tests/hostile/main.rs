@@ -474,7 +474,9 @@ fn huge_requested_work_is_refused_with_its_count() {
 #[test]
 fn the_longest_walks_stay_within_the_memory_bound() {
     // run() asserts the peak RSS of every case against MAX_RSS_KB (sandbox.rs); these are the
-    // largest walks allowed, 1000 steps (42 MB; 118 MB with the 72 MB trace, measured).
+    // largest walks allowed, 1000 steps (26 MB; 76 MB with the 42 MB trace and the figures,
+    // measured 2026-12-25 with samples at most 30 ms apart). The size check makes sure the
+    // case still writes a trace of that order.
     let sb = Sandbox::new();
     let g = p1();
     let sim = ["simulate", &g, "--steps", "1000", "--no-stability"];
@@ -482,6 +484,6 @@ fn the_longest_walks_stay_within_the_memory_bound() {
         &[&sim[..], &["--trace", "t.csv", "--json", "s.json"]].concat(),
         0,
     );
-    assert!(std::fs::metadata(sb.path("t.csv")).unwrap().len() > 50 << 20);
+    assert!(std::fs::metadata(sb.path("t.csv")).unwrap().len() > 30 << 20);
     sb.run(&["reproduce", "--steps", "1000"], 0);
 }

@@ -3,7 +3,7 @@
 //! Why this integrator: the closed loop is smooth within a domain (a kink in x̄_d's blend is
 //! stepped onto, not across) and its guards must be found to ≤ 1e-9 s. At the simulator's 1e-9
 //! tolerance an eighth-order pair takes 3–5× longer steps than Dormand–Prince 5(4) did (FA is
-//! then held at the 20 ms sample spacing), at 12 evaluations per step instead of 6: 40 steps of
+//! then held at the sample spacing, 20 ms at the time), at 12 evaluations per step instead of 6: 40 steps of
 //! P1 took 2480 samples instead of 8120, and the state agreed with a 1e-12 run to 1.4e-10
 //! instead of 3.4e-9 (measured). A guard inside an accepted step is located by re-stepping from
 //! the step's start with a shorter step, so the root is one of the integrator's own solution,

@@ -75,7 +75,7 @@ impl Default for SimOptions {
             torque_solver: TorqueSolver::Planned,
             atol: 1e-9,
             rtol: 1e-9,
-            max_step: 0.02,
+            max_step: 0.03,
             time_bound_factor: 3.0,
             fall_height: None,
             torso_limit: 1.2,

@@ -15,7 +15,7 @@ use crate::hybrid::sample::{join, split, SampleData};
 use crate::model::kinematics::Kinematics;
 use crate::model::reset::switch_state;
 use crate::model::robot::RobotModel;
-use crate::topology::{Domain, Leg, VectorQ};
+use crate::topology::{Domain, Leg, PerDomain, VectorQ};
 
 /// A controller failure at a sample ends the run only once the step to it is this short (s):
 /// longer steps that end in one are halved first.
@@ -57,6 +57,9 @@ pub(super) struct Run<'a> {
     pushes: Vec<Push>,
     /// The ground height (m) each foot last stood on, [stance, swing] in this step's labels.
     levels: [f64; 2],
+    /// Per domain, the first step the error control would take from the domain's start, from
+    /// the first accepted step of its last visit ([`opening_step`]).
+    opening: PerDomain<Option<f64>>,
 }
 
 /// Where a domain ended.
@@ -80,6 +83,20 @@ struct Cursor {
     rejected: bool,
     trials: usize,
     modified: Option<ModifiedPosition>,
+    /// No step of this domain accepted yet.
+    opening: bool,
+}
+
+/// The step that meets the tolerance from a domain's start, estimated from its first accepted
+/// step (h, error norm `err`) with DOP853's rule but without its growth cap of 6: a walk enters
+/// each domain at nearly the same state every step, so the next visit can open with it instead
+/// of growing from nominal/50 again (measured on P1's 40 steps: see docs/simulator.md).
+fn opening_step(h: f64, err: f64) -> f64 {
+    if err > 0.0 {
+        (h * 0.9 * err.powf(-1.0 / 8.0)).max(h)
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// What one trial step from the cursor gave. Returned by value once per trial: boxing the
@@ -104,6 +121,11 @@ pub fn simulate(gait: &Gait, init: &InitialCondition, opts: &SimOptions) -> SimR
         trace: Vec::new(),
         pushes,
         levels: [0.0; 2],
+        opening: PerDomain {
+            fa: None,
+            ua: None,
+            oa: None,
+        },
     };
     let termination = run.walk(init);
     let last = run.trace.last();
@@ -204,10 +226,15 @@ impl Run<'_> {
             g: self.guard(domain, &data),
             s: data.ctrl.outputs.s,
             first: join(&x0.fixed_rows::<9>(9).into_owned(), &data.ctrl.dynamics.ddq),
-            h: (nominal / 50.0).min(self.opts.max_step),
+            h: self
+                .opening
+                .get(domain)
+                .unwrap_or(nominal / 50.0)
+                .min(self.opts.max_step),
             rejected: false,
             trials: 0,
             modified,
+            opening: true,
         };
         loop {
             if let Err(end) = self.advance(&mut c) {
@@ -275,6 +302,10 @@ impl Run<'_> {
             c.first = self
                 .vector_field(domain, c.t, &c.x, None)
                 .map_err(|e| stop(c.t, e))?;
+        }
+        if c.opening {
+            c.opening = false;
+            *self.opening.get_mut(domain) = Some(opening_step(h, err));
         }
         // No growth right after a rejection (Hairer, Nørsett & Wanner, §II.4).
         let grown = next_step_size(h, err);

@@ -27,17 +27,14 @@ pub fn solve_in_place<const N: usize>(a: &mut [[f64; N]; N], b: &mut [f64; N]) -
         a.swap(col, pivot);
         b.swap(col, pivot);
         let inv = 1.0 / p;
-        let (upper, lower) = a.split_at_mut(col + 1);
-        let pivot_row = &upper[col][col + 1..];
-        let (b_upper, b_lower) = b.split_at_mut(col + 1);
-        for (row, bi) in lower.iter_mut().zip(b_lower.iter_mut()) {
-            let factor = row[col] * inv;
-            if factor != 0.0 {
-                for (x, &y) in row[col + 1..].iter_mut().zip(pivot_row) {
-                    *x -= factor * y;
-                }
-                *bi -= factor * b_upper[col];
+        let pivot_row = a[col];
+        let b_col = b[col];
+        for row in col + 1..N {
+            let factor = a[row][col] * inv;
+            for (x, &y) in a[row].iter_mut().zip(&pivot_row) {
+                *x -= factor * y;
             }
+            b[row] -= factor * b_col;
         }
     }
     for col in (0..N).rev() {

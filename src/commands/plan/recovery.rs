@@ -4,7 +4,7 @@
 
 use gaitlab_planner::solver::sqp::SqpStatus;
 use gaitlab_sim::analysis::stability::poincare;
-use gaitlab_sim::analysis::verify::walk_options;
+use gaitlab_sim::analysis::verify::{verify, walk_options, ConditionKind, VerifyTolerances};
 use gaitlab_sim::files::gait::Gait;
 use gaitlab_sim::hybrid::SimOptions;
 use gaitlab_sim::RobotModel;
@@ -162,7 +162,9 @@ pub fn finer_request(req: &PlanRequest) -> Option<PlanRequest> {
 /// and is stable. Collocation error falls by about 2⁴ per doubling: the zoo's long-legs and
 /// high-torso-com miss invariance or the planned OA torques at 10 intervals by that error alone
 /// and verify at 20 (docs/measurements/robot-zoo.md). An unstable orbit is not refined (more
-/// intervals do not change it), nor is an unconverged plan.
+/// intervals do not change it), nor is an unconverged plan, nor one whose walk leaves its orbit
+/// ([`orbit_departure`]); a plan from P1 that is no warm start is replaced by P1 planned at the
+/// finer intervals.
 pub(super) fn refine_if_unverified(
     model: &RobotModel,
     req: &PlanRequest,
@@ -175,32 +177,66 @@ pub(super) fn refine_if_unverified(
     if !matches!(shortfall(last), Some(Shortfall::NotVerified)) {
         return Ok(stages);
     }
-    println!(
-        "{} at {} intervals per domain; planning again at {} from it",
-        Shortfall::NotVerified,
-        req.intervals,
-        fine.intervals
-    );
-    let mut refined = plan_finer(model, &fine, &last.gait, "the coarser plan")?;
-    // A coarse plan that does not walk a step is no warm start. When it came from P1 (the
-    // fallback's single stage), P1 is planned again at the finer intervals instead.
+    // A coarse plan that does not walk a step is no warm start, nor is one whose walk leaves
+    // its orbit by more than one doubling of the intervals can remove. When it came from P1
+    // (the fallback's single stage), P1 is planned again at the finer intervals instead.
     let from_p1 = stages.len() == 1 && stages[0].from.is_some();
+    let (n, m) = (req.intervals, fine.intervals);
+    let unverified = Shortfall::NotVerified;
+    let mut refined = match orbit_departure(&last.gait) {
+        None => {
+            println!("{unverified} at {n} intervals per domain; planning again at {m} from it");
+            plan_finer(model, &fine, &last.gait, "the coarser plan")?
+        }
+        Some(why) => {
+            println!("{unverified} at {n} intervals per domain, and {why}");
+            let why = "a finer plan from it would not verify either".to_string();
+            Err(Refinement::NoWarmStart(why))
+        }
+    };
     if let (Err(Refinement::NoWarmStart(why)), true) = (&refined, from_p1) {
-        println!(
-            "at {} intervals: {why}; planning again at {} from the built-in P1",
-            fine.intervals, fine.intervals
-        );
+        println!("at {n} intervals: {why}; planning again at {m} from the built-in P1");
         let p1 = Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads");
         refined = plan_finer(model, &fine, &p1, "the built-in P1")?;
     }
     match refined {
         Ok(refined) => stages.last_mut().expect("a stage").planned = refined,
-        Err(Refinement::NoWarmStart(why) | Refinement::Short(why)) => println!(
-            "at {} intervals: {why}; keeping the plan at {}",
-            fine.intervals, req.intervals
-        ),
+        Err(Refinement::NoWarmStart(why) | Refinement::Short(why)) => {
+            println!("at {m} intervals: {why}; keeping the plan at {n}")
+        }
     }
     Ok(stages)
+}
+
+/// How far a collocation error can put a walk's switch from its planned moment and still be
+/// removed by one doubling of the intervals: the error falls by about 2⁴ per doubling.
+const REFINABLE_SWITCH_ERROR: f64 = 16.0;
+
+/// Why `gait`'s own walk says a finer plan warm-started from it will not verify either: a
+/// switch more than [`REFINABLE_SWITCH_ERROR`] of verify's tolerances from its planned moment
+/// (its orbit is not the plan's: long-legs' coarse plan from P1 reached heel-off 43 ms early,
+/// and the refinement from it ran to the iteration limit in 14 s). `None` when its walk stays
+/// near the plan.
+fn orbit_departure(gait: &Gait) -> Option<String> {
+    let report = verify(gait, &SimOptions::default(), &VerifyTolerances::default());
+    report
+        .conditions
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.kind,
+                ConditionKind::SwitchTimeFaUa
+                    | ConditionKind::SwitchTimeUaOa
+                    | ConditionKind::SwitchTimeOaFa
+            )
+        })
+        .find(|c| c.residual.is_nan() || c.residual > REFINABLE_SWITCH_ERROR * c.tolerance)
+        .map(|c| {
+            format!(
+                "its walk leaves the plan ({} {:.3e}, more than {REFINABLE_SWITCH_ERROR} × {:.1e})",
+                c.name, c.residual, c.tolerance
+            )
+        })
 }
 
 /// Why a finer plan is not kept.
