@@ -81,7 +81,7 @@ macro_rules! zoo_tests {
 /// short-foot's seed reaches the iteration limit and heavy-torso's seed converges to an
 /// unstable orbit (Poincaré spectral radius 11.9); `plan` then warm-starts from the built-in P1,
 /// says so, and keeps that plan, which verifies with a stable orbit.
-fn planned_again_from_p1(name: &str) {
+fn planned_again_from_p1(name: &str) -> String {
     let dir = tempfile::tempdir().unwrap();
     let gait = dir.path().join("gait.json");
     let gait = gait.to_str().unwrap();
@@ -94,6 +94,7 @@ fn planned_again_from_p1(name: &str) {
     );
     assert_eq!(o.status.code(), Some(0), "{name}: {out}");
     verifies_stable_and_walks(name, gait);
+    out
 }
 
 #[test]
@@ -112,7 +113,10 @@ fn heavy_torso_light_legs_from_p1() {
 /// with a stable orbit and walks (docs/measurements/robot-zoo.md).
 #[test]
 fn long_foot_with_a_wider_ankle_from_p1() {
-    planned_again_from_p1("long-foot-wide-ankle");
+    let out = planned_again_from_p1("long-foot-wide-ankle");
+    // Its seed's plan sits at violation 0.05, the toe touch-down row's v_td, from iteration 13
+    // on: it ends as stalled at iteration 27 instead of running on to 72 (measured 2026-12-25).
+    assert!(out.contains("the seed's plan: stalled;"), "{out}");
 }
 
 /// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges at 10 intervals

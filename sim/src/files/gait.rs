@@ -36,7 +36,7 @@ pub struct StoredState {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerRecord {
-    /// `converged`, `iteration_limit`, `locally_infeasible` or `numerical_failure`.
+    /// `converged`, `iteration_limit`, `locally_infeasible`, `numerical_failure` or `stalled`.
     pub status: String,
     pub iterations: usize,
     /// Cost ∫‖u‖²dt / L (N²·m·s), constraint violation (∞-norm, SI units) and relative

@@ -63,6 +63,28 @@ pub struct SqpSettings {
     /// Solve in variables scaled so that every column of the constraint Jacobian at x₀ has unit
     /// norm (the proximal term and the BFGS blocks then act on comparable quantities).
     pub scale_variables: bool,
+    /// The solve ends as [`SqpStatus::Stalled`] when the violation has not halved in this many
+    /// iterations while above [`STALL_FLOOR`] × `tol_feasibility` ([`stalled`]); 0 never.
+    pub stall_window: usize,
+}
+
+/// The violation, in feasibility tolerances, above which a solve that makes no progress on it
+/// counts as stalled: far enough from feasible that the plateau is not a converging phase
+/// whose violation hovers near the tolerance while the objective moves.
+pub const STALL_FLOOR: f64 = 100.0;
+
+/// Whether the violations `history` (one per iteration, oldest first) show a stall: the
+/// smallest of the last `window` is above `floor` and above half the smallest before them.
+/// A solve that halves its violation at least once every `window` iterations is never
+/// stalled.
+pub fn stalled(history: &[f64], window: usize, floor: f64) -> bool {
+    if window == 0 || history.len() <= window {
+        return false;
+    }
+    let (before, recent) = history.split_at(history.len() - window);
+    let smallest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let recent = smallest(recent);
+    recent > floor && recent > 0.5 * smallest(before)
 }
 
 impl Default for SqpSettings {
@@ -82,6 +104,7 @@ impl Default for SqpSettings {
             min_step: 1e-10,
             objective_scale: 1.0,
             scale_variables: false,
+            stall_window: 15,
         }
     }
 }
@@ -123,7 +146,7 @@ pub enum Globalization {
 }
 
 /// How a solve ended; serialized as the gait file's `planner.status` (`converged`,
-/// `iteration_limit`, `locally_infeasible`, `numerical_failure`).
+/// `iteration_limit`, `locally_infeasible`, `numerical_failure`, `stalled`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SqpStatus {
@@ -133,6 +156,9 @@ pub enum SqpStatus {
     LocallyInfeasible,
     /// The QP solver failed or no step decreased the merit function.
     NumericalFailure,
+    /// The violation stopped falling far from feasibility ([`stalled`]): the most violated
+    /// rows say where.
+    Stalled,
 }
 
 impl SqpStatus {
@@ -143,6 +169,7 @@ impl SqpStatus {
             SqpStatus::IterationLimit => "iteration_limit",
             SqpStatus::LocallyInfeasible => "locally_infeasible",
             SqpStatus::NumericalFailure => "numerical_failure",
+            SqpStatus::Stalled => "stalled",
         }
     }
 }

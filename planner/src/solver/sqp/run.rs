@@ -7,8 +7,9 @@ use super::full_space::FullSpaceQp;
 use super::line_search::{LineSearch, Trial};
 use super::reduced_space::ReducedSpaceQp;
 use super::{
-    evaluate, inf_norm, infeasibility_l1, lagrangian_gradient, violation, Bounds, Globalization,
-    IterationLog, Point, QpStatus, SqpResult, SqpSettings, SqpStatus, Step, StepModel, StepSpace,
+    evaluate, inf_norm, infeasibility_l1, lagrangian_gradient, stalled, violation, Bounds,
+    Globalization, IterationLog, Point, QpStatus, SqpResult, SqpSettings, SqpStatus, Step,
+    StepModel, StepSpace, STALL_FLOOR,
 };
 use crate::solver::nlp::Nlp;
 
@@ -50,6 +51,11 @@ pub(super) fn solve_scaled(
     for iteration in 0..settings.max_iterations {
         if let Some(status) = run.iterate(iteration, t0, best) {
             return run.finish(status);
+        }
+        let floor = STALL_FLOOR * settings.tol_feasibility;
+        let history: Vec<f64> = run.log.iter().map(|l| l.violation).collect();
+        if stalled(&history, settings.stall_window, floor) {
+            return run.finish(SqpStatus::Stalled);
         }
         t0 = Instant::now();
     }
