@@ -25,10 +25,9 @@ impl Run<'_> {
     /// landing point descends at ≥ v_td), so the heights are crossed with a non-zero slope and
     /// the crossing time moves smoothly with a perturbation.
     pub(super) fn guard(&self, domain: Domain, data: &SampleData) -> f64 {
-        match domain {
-            Domain::FA => data.ctrl.dynamics.lambda.as_slice()[FA_GUARD_ROW],
-            Domain::UA => self.height_above_landing(ContactPoint::SwHeel, &data.kin),
-            Domain::OA => self.height_above_landing(ContactPoint::SwToe, &data.kin),
+        match landing_point(domain) {
+            None => data.ctrl.dynamics.lambda.as_slice()[FA_GUARD_ROW],
+            Some(point) => self.height_above_landing(point, &data.kin),
         }
     }
 
@@ -69,7 +68,7 @@ impl Run<'_> {
         start: &Start,
         (g0, h, gh, xh): (f64, f64, f64, State),
     ) -> Result<Option<(f64, f64, State)>, SimError> {
-        if domain == Domain::FA {
+        if landing_point(domain).is_none() {
             return Ok(None);
         }
         let Start {
@@ -104,21 +103,14 @@ impl Run<'_> {
         x: &State,
         modified: Option<ModifiedPosition>,
     ) -> Result<(f64, Option<f64>), SimError> {
-        let point = match domain {
-            Domain::FA => {
-                let data = self.evaluate(domain, t, x, modified)?;
-                return Ok((self.guard(domain, &data), None));
-            }
-            Domain::UA => ContactPoint::SwHeel,
-            Domain::OA => ContactPoint::SwToe,
+        let Some(point) = landing_point(domain) else {
+            let data = self.evaluate(domain, t, x, modified)?;
+            return Ok((self.guard(domain, &data), None));
         };
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
-        let landing = kin.contact(self.model, point);
-        Ok((
-            landing.p.y - self.opts.ground_offset,
-            Some(landing.velocity(&dq).y),
-        ))
+        let vertical_speed = kin.contact(self.model, point).velocity(&dq).y;
+        Ok((self.height_above_landing(point, &kin), Some(vertical_speed)))
     }
 
     /// Finds the guard's root inside an accepted step from `start` with the guard `g0` > 0 there
@@ -143,9 +135,9 @@ impl Run<'_> {
             let (g, dg) = self.guard_at(domain, t + tau, &xs, modified)?;
             Ok((g, dg, xs))
         };
-        let slopes = match domain {
-            Domain::FA => None,
-            _ => {
+        let slopes = match landing_point(domain) {
+            None => None,
+            Some(_) => {
                 let (_, d0) = self.guard_at(domain, t, x, modified)?;
                 let (_, dh) = self.guard_at(domain, t + h, &xh, modified)?;
                 d0.zip(dh)
@@ -180,6 +172,16 @@ impl Run<'_> {
             last = (c, fc);
         }
         Ok((t + best.0, best.1))
+    }
+}
+
+/// The swing-foot point whose height is `domain`'s guard: the heel in UA, the toe in OA; none in
+/// FA, whose guard is the stance heel's normal force.
+fn landing_point(domain: Domain) -> Option<ContactPoint> {
+    match domain {
+        Domain::FA => None,
+        Domain::UA => Some(ContactPoint::SwHeel),
+        Domain::OA => Some(ContactPoint::SwToe),
     }
 }
 
