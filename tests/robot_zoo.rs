@@ -45,6 +45,17 @@ fn plan(name: &str, gait: &str, extra: &[&str]) -> String {
     out
 }
 
+/// `plan -q` with `extra` options for zoo robot `name` into `gait`, whatever its outcome: the
+/// exit code and what it printed.
+fn plan_any(name: &str, gait: &std::path::Path, extra: &[&str]) -> (Option<i32>, String) {
+    let robot = zoo(name);
+    let gait = gait.to_str().unwrap();
+    let mut args = vec!["--robot", &robot, "-q", "plan", "--out", gait];
+    args.extend(extra);
+    let plan = gaitlab(&args);
+    (plan.status.code(), text(&plan))
+}
+
 /// `verify --stability` and a 40-step walk of `gait`, each exit 0.
 fn verifies_stable_and_walks(name: &str, gait: &str) {
     let verify = gaitlab(&["verify", "--stability", gait]);
@@ -204,12 +215,8 @@ fn a_new_robot_gets_a_verified_library() {
 fn long_foot_stall_names_the_toe_strike() {
     let dir = tempfile::tempdir().unwrap();
     let gait = dir.path().join("long-foot.json");
-    let robot = zoo("long-foot");
-    let gait_arg = gait.to_str().unwrap();
-    let args = ["--robot", &robot, "-q", "plan", "--max-iterations", "10"];
-    let plan = gaitlab(&[&args[..], &["--out", gait_arg]].concat());
-    let out = text(&plan);
-    assert_eq!(plan.status.code(), Some(1), "{out}");
+    let (code, out) = plan_any("long-foot", &gait, &["--max-iterations", "10"]);
+    assert_eq!(code, Some(1), "{out}");
     let line = out
         .lines()
         .find(|l| l.starts_with("toe strike: lands at "))
@@ -239,11 +246,8 @@ fn long_foot_stall_names_the_toe_strike() {
 fn a_seed_plan_that_is_no_gait_goes_on_from_p1() {
     let dir = tempfile::tempdir().unwrap();
     let gait = dir.path().join("long-legs.json");
-    let robot = zoo("long-legs");
-    let gait_arg = gait.to_str().unwrap();
-    let args = ["--robot", &robot, "-q", "plan", "--step-space", "full"];
-    let plan = gaitlab(&[&args[..], &["--max-iterations", "1", "--out", gait_arg]].concat());
-    let out = text(&plan);
+    let extra = ["--step-space", "full", "--max-iterations", "1"];
+    let (code, out) = plan_any("long-legs", &gait, &extra);
     let line = out
         .lines()
         .find(|l| l.starts_with("the seed's plan: "))
@@ -254,7 +258,7 @@ fn a_seed_plan_that_is_no_gait_goes_on_from_p1() {
         "{line}"
     );
     // One iteration from P1 does not converge: exit 1, and the plan from P1 is written.
-    assert_eq!(plan.status.code(), Some(1), "{out}");
+    assert_eq!(code, Some(1), "{out}");
     assert!(
         out.contains("from P1: iteration_limit; keeping it"),
         "{out}"

@@ -479,17 +479,17 @@ fn a_plateau_of_the_violation_is_a_stall() {
     // Long-foot-wide-ankle's shape: falling to 0.0646, then 0.05 for good.
     let mut plateau = vec![548.0, 30.0, 5.9, 1.3, 0.14, 0.0646];
     plateau.extend(std::iter::repeat_n(0.05, 14));
-    assert!(!stalled(&plateau, 15, floor));
+    assert!(!stalled(plateau.iter().copied(), 15, floor));
     plateau.push(0.05);
-    assert!(stalled(&plateau, 15, floor));
-    assert!(!stalled(&plateau, 0, floor));
+    assert!(stalled(plateau.iter().copied(), 15, floor));
+    assert!(!stalled(plateau.iter().copied(), 0, floor));
     // 5 % per iteration (0.46 per 15) is progress, however slow.
     let slow: Vec<f64> = (0..60).map(|k| 0.95f64.powi(k)).collect();
-    assert!(!stalled(&slow, 15, floor));
+    assert!(!stalled(slow.iter().copied(), 15, floor));
     // 2 % per iteration is not.
     let slower: Vec<f64> = (0..60).map(|k| 0.98f64.powi(k)).collect();
-    assert!(stalled(&slower, 15, floor));
+    assert!(stalled(slower.iter().copied(), 15, floor));
     // Near feasibility (within 100 tolerances) a plateau is left to the other tests.
     let near: Vec<f64> = (0..60).map(|k| if k < 5 { 1.0 } else { 5e-5 }).collect();
-    assert!(!stalled(&near, 15, floor));
+    assert!(!stalled(near.iter().copied(), 15, floor));
 }

@@ -34,63 +34,72 @@ impl Run<'_> {
     /// Whether the accepted step from `start` to `end` = (h, x(h), the sample there) ends the
     /// domain, and where: the guard's first downward zero in the step, located. That is a sign
     /// change (g > 0 at the start, gn ≤ 0 at the end), or, for a touch-down height positive at
-    /// both ends, a dip below the ground between them ([`Run::dip_in_step`]).
+    /// both ends, a dip below the ground between them ([`Run::dip_in_step`]). A height's slopes
+    /// at the two ends come from the start's kinematics and the sample's.
     pub(super) fn switch_in_step(
         &self,
         domain: Domain,
         start: &Start,
         g: f64,
         gn: f64,
-        (h, xn, _data): (f64, State, &SampleData),
+        (h, xn, data): (f64, State, &SampleData),
     ) -> Result<Option<(f64, State)>, SimError> {
         if g <= 0.0 {
             return Ok(None);
         }
+        let slopes = match landing_point(domain) {
+            None => None,
+            Some(point) => {
+                let (_, d0) = self.guard_at(domain, start.t, start.x, start.modified)?;
+                d0.map(|d0| (d0, self.landing_speed(point, &data.kin, &xn)))
+            }
+        };
         if gn <= 0.0 {
-            return self.locate(domain, start, (g, h, gn, xn)).map(Some);
+            return self.locate(domain, start, (g, h, gn, xn), slopes).map(Some);
         }
-        match self.dip_in_step(domain, start, (g, h, gn, xn))? {
-            Some((tau, g_tau, x_tau)) => {
-                self.locate(domain, start, (g, tau, g_tau, x_tau)).map(Some)
+        let Some((d0, dh)) = slopes else {
+            return Ok(None);
+        };
+        match self.dip_in_step(domain, start, (g, d0), (h, gn, dh))? {
+            Some((tau, g_tau, d_tau, x_tau)) => {
+                let slopes = Some((d0, d_tau));
+                self.locate(domain, start, (g, tau, g_tau, x_tau), slopes)
+                    .map(Some)
             }
             None => Ok(None),
         }
     }
 
-    /// A touch-down height that is positive at both ends of a step may still cross the ground
-    /// and come back inside it (the landing foot passing through the ground and its extension
-    /// past s = 1 lifting it again). When the height descends at the start and rises at the
-    /// end, the step is re-integrated to the minimum of its cubic Hermite interpolant; a height
-    /// ≤ 0 there is returned as (τ, g(τ), x(τ)), the right end of a bracket of the first root.
+    /// A touch-down height that is positive at both ends of a step, (g0, ġ0) at its start and
+    /// (gh, ġh) at its end h, may still cross the ground and come back inside it (the landing
+    /// foot passing through the ground and its extension past s = 1 lifting it again). When
+    /// the height descends at the start and rises at the end, the step is re-integrated to the
+    /// minimum of its cubic Hermite interpolant; a height ≤ 0 there is returned as
+    /// (τ, g(τ), ġ(τ), x(τ)), the right end of a bracket of the first root.
     fn dip_in_step(
         &self,
         domain: Domain,
         start: &Start,
-        (g0, h, gh, xh): (f64, f64, f64, State),
-    ) -> Result<Option<(f64, f64, State)>, SimError> {
-        if landing_point(domain).is_none() {
-            return Ok(None);
-        }
-        let Start {
-            t,
-            x,
-            first,
-            modified,
-        } = *start;
-        let (_, d0) = self.guard_at(domain, t, x, modified)?;
-        let (_, dh) = self.guard_at(domain, t + h, &xh, modified)?;
-        let (Some(d0), Some(dh)) = (d0, dh) else {
-            return Ok(None);
-        };
+        (g0, d0): (f64, f64),
+        (h, gh, dh): (f64, f64, f64),
+    ) -> Result<Option<(f64, f64, f64, State)>, SimError> {
         if !(d0 < 0.0 && dh > 0.0) {
             return Ok(None);
         }
         let Some(tau) = Hermite::new((g0, d0), (gh, dh), h).minimum() else {
             return Ok(None);
         };
+        let Start {
+            t,
+            x,
+            first,
+            modified,
+        } = *start;
         let (xs, _) = self.trial_step(domain, (t, x, first), tau, modified)?;
-        let (g_tau, _) = self.guard_at(domain, t + tau, &xs, modified)?;
-        Ok((g_tau <= 0.0).then_some((tau, g_tau, xs)))
+        Ok(match self.guard_at(domain, t + tau, &xs, modified)? {
+            (g_tau, Some(d_tau)) if g_tau <= 0.0 => Some((tau, g_tau, d_tau, xs)),
+            _ => None,
+        })
     }
 
     /// The guard of `domain` at a state the locator reached, with its time derivative where the
@@ -109,20 +118,28 @@ impl Run<'_> {
         };
         let (q, dq) = split(x);
         let kin = Kinematics::new(self.model, &q, &dq);
-        let vertical_speed = kin.contact(self.model, point).velocity(&dq).y;
-        Ok((self.height_above_landing(point, &kin), Some(vertical_speed)))
+        let height = self.height_above_landing(point, &kin);
+        Ok((height, Some(self.landing_speed(point, &kin, x))))
+    }
+
+    /// The vertical velocity (m/s) of the swing-foot point `point` at the state x whose
+    /// kinematics are `kin`.
+    fn landing_speed(&self, point: ContactPoint, kin: &Kinematics, x: &State) -> f64 {
+        let (_, dq) = split(x);
+        kin.contact(self.model, point).velocity(&dq).y
     }
 
     /// Finds the guard's root inside an accepted step from `start` with the guard `g0` > 0 there
     /// and `gh` ≤ 0 at its end (h, x(h)), on re-integrated trial steps, to 1e-12 s. Each trial
     /// is a Newton step where the guard's derivative is known (the heights) and it stays inside
-    /// the bracket, else an Anderson–Björck step; the first trial is the root of the cubic
-    /// Hermite interpolant of the guard where both end derivatives are known.
+    /// the bracket, else an Anderson–Björck step; with the guard's `slopes` at both ends, the
+    /// first trial is the root of its cubic Hermite interpolant.
     fn locate(
         &self,
         domain: Domain,
         start: &Start,
         (g0, h, gh, xh): (f64, f64, f64, State),
+        slopes: Option<(f64, f64)>,
     ) -> Result<(f64, State), SimError> {
         let Start {
             t,
@@ -134,14 +151,6 @@ impl Run<'_> {
             let (xs, _) = self.trial_step(domain, (t, x, first), tau, modified)?;
             let (g, dg) = self.guard_at(domain, t + tau, &xs, modified)?;
             Ok((g, dg, xs))
-        };
-        let slopes = match landing_point(domain) {
-            None => None,
-            Some(_) => {
-                let (_, d0) = self.guard_at(domain, t, x, modified)?;
-                let (_, dh) = self.guard_at(domain, t + h, &xh, modified)?;
-                d0.zip(dh)
-            }
         };
         let mut bracket = Bracket::new((g0, h, gh));
         let mut best = (h, xh);

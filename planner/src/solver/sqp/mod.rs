@@ -77,14 +77,22 @@ pub const STALL_FLOOR: f64 = 100.0;
 /// smallest of the last `window` is above `floor` and above half the smallest before them.
 /// A solve that halves its violation at least once every `window` iterations is never
 /// stalled.
-pub fn stalled(history: &[f64], window: usize, floor: f64) -> bool {
-    if window == 0 || history.len() <= window {
+pub fn stalled<I>(history: I, window: usize, floor: f64) -> bool
+where
+    I: IntoIterator<Item = f64>,
+    I::IntoIter: ExactSizeIterator + Clone,
+{
+    let history = history.into_iter();
+    let n = history.len();
+    if window == 0 || n <= window {
         return false;
     }
-    let (before, recent) = history.split_at(history.len() - window);
-    let smallest = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
-    let recent = smallest(recent);
-    recent > floor && recent > 0.5 * smallest(before)
+    let before = history
+        .clone()
+        .take(n - window)
+        .fold(f64::INFINITY, f64::min);
+    let recent = history.skip(n - window).fold(f64::INFINITY, f64::min);
+    recent > floor && recent > 0.5 * before
 }
 
 impl Default for SqpSettings {

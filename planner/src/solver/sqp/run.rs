@@ -48,13 +48,13 @@ pub(super) fn solve_scaled(
 ) -> SqpResult {
     let mut run = Run::new(nlp, x0, settings);
     let mut t0 = Instant::now();
+    let stall_floor = STALL_FLOOR * settings.tol_feasibility;
     for iteration in 0..settings.max_iterations {
         if let Some(status) = run.iterate(iteration, t0, best) {
             return run.finish(status);
         }
-        let floor = STALL_FLOOR * settings.tol_feasibility;
-        let history: Vec<f64> = run.log.iter().map(|l| l.violation).collect();
-        if stalled(&history, settings.stall_window, floor) {
+        let history = run.log.iter().map(|l| l.violation);
+        if stalled(history, settings.stall_window, stall_floor) {
             return run.finish(SqpStatus::Stalled);
         }
         t0 = Instant::now();
