@@ -89,9 +89,9 @@ macro_rules! zoo_tests {
     };
 }
 
-/// short-foot's seed reaches the iteration limit and heavy-torso's seed converges to an
-/// unstable orbit (Poincaré spectral radius 11.9); `plan` then warm-starts from the built-in P1,
-/// says so, and keeps that plan, which verifies with a stable orbit.
+/// When the seed's plan falls short (heavy-torso's converges to a gait that does not verify),
+/// `plan` warm-starts from the built-in P1, says so, and keeps that plan, which verifies with a
+/// stable orbit.
 fn planned_again_from_p1(name: &str) -> String {
     let dir = tempfile::tempdir().unwrap();
     let gait = dir.path().join("gait.json");
@@ -108,9 +108,18 @@ fn planned_again_from_p1(name: &str) -> String {
     out
 }
 
+/// Foot ×0.6: at its natural period the seed's swing heel would land 2.6 cm ahead of the stance
+/// toe, close to the coincident contacts at which OA's rows turn dependent; the seed puts it a
+/// quarter of the foot behind instead (docs/decisions/055-coincident-contacts.md), and the
+/// robot plans from its own seed, where it had stalled and gone on from P1.
 #[test]
-fn foot_times_0_6_from_p1() {
-    planned_again_from_p1("short-foot");
+fn foot_times_0_6_from_its_own_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("gait.json");
+    let gait = gait.to_str().unwrap();
+    let out = plan("short-foot", gait, &[]);
+    assert!(!out.contains("planning again"), "{out}");
+    verifies_stable_and_walks("short-foot", gait);
 }
 
 #[test]
@@ -130,7 +139,8 @@ fn long_foot_with_a_wider_ankle_from_p1() {
     assert!(out.contains("the seed's plan: stalled;"), "{out}");
 }
 
-/// Legs ×1.5: the seed fails at its first step, and the plan from P1 converges at 10 intervals
+/// Legs ×1.5: the seed's plan fails (its toe strike ends at zero landing speed, the stall of
+/// docs/decisions/047-toe-strike-k.md), and the plan from P1 converges at 10 intervals
 /// but does not verify. Its walk leaves its orbit (heel-off 43 ms early, measured 2026-12-25;
 /// on other builds it did not walk a step at all), so it is no warm start, and `plan` plans P1
 /// again at 20 intervals, which verifies, is stable and walks.
@@ -239,15 +249,15 @@ fn long_foot_stall_names_the_toe_strike() {
     assert!(line.contains("--touchdown-speed 0"), "{line}");
 }
 
-/// A seed's plan whose last iterate is not a gait (here long-legs' one full-space step, after
-/// which OA's phase no longer increases) is a shortfall like any other: `plan` says why and
+/// A seed's plan whose last iterate is not a gait (here the weak robot's one full-space step,
+/// after which OA's phase no longer increases) is a shortfall like any other: `plan` says why and
 /// plans again from P1, and writes that plan, instead of ending with the error and no gait.
 #[test]
 fn a_seed_plan_that_is_no_gait_goes_on_from_p1() {
     let dir = tempfile::tempdir().unwrap();
-    let gait = dir.path().join("long-legs.json");
+    let gait = dir.path().join("weak.json");
     let extra = ["--step-space", "full", "--max-iterations", "1"];
-    let (code, out) = plan_any("long-legs", &gait, &extra);
+    let (code, out) = plan_any("weak", &gait, &extra);
     let line = out
         .lines()
         .find(|l| l.starts_with("the seed's plan: "))

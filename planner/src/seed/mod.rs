@@ -58,11 +58,13 @@ impl SeedShape {
         let foot = |m: &RobotModel| m.foot.toe[0] - m.foot.heel[0];
         let ratio = s * foot(&RobotModel::planar7()) / foot(model);
         let pitch = |p: f64| (ratio * p.sin()).clamp(-0.9, 0.9).asin();
+        let (ua, oa) = (base.durations.ua * tau, base.durations.oa * tau);
+        let fa = (0.88 * (-problem.x0 / problem.speed)).clamp(lo, hi);
         let shape = SeedShape {
             durations: PerDomain {
-                fa: (0.88 * (-problem.x0 / problem.speed)).clamp(lo, hi),
-                ua: base.durations.ua * tau,
-                oa: base.durations.oa * tau,
+                fa: fa_clear_of_coincident_contacts(problem, fa, ua + oa),
+                ua,
+                oa,
             },
             hip_height: base.hip_height * s,
             lift: base.lift * s,
@@ -76,6 +78,35 @@ impl SeedShape {
             ..shape
         }
     }
+}
+
+/// The least distance between the stance toe and the swing heel in the seed's OA, as a fraction
+/// of the foot's length: planar7's seed at P1's speed has 0.26 (its heel lands 6.5 cm behind the
+/// stance toe).
+pub const SEED_CONTACT_GAP: f64 = 0.25;
+
+/// FA's duration T_F for the seed: `natural` unless OA's two contact points, the stance toe and
+/// the swing heel L − ℓ_f ahead of it (step length L = v (T_F + `rest`), foot length ℓ_f), come
+/// closer than [`SEED_CONTACT_GAP`]·ℓ_f. Then T_F puts the heel that far behind the toe, or ahead
+/// of it when FA's lower bound forbids a step that short.
+///
+/// Why: where the two points coincide, their forces exert no moment about them, so OA's dynamics
+/// rows and its virtual constraints' ÿ rows turn dependent (J_E rank-deficient) and near it the
+/// contact forces grow as 1/(L − ℓ_f). long-legs' natural seed lands its heel 5 mm ahead of the toe,
+/// and the first basis of the SQP was singular (docs/decisions/055-coincident-contacts.md).
+pub fn fa_clear_of_coincident_contacts(problem: &GaitProblem, natural: f64, rest: f64) -> f64 {
+    let [lo, hi] = problem.duration_bounds.fa;
+    let foot = problem.model.foot.toe[0] - problem.model.foot.heel[0];
+    let gap = SEED_CONTACT_GAP * foot;
+    let offset = problem.speed * (natural + rest) - foot;
+    if offset.abs() >= gap {
+        return natural;
+    }
+    let behind = (foot - gap) / problem.speed - rest;
+    if behind >= lo {
+        return behind.min(hi);
+    }
+    ((foot + gap) / problem.speed - rest).clamp(lo, hi)
 }
 
 impl Default for SeedShape {
