@@ -162,6 +162,36 @@ fn long_legs_from_p1_refined_by_plan() {
     verifies_stable_and_walks("long-legs", gait);
 }
 
+/// `library build` without `--init` plans its anchor as `plan` does, fallback and refinement
+/// included: long-legs' v0.20 is P1 planned again at 20 intervals, verified (its walk from the
+/// 10-interval plan leaves the orbit, so that plan is no warm start; decision 050).
+#[test]
+fn a_library_anchor_is_planned_as_plan_plans_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = dir.path().join("lib");
+    let robot = zoo("long-legs");
+    let args = [
+        "--robot",
+        &robot,
+        "-q",
+        "library",
+        "build",
+        "--speeds",
+        "0.2:0.2:0.05",
+    ];
+    let build = gaitlab(&[&args[..], &["--out", lib.to_str().unwrap()]].concat());
+    let out = text(&build);
+    assert_eq!(build.status.code(), Some(0), "{out}");
+    assert!(
+        out.contains("planning again at 20 from the built-in P1"),
+        "{out}"
+    );
+    assert!(out.contains("1 verified"), "{out}");
+    let member = lib.join("long-legs-v0.20.json");
+    let gait = gaitlab_sim::files::gait::Gait::from_file(&member).unwrap();
+    assert_eq!(gait.planner.unwrap().intervals, 20);
+}
+
 /// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
 /// its collocation error lets the walked OA torques differ from the plan by 2.0e-3 of the
 /// limits; the plan from P1 verifies.

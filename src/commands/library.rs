@@ -9,8 +9,8 @@ use rayon::prelude::*;
 
 use super::load_gait;
 use super::plan::{
-    check, finer_request, from_p1_if_the_seed_fails, plan_from_seed, plan_gait,
-    scaled_defaults_text, PlanRequest, SeedContinuation,
+    check, finer_request, from_p1_if_the_seed_fails, orbit_departure, plan_from_seed, plan_gait,
+    refine_if_unverified, scaled_defaults_text, PlanRequest, SeedContinuation,
 };
 use super::verify::POINCARE_STEP;
 use crate::cli::{LibraryBuildArgs, LibraryCommand, LibraryPlotArgs};
@@ -275,10 +275,7 @@ impl Context<'_> {
                     continue_to(self.model, self.request, req.speed, g, &name, REFINEMENTS)?;
                 (refined_if_unverified(self.model, &req, gait)?, chain)
             }
-            None => {
-                let (gait, chain) = from_seed(self.model, &req)?;
-                (refined_if_unverified(self.model, &req, gait)?, chain)
-            }
+            None => from_seed(self.model, &req)?,
         };
         Ok(Planned {
             index: i,
@@ -417,7 +414,8 @@ fn continue_to(
 /// A converged member that misses a verify tolerance, planned again at twice the intervals per
 /// domain from itself, as `plan` does (docs/decisions/048-plan-refines-an-unverified-plan.md);
 /// the refined plan is kept when it converges and verifies. Measured: short-legs' v0.15 left its
-/// friction cones by 0.03 N at 10 intervals and verifies at 20.
+/// friction cones by 0.03 N at 10 intervals and verifies at 20. A member whose walk leaves its
+/// orbit ([`orbit_departure`]) is no warm start, as for `plan`, and stays as it is.
 fn refined_if_unverified(
     model: &RobotModel,
     req: &PlanRequest,
@@ -426,7 +424,7 @@ fn refined_if_unverified(
     let Some(fine) = finer_request(req) else {
         return Ok(gait);
     };
-    if !converged(&gait) || verifies(&gait) {
+    if !converged(&gait) || verifies(&gait) || orbit_departure(&gait).is_some() {
         return Ok(gait);
     }
     // A coarse plan that does not walk a step is no warm start (BadInput): the member stays.
@@ -443,10 +441,13 @@ fn refined_if_unverified(
 }
 
 /// The gait at `req.speed` from the automatic seed ([`plan_from_seed`]) and its chain: `seed`
-/// when planned directly, else the continuation's kept stages, e.g. `seed v0.20`, `v0.25`.
+/// when planned directly, else the continuation's kept stages, e.g. `seed v0.20`, `v0.25`. Its
+/// fallback to P1 and its refinement are `plan`'s own ([`from_p1_if_the_seed_fails`],
+/// [`refine_if_unverified`]).
 fn from_seed(model: &RobotModel, req: &PlanRequest) -> Result<(Gait, Vec<String>), CliError> {
     let seeded = plan_from_seed(model, req, SeedContinuation::default());
-    let mut stages = from_p1_if_the_seed_fails(model, req, seeded)?;
+    let stages = from_p1_if_the_seed_fails(model, req, seeded)?;
+    let mut stages = refine_if_unverified(model, req, stages)?;
     let last = stages.pop().expect("a continuation has a stage");
     if last.from.is_some() && stages.is_empty() {
         return Ok((last.planned.gait, vec!["P1".into()]));

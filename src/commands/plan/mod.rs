@@ -19,8 +19,10 @@ use crate::error::CliError;
 use crate::files::write_atomic;
 
 mod recovery;
-pub use recovery::{finer_request, from_p1_if_the_seed_fails};
-use recovery::{refine_if_unverified, MAX_INTERVALS};
+use recovery::MAX_INTERVALS;
+pub use recovery::{
+    finer_request, from_p1_if_the_seed_fails, orbit_departure, refine_if_unverified,
+};
 
 /// Walking speeds the planner accepts (m/s): far beyond any biped at either end, and inside
 /// the scale its seed fit and SQP are conditioned for (1e-300 or 1e308 stalled them).

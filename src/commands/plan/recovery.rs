@@ -165,7 +165,7 @@ pub fn finer_request(req: &PlanRequest) -> Option<PlanRequest> {
 /// intervals do not change it), nor is an unconverged plan, nor one whose walk leaves its orbit
 /// ([`orbit_departure`]); a plan from P1 that is no warm start is replaced by P1 planned at the
 /// finer intervals.
-pub(super) fn refine_if_unverified(
+pub fn refine_if_unverified(
     model: &RobotModel,
     req: &PlanRequest,
     mut stages: Vec<Stage>,
@@ -217,7 +217,7 @@ const REFINABLE_SWITCH_ERROR: f64 = 16.0;
 /// (its orbit is not the plan's: long-legs' coarse plan from P1 reached heel-off 43 ms early,
 /// and the refinement from it ran to the iteration limit in 14 s). `None` when its walk stays
 /// near the plan.
-fn orbit_departure(gait: &Gait) -> Option<String> {
+pub fn orbit_departure(gait: &Gait) -> Option<String> {
     let report = verify(gait, &SimOptions::default(), &VerifyTolerances::default());
     report
         .conditions
