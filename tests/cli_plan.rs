@@ -192,8 +192,8 @@ fn bad_input_is_exit_2_naming_the_option_and_leaves_the_output_alone() {
 
 /// Without --init, a speed away from the seed's 0.2 m/s is reached by continuation: the seed
 /// planned at 0.2, then warm starts at 0.25 and 0.3. Each stage is what `library build` plans
-/// through files, so the result is F1's shipped v0.30 (planned 0.20 → 0.25 → 0.30) within the
-/// solver's tolerances, and it verifies.
+/// through files, so the result is F1's shipped v0.30 (planned 0.20 → 0.25 → 0.30) or a
+/// neighbouring optimum of its flat valley, and it verifies.
 #[test]
 fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let dir = tempfile::tempdir().unwrap();
@@ -220,16 +220,17 @@ fn a_speed_away_from_the_seed_is_planned_by_continuation() {
     let record = gait.planner.as_mut().unwrap();
     assert_eq!(record.status, "converged");
     assert_eq!(std::mem::take(&mut record.continuation), vec![0.2, 0.25]);
-    // At least as good as the shipped v0.30, to the solver's accuracy (SPEC §7), and a gait that
-    // verifies. One-sided: each stage starts from a one-step simulation of the last, and a change
-    // of 1e-11 s in a located guard (a simulator change) moves the warm starts' line searches
-    // onto another optimum of this flat valley: 11 304.6 instead of the shipped 11 306.0
-    // (measured 2026-12-25). A worse optimum than the shipped one is a regression; a better one
-    // is not.
+    // No costlier than the shipped v0.30 by more than the spread of this flat valley's optima,
+    // and a gait that verifies. Each stage starts from a one-step simulation of the last, so
+    // round-off (a simulator change, the CPU's kernels, the QP's path to the same solution)
+    // moves the warm starts' line searches between nearby optima. Measured for v0.30: 11 305.99
+    // (shipped, Intel), 11 304.6 (2026-12-25, Intel), 11 304.57 and 11 306.44 (2026-12-25,
+    // AMD EPYC, before and after decision 056): a spread of 1.7e-4 relative. A costlier optimum
+    // by more than 1e-3 is a regression; a better one is not.
     let shipped = Gait::from_file(std::path::Path::new(&f1("v0.30"))).unwrap();
     let shipped = shipped.planner.unwrap();
     assert!(
-        record.objective <= shipped.objective * (1.0 + 1e-6),
+        record.objective <= shipped.objective * (1.0 + 1e-3),
         "objective {} against the shipped {}",
         record.objective,
         shipped.objective

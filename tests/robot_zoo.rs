@@ -89,7 +89,7 @@ macro_rules! zoo_tests {
     };
 }
 
-/// When the seed's plan falls short (heavy-torso's converges to a gait that does not verify),
+/// When the seed's plan falls short (high-torso-com's converges to a gait that does not verify),
 /// `plan` warm-starts from the built-in P1, says so, and keeps that plan, which verifies with a
 /// stable orbit.
 fn planned_again_from_p1(name: &str) -> String {
@@ -122,11 +122,6 @@ fn foot_times_0_6_from_its_own_seed() {
     verifies_stable_and_walks("short-foot", gait);
 }
 
-#[test]
-fn heavy_torso_light_legs_from_p1() {
-    planned_again_from_p1("heavy-torso");
-}
-
 /// long-foot has no gait on P1's branch within planar7's ankle range: for feet longer than
 /// about ×1.44 that branch needs the ankles past −0.8 rad of dorsiflexion (measured: −0.99 rad
 /// at ×1.6). With the limit at −1.0 rad the same foot plans through the P1 fallback, verifies
@@ -140,35 +135,34 @@ fn long_foot_with_a_wider_ankle_from_p1() {
 }
 
 /// Legs ×1.5: the seed's plan fails (its toe strike ends at zero landing speed, the stall of
-/// docs/decisions/047-toe-strike-k.md), and the plan from P1 converges at 10 intervals
-/// but does not verify. Its walk leaves its orbit (heel-off 43 ms early, measured 2026-12-25;
-/// on other builds it did not walk a step at all), so it is no warm start, and `plan` plans P1
-/// again at 20 intervals, which verifies, is stable and walks.
+/// docs/decisions/047-toe-strike-k.md), in every build measured, and `plan` goes on from P1.
+/// Where that plan does not verify at 10 intervals, `plan` refines it to 20 (the route has
+/// changed with the solver's round-off: refined on 2026-12-25 builds, verified at 10 since the
+/// elastic QP's shortcut, decision 056); the file says which, and the gait verifies and walks.
 #[test]
-fn long_legs_from_p1_refined_by_plan() {
+fn long_legs_from_p1() {
     let dir = tempfile::tempdir().unwrap();
     let gait = dir.path().join("gait.json");
     let gait = gait.to_str().unwrap();
     let out = plan("long-legs", gait, &[]);
-    for said in [
-        "planning again from the built-in P1",
-        "converged but does not verify at 10 intervals per domain",
-        "planning again at 20 from the built-in P1",
-    ] {
-        assert!(out.contains(said), "{out}");
-    }
+    assert!(out.contains("planning again from the built-in P1"), "{out}");
+    let refined = out.contains("planning again at 20");
     let file = gaitlab_sim::files::gait::Gait::from_file(std::path::Path::new(gait)).unwrap();
-    assert_eq!(file.planner.unwrap().intervals, 20);
+    assert_eq!(
+        file.planner.unwrap().intervals,
+        if refined { 20 } else { 10 }
+    );
     verifies_stable_and_walks("long-legs", gait);
 }
 
 /// `library build` without `--init` plans its anchor as `plan` does, fallback and refinement
-/// included: long-legs' v0.20 is P1 planned again at 20 intervals, verified (its walk from the
-/// 10-interval plan leaves the orbit, so that plan is no warm start; decision 050).
+/// included: long-legs' v0.20 is the gait `plan` writes, to the bit (decision 050).
 #[test]
 fn a_library_anchor_is_planned_as_plan_plans_it() {
     let dir = tempfile::tempdir().unwrap();
     let lib = dir.path().join("lib");
+    let planned = dir.path().join("plan.json");
+    plan("long-legs", planned.to_str().unwrap(), &[]);
     let robot = zoo("long-legs");
     let args = [
         "--robot",
@@ -182,14 +176,20 @@ fn a_library_anchor_is_planned_as_plan_plans_it() {
     let build = gaitlab(&[&args[..], &["--out", lib.to_str().unwrap()]].concat());
     let out = text(&build);
     assert_eq!(build.status.code(), Some(0), "{out}");
-    assert!(
-        out.contains("planning again at 20 from the built-in P1"),
-        "{out}"
-    );
+    assert!(out.contains("planning again from the built-in P1"), "{out}");
     assert!(out.contains("1 verified"), "{out}");
-    let member = lib.join("long-legs-v0.20.json");
-    let gait = gaitlab_sim::files::gait::Gait::from_file(&member).unwrap();
-    assert_eq!(gait.planner.unwrap().intervals, 20);
+    let read = |p: &std::path::Path| gaitlab_sim::files::gait::Gait::from_file(p).unwrap();
+    let (member, planned) = (read(&lib.join("long-legs-v0.20.json")), read(&planned));
+    let (m, p) = (member.planner.unwrap(), planned.planner.unwrap());
+    assert_eq!(m.intervals, p.intervals);
+    assert_eq!(
+        m.objective.to_bits(),
+        p.objective.to_bits(),
+        "{} against {}",
+        m.objective,
+        p.objective
+    );
+    assert_eq!(member.initial_state, planned.initial_state);
 }
 
 /// A torso COM 0.6 m above the hip: the seed's plan converges, but at 10 intervals per domain
@@ -201,6 +201,7 @@ fn torso_com_far_above_the_hip_from_p1() {
 }
 
 zoo_tests! {
+    heavy_torso_light_legs => "heavy-torso",
     light_robot_masses_times_0_4 => "light",
     heavy_robot_masses_and_torques_times_2_5 => "heavy",
     short_legs_times_0_5 => "short-legs",

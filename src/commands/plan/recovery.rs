@@ -267,6 +267,84 @@ fn plan_finer(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use clap::Parser;
+
+    /// `plan`'s default request at `intervals` per domain.
+    fn request(intervals: usize) -> PlanRequest {
+        let cli = crate::cli::Cli::parse_from(["gaitlab", "plan", "--out", "unused.json"]);
+        let crate::cli::Command::Plan(args) = cli.command else {
+            unreachable!("parsed as plan")
+        };
+        PlanRequest {
+            speed: args.speed,
+            x0: -0.14,
+            intervals,
+            bezier_order: args.bezier_order,
+            max_iterations: args.max_iterations,
+            solver: args.solver,
+        }
+    }
+
+    /// One converged stage whose gait is `gait` with its verification record saying it failed.
+    fn unverified_stage(mut gait: Gait, from: Option<f64>) -> Vec<Stage> {
+        gait.verification.as_mut().expect("a planned gait").verified = false;
+        let planned = Planned {
+            gait,
+            log: Vec::new(),
+            status: SqpStatus::Converged,
+            seconds: 0.0,
+            worst_rows: Vec::new(),
+            toe_strike: None,
+        };
+        vec![Stage {
+            speed: 0.2,
+            from,
+            kept: true,
+            planned,
+        }]
+    }
+
+    fn p1() -> Gait {
+        Gait::from_json(SHIPPED_P1).expect("the built-in P1 reads")
+    }
+
+    /// A converged plan marked unverified whose walk stays on its orbit is planned again at twice
+    /// the intervals from itself; the finer plan converges and verifies and replaces it.
+    #[test]
+    fn an_unverified_plan_near_its_orbit_is_refined_from_itself() {
+        let gait = p1();
+        assert!(orbit_departure(&gait).is_none());
+        let stages = refine_if_unverified(
+            &RobotModel::planar7(),
+            &request(10),
+            unverified_stage(gait, None),
+        )
+        .expect("plans");
+        let planned = &stages[0].planned;
+        assert_eq!(planned.status, SqpStatus::Converged);
+        assert_eq!(planned.gait.planner.as_ref().unwrap().intervals, 20);
+        assert!(planned.gait.verification.as_ref().unwrap().verified);
+    }
+
+    /// A plan from P1 whose walk leaves its orbit (here P1 with FA's nominal duration 10 %
+    /// longer than its walk's) is no warm start: P1 itself is planned at the finer intervals.
+    #[test]
+    fn an_unverified_plan_from_p1_off_its_orbit_is_replaced_by_p1_refined() {
+        let mut gait = p1();
+        gait.durations.fa *= 1.1;
+        assert!(orbit_departure(&gait).is_some());
+        let stages = refine_if_unverified(
+            &RobotModel::planar7(),
+            &request(10),
+            unverified_stage(gait, Some(0.2)),
+        )
+        .expect("plans");
+        let planned = &stages[0].planned;
+        assert_eq!(planned.status, SqpStatus::Converged);
+        assert_eq!(planned.gait.planner.as_ref().unwrap().intervals, 20);
+        assert!(planned.gait.verification.as_ref().unwrap().verified);
+        assert!((planned.gait.durations.fa - p1().durations.fa).abs() < 0.05 * p1().durations.fa);
+    }
 
     /// Anything beats no gait; a plan from P1 that is no gait or did not converge never beats
     /// the seed's plan; an unstable but verified orbit beats an unverified one.

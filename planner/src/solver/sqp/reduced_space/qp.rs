@@ -168,11 +168,40 @@ impl<'a> ReducedQp<'a> {
     /// ρ, since the method needs a positive definite Hessian; at the solution that changes its
     /// marginal cost from ρ to ρ + εt_k, with t_k ≤ the row's violation. None when the method
     /// fails.
+    ///
+    /// The QP without elastic variables comes first. When it is feasible and no violated row's
+    /// multiplier exceeds ρ, its solution with t = 0 satisfies the elastic QP's conditions too
+    /// (t_k's multiplier ρ − u_k ≥ 0), so it is the elastic QP's unique solution, found in r
+    /// variables instead of r + (violated rows): from P1's seed 77 instead of 181.
     pub(super) fn solve_active_set(&self, trust: f64) -> Option<ReducedSolution> {
-        let r = self.z.ncols();
         let elastic: Vec<usize> = (0..self.rows.len())
             .filter(|&k| self.rows[k].1 < 0.0)
             .collect();
+        let plain = (!elastic.is_empty())
+            .then(|| self.active_set_with(trust, &[]))
+            .flatten()
+            .filter(|s| elastic.iter().all(|&k| s.multipliers[k] <= self.elastic));
+        let solution = match plain {
+            Some(s) => s,
+            None => self.active_set_with(trust, &elastic)?,
+        };
+        let r = self.z.ncols();
+        let multipliers = self
+            .rows
+            .iter()
+            .zip(&solution.multipliers)
+            .map(|(&(kind, _), &u)| (kind, u))
+            .collect();
+        Some(ReducedSolution {
+            p_z: solution.x.rows(0, r).into_owned(),
+            status: QpStatus::Solved,
+            multipliers,
+        })
+    }
+
+    /// The dual active-set QP over every row, with an elastic variable for each row in `elastic`.
+    fn active_set_with(&self, trust: f64, elastic: &[usize]) -> Option<dense_qp::DenseQpSolution> {
+        let r = self.z.ncols();
         let nv = r + elastic.len();
         let boxed = if trust.is_finite() { 2 * r } else { 0 };
         let m = self.rows.len() + elastic.len() + boxed;
@@ -208,18 +237,7 @@ impl<'a> ReducedQp<'a> {
             normals: &normals,
             lower: &lower,
         };
-        let solution = dense_qp::solve(&qp, MAX_CHANGES_PER_ROW * (nv + m)).ok()?;
-        let multipliers = self
-            .rows
-            .iter()
-            .zip(&solution.multipliers)
-            .map(|(&(kind, _), &u)| (kind, u))
-            .collect();
-        Some(ReducedSolution {
-            p_z: solution.x.rows(0, r).into_owned(),
-            status: QpStatus::Solved,
-            multipliers,
-        })
+        dense_qp::solve(&qp, MAX_CHANGES_PER_ROW * (nv + m)).ok()
     }
 
     /// The kept rows in clarabel's form A [p_z; t] + s = b, s ≥ 0: each row with its elastic
@@ -352,5 +370,80 @@ impl<'a> ReducedQp<'a> {
             }
         }
         (w, bound_z)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The QP min ½|p|² + gᵀp, s.t. a_kᵀ p + slack_k ≥ 0 (rows of `normals`), with elastic cost ρ.
+    fn qp<'a>(
+        z: &'a DMatrix<f64>,
+        normals: DMatrix<f64>,
+        slacks: &[f64],
+        gradient: &[f64],
+        rho: f64,
+    ) -> ReducedQp<'a> {
+        let r = z.ncols();
+        ReducedQp {
+            z,
+            jz: normals,
+            rows: (0..slacks.len())
+                .map(|k| (RowKind::Inequality(k), slacks[k]))
+                .collect(),
+            hessian: DMatrix::identity(r, r),
+            hessian_upper: (Vec::new(), Vec::new(), Vec::new()),
+            gradient: DVector::from_column_slice(gradient),
+            elastic: rho,
+            ne: 0,
+        }
+    }
+
+    fn elastic_rows(qp: &ReducedQp) -> Vec<usize> {
+        (0..qp.rows.len()).filter(|&k| qp.rows[k].1 < 0.0).collect()
+    }
+
+    #[test]
+    fn a_feasible_row_priced_below_rho_is_solved_without_its_elastic_variable() {
+        let z = DMatrix::identity(2, 2);
+        // p₁ ≥ 1 (violated at p = 0), p₂ ≥ −5; the first row's multiplier is 1 < ρ.
+        let normals = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 1.0]);
+        let qp = qp(&z, normals, &[-1.0, 5.0], &[0.0, 0.0], 1e3);
+        let two_stage = qp.solve_active_set(f64::INFINITY).expect("solved");
+        let elastic = qp
+            .active_set_with(f64::INFINITY, &elastic_rows(&qp))
+            .expect("solved");
+        assert!((two_stage.p_z[0] - 1.0).abs() < 1e-12, "{}", two_stage.p_z);
+        assert!(two_stage.p_z[1].abs() < 1e-12);
+        // The elastic QP's solution has t = 0 and the same p_z and multipliers.
+        assert!((elastic.x.rows(0, 2) - &two_stage.p_z).amax() < 1e-9);
+        assert!(elastic.x[2].abs() < 1e-9, "t = {}", elastic.x[2]);
+        assert!((two_stage.multipliers[0].1 - 1.0).abs() < 1e-9);
+        assert!((elastic.multipliers[0] - two_stage.multipliers[0].1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_row_priced_above_rho_stays_elastic() {
+        let z = DMatrix::identity(1, 1);
+        // min ½p² + ρt s.t. p + t ≥ 1, t ≥ 0 with ρ = 0.5: p = ρ, t = 1 − ρ (up to the elastic
+        // variable's curvature 1e-6), where the hard row alone would give p = 1 at price 1 > ρ.
+        let qp = qp(&z, DMatrix::from_element(1, 1, 1.0), &[-1.0], &[0.0], 0.5);
+        let solution = qp.solve_active_set(f64::INFINITY).expect("solved");
+        assert!((solution.p_z[0] - 0.5).abs() < 1e-5, "{}", solution.p_z);
+        assert!((solution.multipliers[0].1 - 0.5).abs() < 1e-5);
+    }
+
+    #[test]
+    fn contradicting_rows_fall_back_to_the_elastic_qp() {
+        let z = DMatrix::identity(1, 1);
+        // p ≥ 1 (violated at p = 0, elastic) and p ≤ 0 (held at p = 0, hard): only the elastic
+        // QP is feasible, with p = 0 and t = 1.
+        let normals = DMatrix::from_column_slice(2, 1, &[1.0, -1.0]);
+        let qp = qp(&z, normals, &[-1.0, 0.0], &[0.0], 1e3);
+        assert!(qp.active_set_with(f64::INFINITY, &[]).is_none());
+        let solution = qp.solve_active_set(f64::INFINITY).expect("solved");
+        assert!(solution.p_z[0].abs() < 1e-9, "{}", solution.p_z);
+        assert!((solution.multipliers[0].1 - 1e3).abs() < 1e-3);
     }
 }
