@@ -56,6 +56,22 @@ fn plan_any(name: &str, gait: &std::path::Path, extra: &[&str]) -> (Option<i32>,
     (plan.status.code(), text(&plan))
 }
 
+/// `library build --speeds speeds` (with `extra` options) for zoo robot `name` into `lib`; it
+/// must exit 0. Returns what it printed.
+fn library_build(name: &str, speeds: &str, extra: &[&str], lib: &std::path::Path) -> String {
+    let robot = zoo(name);
+    let lib = lib.to_str().unwrap();
+    let mut args = vec![
+        "--robot", &robot, "-q", "library", "build", "--speeds", speeds,
+    ];
+    args.extend(extra);
+    args.extend(["--out", lib]);
+    let build = gaitlab(&args);
+    let out = text(&build);
+    assert_eq!(build.status.code(), Some(0), "{name}: {out}");
+    out
+}
+
 /// `verify --stability` and a 40-step walk of `gait`, each exit 0.
 fn verifies_stable_and_walks(name: &str, gait: &str) {
     let verify = gaitlab(&["verify", "--stability", gait]);
@@ -163,19 +179,7 @@ fn a_library_anchor_is_planned_as_plan_plans_it() {
     let lib = dir.path().join("lib");
     let planned = dir.path().join("plan.json");
     plan("long-legs", planned.to_str().unwrap(), &[]);
-    let robot = zoo("long-legs");
-    let args = [
-        "--robot",
-        &robot,
-        "-q",
-        "library",
-        "build",
-        "--speeds",
-        "0.2:0.2:0.05",
-    ];
-    let build = gaitlab(&[&args[..], &["--out", lib.to_str().unwrap()]].concat());
-    let out = text(&build);
-    assert_eq!(build.status.code(), Some(0), "{out}");
+    let out = library_build("long-legs", "0.2:0.2:0.05", &[], &lib);
     assert!(out.contains("planning again from the built-in P1"), "{out}");
     assert!(out.contains("1 verified"), "{out}");
     let read = |p: &std::path::Path| gaitlab_sim::files::gait::Gait::from_file(p).unwrap();
@@ -219,22 +223,8 @@ fn a_new_robot_gets_a_verified_library() {
     let gait = dir.path().join("my-v0.20.json");
     let lib = dir.path().join("lib");
     plan("short-legs", gait.to_str().unwrap(), &[]);
-    let robot = zoo("short-legs");
-    let build = gaitlab(&[
-        "--robot",
-        &robot,
-        "-q",
-        "library",
-        "build",
-        "--speeds",
-        "0.15:0.25:0.05",
-        "--init",
-        gait.to_str().unwrap(),
-        "--out",
-        lib.to_str().unwrap(),
-    ]);
-    let out = text(&build);
-    assert_eq!(build.status.code(), Some(0), "{out}");
+    let init = ["--init", gait.to_str().unwrap()];
+    let out = library_build("short-legs", "0.15:0.25:0.05", &init, &lib);
     assert!(out.contains("3 members"), "{out}");
     assert!(out.contains("3 verified"), "{out}");
     let index: serde_json::Value =

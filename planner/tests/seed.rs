@@ -13,8 +13,13 @@ use gaitlab_sim::topology::VectorQ;
 use gaitlab_sim::{ContactPoint, Domain, Kinematics, RobotModel};
 use nalgebra::DMatrix;
 
-fn foot_length(model: &RobotModel) -> f64 {
-    model.foot.toe[0] - model.foot.heel[0]
+/// planar7 at P1's speed with 4 intervals, its natural seed shape and that shape's UA + OA time.
+fn planar7_seed() -> (RobotModel, GaitProblem, SeedShape, f64) {
+    let model = RobotModel::planar7();
+    let p = GaitProblem::new(model.clone(), 0.2, -0.14, 4, 5);
+    let natural = SeedShape::for_problem(&p);
+    let rest = natural.durations.ua + natural.durations.oa;
+    (model, p, natural, rest)
 }
 
 /// q at every collocation point of OA in the seed x.
@@ -45,13 +50,10 @@ fn contact_offset(model: &RobotModel, q: &VectorQ) -> f64 {
 
 #[test]
 fn coincident_oa_contacts_leave_the_dynamics_rank_deficient() {
-    let model = RobotModel::planar7();
-    let p = GaitProblem::new(model.clone(), 0.2, -0.14, 4, 5);
-    let natural = SeedShape::for_problem(&p);
+    let (model, p, natural, rest) = planar7_seed();
     // FA stretched so that v·T = ℓ_f: the heel lands on the stance toe's x.
-    let rest = natural.durations.ua + natural.durations.oa;
     let mut coincident = natural;
-    coincident.durations.fa = foot_length(&model) / p.speed - rest;
+    coincident.durations.fa = model.foot.length() / p.speed - rest;
     for (shape, offset_expected) in [(natural, None), (coincident, Some(0.0))] {
         let x = seed(&p, &shape);
         for q in oa_configurations(&p, &x) {
@@ -79,13 +81,10 @@ fn coincident_oa_contacts_leave_the_dynamics_rank_deficient() {
 
 #[test]
 fn the_rank_margin_grows_with_the_contacts_distance() {
-    let model = RobotModel::planar7();
-    let p = GaitProblem::new(model.clone(), 0.2, -0.14, 4, 5);
-    let natural = SeedShape::for_problem(&p);
-    let rest = natural.durations.ua + natural.durations.oa;
+    let (model, p, natural, rest) = planar7_seed();
     let margin_at = |offset: f64| {
         let mut shape = natural;
-        shape.durations.fa = (foot_length(&model) + offset) / p.speed - rest;
+        shape.durations.fa = (model.foot.length() + offset) / p.speed - rest;
         let q = oa_configurations(&p, &seed(&p, &shape))[0];
         (contact_offset(&model, &q), relative_rank_margin(&model, &q))
     };
@@ -114,7 +113,7 @@ fn the_seed_keeps_its_oa_contacts_apart() {
     let mut moved = 0;
     for path in &robots {
         let model = RobotModel::from_file(path).expect("a robot file");
-        let foot = foot_length(&model);
+        let foot = model.foot.length();
         for speed in [0.15, 0.2, 0.3, 0.4, 0.5] {
             let x0 = ScaledDefaults::for_robot(&model).x0;
             let p = GaitProblem::new(model.clone(), speed, x0, 2, 5);

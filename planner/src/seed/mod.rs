@@ -55,8 +55,7 @@ impl SeedShape {
         let [lo, hi] = problem.duration_bounds.fa;
         // The foot pitches that raise the heel at toe-off and the toe at landing by planar7's
         // heights scaled to the robot: a longer foot pitches less.
-        let foot = |m: &RobotModel| m.foot.toe[0] - m.foot.heel[0];
-        let ratio = s * foot(&RobotModel::planar7()) / foot(model);
+        let ratio = s * RobotModel::planar7().foot.length() / model.foot.length();
         let pitch = |p: f64| (ratio * p.sin()).clamp(-0.9, 0.9).asin();
         let (ua, oa) = (base.durations.ua * tau, base.durations.oa * tau);
         let fa = (0.88 * (-problem.x0 / problem.speed)).clamp(lo, hi);
@@ -96,7 +95,7 @@ pub const SEED_CONTACT_GAP: f64 = 0.25;
 /// and the first basis of the SQP was singular (docs/decisions/055-coincident-contacts.md).
 pub fn fa_clear_of_coincident_contacts(problem: &GaitProblem, natural: f64, rest: f64) -> f64 {
     let [lo, hi] = problem.duration_bounds.fa;
-    let foot = problem.model.foot.toe[0] - problem.model.foot.heel[0];
+    let foot = problem.model.foot.length();
     let gap = SEED_CONTACT_GAP * foot;
     let offset = problem.speed * (natural + rest) - foot;
     if offset.abs() >= gap {
@@ -242,10 +241,7 @@ impl<'a> Walk<'a> {
     /// differences at a domain's first and last points stay inside it).
     fn swing(&self, t: f64, domain: Domain) -> FootPose {
         let PerDomain { fa: tf, ua: tu, .. } = self.shape.durations;
-        let heel_world = Vector2::new(
-            self.step - (self.model.foot.toe[0] - self.model.foot.heel[0]),
-            0.0,
-        );
+        let heel_world = Vector2::new(self.step - self.model.foot.length(), 0.0);
         let landing = pose_about(heel_world, self.model.foot.heel, self.shape.landing_pitch);
         if domain == Domain::OA {
             // OA: rotate flat about the heel.

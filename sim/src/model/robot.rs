@@ -64,6 +64,11 @@ impl Foot {
     pub fn ankle_height(&self) -> f64 {
         -self.heel[1]
     }
+
+    /// Length ℓ_f of the sole from heel to toe (m), > 0.
+    pub fn length(&self) -> f64 {
+        self.toe[0] - self.heel[0]
+    }
 }
 
 /// One value per joint of a leg.

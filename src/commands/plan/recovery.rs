@@ -330,7 +330,8 @@ mod tests {
     /// longer than its walk's) is no warm start: P1 itself is planned at the finer intervals.
     #[test]
     fn an_unverified_plan_from_p1_off_its_orbit_is_replaced_by_p1_refined() {
-        let mut gait = p1();
+        let shipped = p1();
+        let mut gait = shipped.clone();
         gait.durations.fa *= 1.1;
         assert!(orbit_departure(&gait).is_some());
         let stages = refine_if_unverified(
@@ -343,7 +344,8 @@ mod tests {
         assert_eq!(planned.status, SqpStatus::Converged);
         assert_eq!(planned.gait.planner.as_ref().unwrap().intervals, 20);
         assert!(planned.gait.verification.as_ref().unwrap().verified);
-        assert!((planned.gait.durations.fa - p1().durations.fa).abs() < 0.05 * p1().durations.fa);
+        let fa = shipped.durations.fa;
+        assert!((planned.gait.durations.fa - fa).abs() < 0.05 * fa);
     }
 
     /// Anything beats no gait; a plan from P1 that is no gait or did not converge never beats

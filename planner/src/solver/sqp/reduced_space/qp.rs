@@ -174,9 +174,7 @@ impl<'a> ReducedQp<'a> {
     /// (t_k's multiplier ρ − u_k ≥ 0), so it is the elastic QP's unique solution, found in r
     /// variables instead of r + (violated rows): from P1's seed 77 instead of 181.
     pub(super) fn solve_active_set(&self, trust: f64) -> Option<ReducedSolution> {
-        let elastic: Vec<usize> = (0..self.rows.len())
-            .filter(|&k| self.rows[k].1 < 0.0)
-            .collect();
+        let elastic = self.violated_rows();
         let plain = (!elastic.is_empty())
             .then(|| self.active_set_with(trust, &[]))
             .flatten()
@@ -197,6 +195,13 @@ impl<'a> ReducedQp<'a> {
             status: QpStatus::Solved,
             multipliers,
         })
+    }
+
+    /// The rows that p_z = 0 violates, which get elastic variables.
+    fn violated_rows(&self) -> Vec<usize> {
+        (0..self.rows.len())
+            .filter(|&k| self.rows[k].1 < 0.0)
+            .collect()
     }
 
     /// The dual active-set QP over every row, with an elastic variable for each row in `elastic`.
@@ -400,10 +405,6 @@ mod tests {
         }
     }
 
-    fn elastic_rows(qp: &ReducedQp) -> Vec<usize> {
-        (0..qp.rows.len()).filter(|&k| qp.rows[k].1 < 0.0).collect()
-    }
-
     #[test]
     fn a_feasible_row_priced_below_rho_is_solved_without_its_elastic_variable() {
         let z = DMatrix::identity(2, 2);
@@ -412,7 +413,7 @@ mod tests {
         let qp = qp(&z, normals, &[-1.0, 5.0], &[0.0, 0.0], 1e3);
         let two_stage = qp.solve_active_set(f64::INFINITY).expect("solved");
         let elastic = qp
-            .active_set_with(f64::INFINITY, &elastic_rows(&qp))
+            .active_set_with(f64::INFINITY, &qp.violated_rows())
             .expect("solved");
         assert!((two_stage.p_z[0] - 1.0).abs() < 1e-12, "{}", two_stage.p_z);
         assert!(two_stage.p_z[1].abs() < 1e-12);
