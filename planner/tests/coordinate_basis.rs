@@ -4,7 +4,7 @@
 mod common;
 
 use common::{dense, random_jacobian, random_matrix};
-use gaitlab_planner::solver::coordinate_basis::CoordinateBasis;
+use gaitlab_planner::solver::coordinate_basis::{CoordinateBasis, Transport};
 use gaitlab_planner::solver::nlp::Jacobian;
 use nalgebra::{DMatrix, DVector};
 
@@ -162,10 +162,12 @@ fn refactoring_keeps_the_split_until_the_basic_block_turns_singular() {
         .map(|&(i, j, v)| (i, j, v * (1.0 + 0.1 * ((i * j) as f64).cos())))
         .collect();
     let projected = |cb: &mut CoordinateBasis, t: &[(usize, usize, f64)]| {
-        let (z, transport) = cb
+        let Transport::Moved((z, transport)) = cb
             .refactor(&Jacobian::from_triplets(t), &current)
             .expect("refactored")
-            .expect("rank");
+        else {
+            panic!("the basis kept its dimension and rank");
+        };
         let (z_again, transport_again) = cb.orthonormal_projection(&current).expect("rank");
         assert_eq!((&z, &transport), (&z_again, &transport_again));
         let j = dense(m, n, t);
@@ -214,4 +216,98 @@ fn without_equalities_the_basis_is_the_identity() {
         .orthonormal_projection(&random_matrix(n, n, 4))
         .expect("full rank");
     assert!((z.transpose() * &z - DMatrix::<f64>::identity(n, n)).amax() < 1e-12);
+}
+
+/// The random 20 × 35 J with three more rows: 2·row 0 − row 5, row 3 + row 7 + 1e-9 e₁₀ (within
+/// the dependence tolerance) and row 1 − 3·row 2; with `dependent` false, three rows of other
+/// random entries instead.
+fn with_extra_rows(dependent: bool) -> Vec<(usize, usize, f64)> {
+    let base = random_jacobian(20, 35);
+    let mut t = base.clone();
+    let combine = |t: &mut Vec<_>, row: usize, parts: &[(usize, f64)]| {
+        for &(i, j, v) in &base {
+            if let Some(&(_, c)) = parts.iter().find(|p| p.0 == i) {
+                t.push((row, j, c * v));
+            }
+        }
+    };
+    if dependent {
+        combine(&mut t, 20, &[(0, 2.0), (5, -1.0)]);
+        combine(&mut t, 21, &[(3, 1.0), (7, 1.0)]);
+        t.push((21, 10, 1e-9));
+        combine(&mut t, 22, &[(1, 1.0), (2, -3.0)]);
+    } else {
+        let other = random_matrix(3, 35, 9);
+        for i in 0..3 {
+            t.extend((0..35).map(|j| (20 + i, j, other[(i, j)])));
+        }
+    }
+    t
+}
+
+/// A rank-deficient J gets a basis of its independent rows: three rows dropped, Z of dimension
+/// 35 − 20 orthonormal and in null(J) for every row (the dropped ones to their 1e-9), and the
+/// minimum-norm step and multipliers of the carried rows those of the dense pseudo-inverse.
+#[test]
+fn a_rank_deficient_jacobian_is_carried_by_its_independent_rows() {
+    let (m, n) = (23, 35);
+    let t = with_extra_rows(true);
+    let j = dense(m, n, &t);
+    assert_eq!(j.rank(1e-8), 20, "the test matrix has three dependent rows");
+    let cb = CoordinateBasis::new(n, m, &Jacobian::from_triplets(&t), &random_matrix(n, 12, 1))
+        .expect("a basis of the independent rows");
+    let dropped = cb.dropped_rows();
+    assert_eq!(dropped.len(), 3, "dropped {dropped:?}");
+    assert_eq!(cb.nullity(), 15);
+    assert!(cb.dependence_tolerance().is_some());
+    let (z, _) = cb
+        .orthonormal_projection(&random_matrix(n, 15, 2))
+        .expect("full rank");
+    assert!((z.transpose() * &z - DMatrix::<f64>::identity(15, 15)).amax() < 1e-12);
+    let residual = (&j * &z).amax();
+    assert!(residual < 1e-8, "J Z = {residual:e}");
+    let carried = cb.carried_rows();
+    assert_eq!(carried.len() + dropped.len(), m);
+    let j_carried = DMatrix::from_fn(carried.len(), n, |r, c| j[(carried[r], c)]);
+    let (_, pinv) = projector(&j_carried);
+    let b = DVector::from_fn(carried.len(), |i, _| 1.0 + i as f64 / 10.0);
+    let p = cb.minimum_norm(b.as_slice());
+    assert_matches(&p, &(&pinv * &b), 1e-10, "minimum-norm step");
+    let c: Vec<f64> = (0..n).map(|k| (k as f64 * 0.37).sin()).collect();
+    let (mu, _) = cb.least_squares_multipliers(&c);
+    let expected = -(pinv.transpose() * DVector::from_column_slice(&c));
+    assert_matches(&mu, &expected, 1e-10, "least-squares multipliers");
+}
+
+/// Rows turning dependent change the null space's dimension, and so does their return after
+/// `choose_anew`: `refactor` says so instead of projecting the old basis.
+#[test]
+fn rows_turning_dependent_and_back_resize_the_basis() {
+    let (m, n) = (23, 35);
+    let (full, deficient) = (with_extra_rows(false), with_extra_rows(true));
+    let mut cb = CoordinateBasis::new(
+        n,
+        m,
+        &Jacobian::from_triplets(&full),
+        &random_matrix(n, 12, 1),
+    )
+    .expect("full rank");
+    assert!(cb.dropped_rows().is_empty() && cb.dependence_tolerance().is_none());
+    let (z, _) = cb
+        .orthonormal_projection(&random_matrix(n, 12, 2))
+        .expect("full rank");
+    let moved = cb.refactor(&Jacobian::from_triplets(&deficient), &z);
+    assert!(matches!(moved, Ok(Transport::Resized)));
+    assert_eq!((cb.nullity(), cb.dropped_rows().len()), (15, 3));
+    let (z, _) = cb
+        .orthonormal_projection(&random_matrix(n, 15, 2))
+        .expect("full rank");
+    // Without `choose_anew` the dropped rows stay dropped: the split of the same rows is kept.
+    let kept = cb.refactor(&Jacobian::from_triplets(&full), &z);
+    assert!(matches!(kept, Ok(Transport::Moved(_))));
+    assert_eq!(cb.nullity(), 15);
+    cb.choose_anew();
+    let back = cb.refactor(&Jacobian::from_triplets(&full), &z);
+    assert!(matches!(back, Ok(Transport::Resized)));
+    assert_eq!((cb.nullity(), cb.dropped_rows().len()), (12, 0));
 }

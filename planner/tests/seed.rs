@@ -7,6 +7,9 @@
 //! toe (step length L, foot length ℓ_f), so a seed with L = ℓ_f sits exactly on that singularity.
 
 use gaitlab_planner::seed::{seed, SeedShape, SEED_CONTACT_GAP};
+use gaitlab_planner::solver::dependent_rows::{independent_rows, DEPENDENCE_TOLERANCES};
+use gaitlab_planner::solver::nlp::{Jacobian, Nlp};
+use gaitlab_planner::solver::sqp::{solve, StepSpace};
 use gaitlab_planner::transcription::problem::{GaitProblem, ScaledDefaults};
 use gaitlab_sim::model::dynamics::{actuation_matrix, held_rows};
 use gaitlab_sim::topology::VectorQ;
@@ -133,4 +136,56 @@ fn the_seed_keeps_its_oa_contacts_apart() {
     }
     // The rule is not idle: long-legs at 0.2 m/s and planar7 at 0.4 m/s sit near L = ℓ_f.
     assert!(moved >= 2, "{moved} seeds moved");
+}
+
+/// J_E's rows at a seed (the equality rows of the Jacobian) as triplets.
+fn equality_triplets(p: &GaitProblem, x: &[f64]) -> Vec<(usize, usize, f64)> {
+    let jacobian = Jacobian::at(p, x);
+    jacobian.triplets().filter(|t| t.0 < p.n_eq()).collect()
+}
+
+/// The SQP survives the coincident contacts' rank-deficient J_E (docs/decisions/057). At 10
+/// intervals the seed's row-scaled J_E has singular values down to 2e-15 of its largest (dense
+/// SVD), and the first basis used to be singular (`numerical_failure` at iteration 0). Now the
+/// dependent rows are dropped, the SQP steps, and the violation falls a hundredfold (measured:
+/// converged in 21 iterations, cost 16 706).
+#[test]
+fn a_seed_with_coincident_contacts_is_planned_past_its_dependent_rows() {
+    let model = RobotModel::planar7();
+    let p = GaitProblem::new(model.clone(), 0.2, -0.14, 10, 5);
+    let natural = SeedShape::for_problem(&p);
+    let rest = natural.durations.ua + natural.durations.oa;
+    let mut coincident = natural;
+    coincident.durations.fa = model.foot.length() / p.speed - rest;
+    let dropped = |x: &[f64]| {
+        let kept = independent_rows(
+            p.n(),
+            p.n_eq(),
+            &equality_triplets(&p, x),
+            DEPENDENCE_TOLERANCES[0],
+        )
+        .expect("factored");
+        kept.iter().filter(|k| !**k).count()
+    };
+    assert_eq!(
+        dropped(&seed(&p, &natural)),
+        0,
+        "planar7's seed has independent rows"
+    );
+    let x = seed(&p, &coincident);
+    assert!(dropped(&x) > 0, "the coincident seed's rows are dependent");
+    let r = solve(&p, &x, &GaitProblem::sqp_settings(StepSpace::Reduced, 200));
+    let first = r.log.first().expect("an iteration").violation;
+    assert!(
+        r.log.len() > 5,
+        "{:?} after {} iterations",
+        r.status,
+        r.log.len()
+    );
+    assert!(
+        r.violation < first / 100.0,
+        "{:?}: violation {} from {first}",
+        r.status,
+        r.violation
+    );
 }

@@ -30,7 +30,9 @@
 //! block, and X = −(Z_s's basic rows) is that basis' basic rows times the block's inverse, so |X|
 //! stays small (measured: max |X| 2.4 at P1's seed, 1.5 at the warm start's, at most 86 along P1).
 //! It is chosen anew when |X| grows past [`GROWTH_LIMIT`], B turns singular or J_E's pattern
-//! changes. J_E must have full row rank (no split gives a nonsingular B otherwise).
+//! changes. When J_E is rank-deficient no split gives a nonsingular B: the basis then carries a
+//! maximal set of independent rows ([`crate::solver::dependent_rows`]) and spans their null
+//! space, and the step's QP takes the other rows (docs/decisions/057-dependent-equality-rows.md).
 //! While one thread factors B, the other scatters N into X, checks J_E's pattern and gathers
 //! the basic rows of the basis to be projected ([`CoordinateBasis::refactor`]).
 //!
@@ -38,21 +40,38 @@
 //! which are chosen by the CPU's instruction set: the same on one thread and on many, and on every
 //! machine of one kind.
 
-use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-use faer::sparse::linalg::lu::{
-    factorize_symbolic_lu, LuRef, LuSymbolicParams, NumericLu, SymbolicLu,
-};
-use faer::sparse::linalg::SupernodalThreshold;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par};
 use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 use crate::solver::nlp::Jacobian;
-use crate::solver::nullspace::NullSpace;
+
+mod choice;
+pub use choice::{choose_nonbasic, random_directions};
 
 /// Largest |X| entry kept before the split is chosen anew. κ(G) grows as its square, and the
 /// projections lose about κ(G)ε of accuracy.
 pub const GROWTH_LIMIT: f64 = 1e3;
+/// The largest estimate of κ∞(B) of a well-conditioned B
+/// ([`CoordinateBasis::condition_estimate`]): 1/ε, beyond which B is singular to working
+/// precision (LAPACK's test on its reciprocal condition estimate). Measured along P1's solve: at most 3.5e11 (the variables' units make
+/// B's entries span many decades).
+const CONDITION_LIMIT: f64 = 1.0 / f64::EPSILON;
+/// `row_of`'s mark of a J_E row the basis does not carry.
+const DROPPED: usize = usize::MAX;
+
+/// How [`CoordinateBasis::refactor`] moved the basis to a new J_E.
+pub enum Transport {
+    /// The orthonormal projection of the last basis and its transport.
+    Moved(ProjectedBasis),
+    /// The projection lost rank.
+    LostRank,
+    /// The rows carried changed and with them the null space's dimension: a basis of the new
+    /// dimension is to be built afresh ([`random_directions`]).
+    Resized,
+}
 
 /// An orthonormal basis Z of null(J_E) (n × r) and its transport T = Zᵀv (r × r) from the
 /// directions v it was projected from ([`CoordinateBasis::orthonormal_projection`]).
@@ -67,13 +86,6 @@ pub enum BasisError {
     Singular(String),
 }
 
-/// Where a variable is: its column in B or in N.
-#[derive(Clone, Copy, Debug)]
-enum Place {
-    Basic(usize),
-    Nonbasic(usize),
-}
-
 /// Where a J_E triplet's value goes: B's value array, or X's column-major array (N before the
 /// solve).
 #[derive(Clone, Copy, Debug)]
@@ -85,12 +97,20 @@ enum Destination {
 /// B's LU and X = B⁻¹N at one iterate.
 pub struct CoordinateBasis {
     n: usize,
+    /// B's rows: the J_E rows carried.
     m: usize,
+    /// Each J_E row's row of B, [`DROPPED`] for a row the basis does not carry.
+    row_of: Vec<usize>,
+    /// Set by [`CoordinateBasis::choose_anew`]: the next refactorization chooses the split and
+    /// the rows anew.
+    stale: bool,
+    /// The dependence tolerance the rows not carried were dropped at (none when all are).
+    tolerance: Option<f64>,
     /// Variables in B's column order, then in N's.
     basic: Vec<usize>,
     nonbasic: Vec<usize>,
-    /// J_E's triplet pattern (rows < m) in the order the NLP emits it, and where each
-    /// triplet's value goes.
+    /// J_E's triplet pattern (every row, carried or not) in the order the NLP emits it, and
+    /// where each carried triplet's value goes.
     pattern: Vec<(usize, usize)>,
     destinations: Vec<Destination>,
     /// B's pattern (compressed columns) and values.
@@ -109,115 +129,83 @@ pub struct CoordinateBasis {
     gram: Cholesky<f64, Dyn>,
     /// Largest |X| entry.
     growth: f64,
+    /// The estimate of κ∞(B) ([`CoordinateBasis::condition_estimate`]).
+    condition: f64,
 }
 
 impl CoordinateBasis {
-    /// Chooses the nonbasic variables from the rough projection of `directions` (n × r, whose
-    /// projection onto null(J_E) has full rank, e.g. random ones) through the augmented matrix
-    /// ([`NullSpace::rough_projection`]), and factors B, for J_E given by triplets over rows
-    /// `0..m` (rows ≥ m are ignored).
-    pub fn new(
-        n: usize,
-        m: usize,
-        jacobian: &Jacobian,
-        directions: &DMatrix<f64>,
-    ) -> Result<Self, BasisError> {
-        let equalities: Vec<(usize, usize, f64)> =
-            jacobian.triplets().filter(|t| t.0 < m).collect();
-        let rough = NullSpace::new(n, m, &equalities)
-            .map_err(|e| BasisError::Pattern(e.to_string()))?
-            .rough_projection(directions);
-        Self::with_split(n, m, jacobian, &equalities, choose_nonbasic(&rough))
-    }
-
-    /// `equalities`: J_E's triplets (the rows < m of `jacobian`).
-    fn with_split(
-        n: usize,
-        m: usize,
-        jacobian: &Jacobian,
-        equalities: &[(usize, usize, f64)],
-        nonbasic: Vec<usize>,
-    ) -> Result<Self, BasisError> {
-        let mut is_nonbasic = vec![false; n];
-        for &j in &nonbasic {
-            is_nonbasic[j] = true;
-        }
-        let basic: Vec<usize> = (0..n).filter(|&j| !is_nonbasic[j]).collect();
-        if basic.len() != m {
-            return Err(BasisError::Singular(format!(
-                "{} basic variables for {m} equality rows",
-                basic.len()
-            )));
-        }
-        let mut place = vec![Place::Basic(0); n];
-        for (c, &j) in basic.iter().enumerate() {
-            place[j] = Place::Basic(c);
-        }
-        for (c, &j) in nonbasic.iter().enumerate() {
-            place[j] = Place::Nonbasic(c);
-        }
-        let (b_symbolic, destinations) = basic_pattern(m, equalities, &place);
-        let lu_symbolic = match m {
-            0 => None,
-            _ => Some(
-                factorize_symbolic_lu(
-                    b_symbolic.as_ref(),
-                    LuSymbolicParams {
-                        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-                        ..Default::default()
-                    },
-                )
-                .map_err(|e| BasisError::Pattern(format!("{e:?}")))?,
-            ),
-        };
-        let r = nonbasic.len();
-        let scratch = std::array::from_fn(|k| match &lu_symbolic {
-            Some(lu) if k == 0 => {
-                MemBuffer::new(lu.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()))
-            }
-            Some(lu) => MemBuffer::new(lu.solve_in_place_scratch::<f64>(r.div_ceil(2), Par::Seq)),
-            None => MemBuffer::new(StackReq::EMPTY),
-        });
-        let mut this = CoordinateBasis {
-            n,
-            m,
-            basic,
-            nonbasic,
-            pattern: equalities.iter().map(|&(i, j, _)| (i, j)).collect(),
-            destinations,
-            b_values: vec![0.0; b_symbolic.row_idx().len()],
-            b_symbolic,
-            lu_symbolic,
-            lu_numeric: NumericLu::new(),
-            scratch,
-            x: DMatrix::zeros(m, r),
-            x_t: DMatrix::zeros(r, m),
-            gram: DMatrix::<f64>::identity(r, r)
-                .cholesky()
-                .expect("the identity is positive definite"),
-            growth: 0.0,
-        };
-        this.factor(jacobian, None)?;
-        Ok(this)
-    }
-
-    /// Factors B for a new J_E, keeping the split unless J_E's pattern changed, B is singular
-    /// or |X| grows past [`GROWTH_LIMIT`]; then the split is chosen anew as in
-    /// [`CoordinateBasis::new`], from the directions `current` (the last step's basis). Returns
-    /// the orthonormal projection of `current` onto the new null space and its transport
-    /// ([`CoordinateBasis::orthonormal_projection`]; `None` when the projection lost rank).
+    /// Factors B for a new J_E, keeping the split unless J_E's pattern changed or B is no longer
+    /// [`CoordinateBasis::well_conditioned`] or [`CoordinateBasis::choose_anew`] was called; then the
+    /// split is chosen anew as in [`CoordinateBasis::new`], from the directions `current` (the
+    /// last step's basis). Returns the orthonormal projection of `current` onto the new null
+    /// space and its transport ([`CoordinateBasis::orthonormal_projection`]), or why there is
+    /// none.
     pub fn refactor(
         &mut self,
         jacobian: &Jacobian,
         current: &DMatrix<f64>,
-    ) -> Result<Option<ProjectedBasis>, BasisError> {
-        if let Ok(Some(current_basic)) = self.factor(jacobian, Some(current)) {
-            if self.growth <= GROWTH_LIMIT {
-                return Ok(self.project_gathered(current, &current_basic));
+    ) -> Result<Transport, BasisError> {
+        if !self.stale {
+            if let Ok(Some(current_basic)) = self.factor(jacobian, Some(current)) {
+                if self.well_conditioned() {
+                    return Ok(self
+                        .project_gathered(current, &current_basic)
+                        .map_or(Transport::LostRank, Transport::Moved));
+                }
             }
         }
-        *self = CoordinateBasis::new(self.n, self.m, jacobian, current)?;
-        Ok(self.orthonormal_projection(current))
+        let previous = (!self.stale && self.m < self.row_of.len()).then(|| self.carried_rows());
+        *self = CoordinateBasis::choose(self.n, self.row_of.len(), jacobian, current, previous)?;
+        if self.nullity() != current.ncols() {
+            return Ok(Transport::Resized);
+        }
+        Ok(self
+            .orthonormal_projection(current)
+            .map_or(Transport::LostRank, Transport::Moved))
+    }
+
+    /// Makes the next [`CoordinateBasis::refactor`] choose the split and the carried rows anew
+    /// (e.g. when a dropped row has moved away from the others' span).
+    pub fn choose_anew(&mut self) {
+        self.stale = true;
+    }
+
+    /// r = n − (rows carried): the dimension of the null space.
+    pub fn nullity(&self) -> usize {
+        self.nonbasic.len()
+    }
+
+    /// The J_E rows the basis carries, in B's row order: [`CoordinateBasis::minimum_norm`]'s
+    /// right-hand side and [`CoordinateBasis::least_squares_multipliers`]' multipliers are
+    /// theirs.
+    pub fn carried_rows(&self) -> Vec<usize> {
+        let mut rows = vec![0; self.m];
+        for (i, &c) in self.row_of.iter().enumerate() {
+            if c != DROPPED {
+                rows[c] = i;
+            }
+        }
+        rows
+    }
+
+    /// The J_E rows the basis does not carry (within [`CoordinateBasis::dependence_tolerance`]
+    /// of the carried ones' span when it was chosen), ascending.
+    pub fn dropped_rows(&self) -> Vec<usize> {
+        (0..self.row_of.len())
+            .filter(|&i| self.row_of[i] == DROPPED)
+            .collect()
+    }
+
+    /// The tolerance of [`crate::solver::dependent_rows::independent_rows`] at which the rows
+    /// not carried were dropped; none when every row is carried.
+    pub fn dependence_tolerance(&self) -> Option<f64> {
+        self.tolerance
+    }
+
+    /// Records the tolerance the rows were chosen at.
+    fn dropped_at(mut self, tolerance: Option<f64>) -> Self {
+        self.tolerance = tolerance;
+        self
     }
 
     /// Largest |X| entry.
@@ -241,9 +229,14 @@ impl CoordinateBasis {
         jacobian: &Jacobian,
         current: Option<&DMatrix<f64>>,
     ) -> Result<Option<DMatrix<f64>>, BasisError> {
-        let (m, r) = (self.m, self.nonbasic.len());
-        let destinations = &self.destinations;
-        let rows = || jacobian.triplets().filter(|t| t.0 < m).zip(destinations);
+        let (m, r, rows_of_je) = (self.m, self.nonbasic.len(), self.row_of.len());
+        let (destinations, row_of) = (&self.destinations, &self.row_of);
+        let rows = || {
+            jacobian
+                .triplets()
+                .filter(|t| t.0 < rows_of_je && row_of[t.0] != DROPPED)
+                .zip(destinations)
+        };
         let (b_values, lu_numeric) = (&mut self.b_values, &mut self.lu_numeric);
         let [lu_scratch, left_scratch, right_scratch] = &mut self.scratch;
         let (symbolic, b_symbolic) = (&self.lu_symbolic, &self.b_symbolic);
@@ -279,7 +272,7 @@ impl CoordinateBasis {
                     }
                 }
                 let gathered = current
-                    .filter(|_| same_pattern(pattern, jacobian.pattern(), m))
+                    .filter(|_| same_pattern(pattern, jacobian.pattern(), rows_of_je))
                     .map(|v| gather_rows(v, basic));
                 (x, gathered)
             },
@@ -296,6 +289,13 @@ impl CoordinateBasis {
                 || solve_columns(lu, right, m, right_scratch),
             );
         }
+        self.set_x(x)?;
+        self.condition = self.condition_estimate(jacobian);
+        Ok(current_basic)
+    }
+
+    /// Takes X = B⁻¹N: its largest entry, Xᵀ and the Cholesky factor of G = I + XᵀX.
+    fn set_x(&mut self, x: DMatrix<f64>) -> Result<(), BasisError> {
         let mut growth = 0.0f64;
         for v in x.iter() {
             if !v.is_finite() {
@@ -305,7 +305,7 @@ impl CoordinateBasis {
         }
         let x_t = x.transpose();
         let mut g = product_by_columns(&x_t, &x);
-        for k in 0..r {
+        for k in 0..x.ncols() {
             g[(k, k)] += 1.0;
         }
         self.gram = g
@@ -314,7 +314,41 @@ impl CoordinateBasis {
         self.x = x;
         self.x_t = x_t;
         self.growth = growth;
-        Ok(current_basic)
+        Ok(())
+    }
+
+    /// An estimate of κ∞(B), ‖B‖∞ ‖y‖∞ / ‖b‖∞ ≤ κ∞(B), from one solve B y = b with a fixed b
+    /// (∞ when y is not finite). faer's LU of an exactly singular B can return finite factors
+    /// whose solves have a small backward error, and X = B⁻¹N stays small when N lies in B's
+    /// range, as it does when J_E itself is rank-deficient (a 23 × 23 B of rank 20 gave
+    /// |X| = 10 and |y| = 2e16 in `tests/coordinate_basis.rs`); a right-hand side outside that
+    /// range shows it.
+    fn condition_estimate(&self, jacobian: &Jacobian) -> f64 {
+        let b: Vec<f64> = (0..self.m).map(|i| ((i + 1) as f64).sin()).collect();
+        let mut y = b.clone();
+        self.solve_basic(&mut y, false);
+        let mut is_basic = vec![false; self.n];
+        self.basic.iter().for_each(|&j| is_basic[j] = true);
+        let mut row_sums = vec![0.0; self.m];
+        let rows = self.row_of.len();
+        for (i, j, value) in jacobian.triplets().filter(|t| t.0 < rows) {
+            if self.row_of[i] != DROPPED && is_basic[j] {
+                row_sums[self.row_of[i]] += value.abs();
+            }
+        }
+        let norm = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        let estimate = norm(&row_sums) * norm(&y) / norm(&b).max(f64::MIN_POSITIVE);
+        if estimate.is_nan() {
+            f64::INFINITY
+        } else {
+            estimate
+        }
+    }
+
+    /// Whether B is well conditioned: |X| ≤ [`GROWTH_LIMIT`] and κ∞(B) not above
+    /// [`CONDITION_LIMIT`] by its estimate.
+    pub fn well_conditioned(&self) -> bool {
+        self.growth <= GROWTH_LIMIT && self.condition <= CONDITION_LIMIT
     }
 
     /// Solves B y = b (or Bᵀ y = b) in place.
@@ -469,63 +503,6 @@ fn solve_columns(lu: LuRef<'_, usize, f64>, x: &mut [f64], m: usize, scratch: &m
         let rhs = MatMut::from_column_major_slice_mut(x, m, k);
         lu.solve_in_place_with_conj(Conj::No, rhs, Par::Seq, MemStack::new(scratch));
     }
-}
-
-/// B's compressed-column pattern from J_E's triplets of basic columns, and each triplet's
-/// destination (duplicates share a slot and add up).
-fn basic_pattern(
-    m: usize,
-    jacobian: &[(usize, usize, f64)],
-    place: &[Place],
-) -> (SymbolicSparseColMat<usize>, Vec<Destination>) {
-    // The triplets of each basic column, bucketed, then sorted by row within the column.
-    let mut start = vec![0usize; m + 1];
-    for &(_, j, _) in jacobian {
-        if let Place::Basic(c) = place[j] {
-            start[c + 1] += 1;
-        }
-    }
-    for c in 0..m {
-        start[c + 1] += start[c];
-    }
-    let mut next = start.clone();
-    let mut bucket = vec![(0usize, 0usize); start[m]];
-    for (t, &(i, j, _)) in jacobian.iter().enumerate() {
-        if let Place::Basic(c) = place[j] {
-            bucket[next[c]] = (i, t);
-            next[c] += 1;
-        }
-    }
-    let mut destinations = vec![Destination::B(0); jacobian.len()];
-    let (mut col_ptr, mut row_idx) = (Vec::with_capacity(m + 1), Vec::new());
-    col_ptr.push(0);
-    for c in 0..m {
-        let column = &mut bucket[start[c]..start[c + 1]];
-        column.sort_unstable();
-        for (k, &(i, t)) in column.iter().enumerate() {
-            if k == 0 || column[k - 1].0 != i {
-                row_idx.push(i);
-            }
-            destinations[t] = Destination::B(row_idx.len() - 1);
-        }
-        col_ptr.push(row_idx.len());
-    }
-    for (t, &(i, j, _)) in jacobian.iter().enumerate() {
-        if let Place::Nonbasic(c) = place[j] {
-            destinations[t] = Destination::N(c * m + i);
-        }
-    }
-    let symbolic = SymbolicSparseColMat::new_checked(m, m, col_ptr, None, row_idx);
-    (symbolic, destinations)
-}
-
-/// The nonbasic variables: the r pivot rows of the LU with partial pivoting of `z` (n × r, of
-/// full rank), in pivot order.
-pub fn choose_nonbasic(z: &DMatrix<f64>) -> Vec<usize> {
-    let (n, r) = z.shape();
-    let mut order = DMatrix::from_fn(n, 1, |i, _| i as f64);
-    z.clone().lu().p().permute_rows(&mut order);
-    order.iter().take(r).map(|&i| i as usize).collect()
 }
 
 #[cfg(test)]

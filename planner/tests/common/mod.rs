@@ -1,5 +1,7 @@
-//! Test data shared by the null-space tests.
+//! Test data shared by the null-space and SQP tests.
 #![allow(dead_code)]
+
+pub mod nlp;
 
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};

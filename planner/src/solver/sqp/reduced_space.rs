@@ -27,14 +27,12 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::NonnegativeConeT;
 use nalgebra::{DMatrix, DVector};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 use super::{Bounds, FullTrial, Point, QpStatus, ReducedQpMethod, Step, StepModel};
 use qp::ReducedQp;
 
 use crate::solver::bfgs::{clip_eigenvalues, damped_update};
-use crate::solver::coordinate_basis::CoordinateBasis;
+use crate::solver::coordinate_basis::{random_directions, CoordinateBasis, Transport};
 use crate::solver::nlp::{HessianBlock, Nlp};
 
 mod qp;
@@ -51,12 +49,13 @@ const TRUST_FLOOR: f64 = 1e-8;
 const TRUST_CUT: f64 = 0.1;
 /// Smallest screening radius (so that a zero step does not drop every row).
 const RADIUS_FLOOR: f64 = 1e-6;
-/// Seed of the first basis' random directions.
-const BASIS_SEED: u64 = 1;
 
 /// The reduced model's state across iterations.
 pub(super) struct ReducedSpaceQp {
     coordinates: Option<CoordinateBasis>,
+    /// The equality rows the basis does not carry (dependent on the others): the QP holds
+    /// them, elastic ([`qp::RowKind::Equality`]).
+    dropped: Vec<usize>,
     /// Z at the last step.
     basis: Option<DMatrix<f64>>,
     /// B in the coordinates of `basis`.
@@ -90,6 +89,7 @@ impl ReducedSpaceQp {
         let exact = !quasi_newton || nlp.quasi_newton_elements().iter().all(Option::is_none);
         ReducedSpaceQp {
             coordinates: None,
+            dropped: Vec::new(),
             basis: None,
             hessian: DMatrix::zeros(0, 0),
             exact,
@@ -104,37 +104,83 @@ impl ReducedSpaceQp {
     }
 
     /// Factors J_E's basic block at p and moves the basis to the new null space; p_y is the
-    /// minimum-norm solution of J_E p = −g_E.
+    /// minimum-norm solution of the carried rows' J_E p = −g_E, and `fresh` whether the basis
+    /// was built afresh (then B is to be too).
     ///
     /// The first basis projects random directions, from which the split into basic and
-    /// nonbasic variables is chosen too; later ones project the previous basis, which the last
-    /// step moved only slightly off the new null space, and carry the reduced Hessian B over.
-    fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<Vec<f64>, String> {
+    /// nonbasic variables is chosen too, and so does a basis whose dimension changed because
+    /// the rows it carries did ([`Transport::Resized`]); later ones project the previous basis,
+    /// which the last step moved only slightly off the new null space, and carry the reduced
+    /// Hessian B over.
+    fn update_basis(&mut self, nlp: &dyn Nlp, p: &Point) -> Result<(Vec<f64>, bool), String> {
         let (n, ne) = (nlp.n(), nlp.n_eq());
         let lost_rank = || "the projected basis lost rank".to_string();
-        let z = match (&mut self.coordinates, &self.basis) {
-            (Some(cb), Some(old)) => {
-                let (z, t) = cb
-                    .refactor(&p.jac, old)
-                    .map_err(|e| e.to_string())?
-                    .ok_or_else(lost_rank)?;
-                self.hessian = &t * &self.hessian * t.transpose();
-                z
-            }
+        let mut first_directions = None;
+        let moved = match (&mut self.coordinates, &self.basis) {
+            (Some(cb), Some(old)) => match cb.refactor(&p.jac, old).map_err(|e| e.to_string())? {
+                Transport::Moved((z, t)) => {
+                    self.hessian = &t * &self.hessian * t.transpose();
+                    Some(z)
+                }
+                Transport::LostRank => return Err(lost_rank()),
+                Transport::Resized => None,
+            },
             _ => {
                 let random = random_directions(n, n.saturating_sub(ne));
-                let cb = CoordinateBasis::new(n, ne, &p.jac, &random).map_err(|e| e.to_string())?;
-                let cb = self.coordinates.insert(cb);
+                self.coordinates =
+                    Some(CoordinateBasis::new(n, ne, &p.jac, &random).map_err(|e| e.to_string())?);
+                first_directions = Some(random);
+                None
+            }
+        };
+        let cb = self.coordinates.as_mut().expect("factored above");
+        let fresh = moved.is_none();
+        let z = match moved {
+            Some(z) => z,
+            None => {
                 // Twice: one pass leaves Z orthonormal only to about κ(G)κ(S)ε, with S the
                 // random directions' projected Gram matrix.
+                let random = first_directions
+                    .filter(|d| d.ncols() == cb.nullity())
+                    .unwrap_or_else(|| random_directions(n, cb.nullity()));
                 let (z, _) = cb.orthonormal_projection(&random).ok_or_else(lost_rank)?;
                 cb.orthonormal_projection(&z).ok_or_else(lost_rank)?.0
             }
         };
         self.basis = Some(z);
-        let cb = self.coordinates.as_ref().expect("factored above");
-        let minus_g: Vec<f64> = p.g[..ne].iter().map(|v| -v).collect();
-        Ok(cb.minimum_norm(&minus_g))
+        self.dropped = cb.dropped_rows();
+        if let (Some(tolerance), true) = (cb.dependence_tolerance(), fresh) {
+            tracing::warn!(
+                target: "gaitlab::sqp",
+                "{} of the {ne} equality rows lie within {tolerance:e} of the others' span (J_E is \
+                 nearly rank-deficient); the QP holds them as elastic rows",
+                self.dropped.len()
+            );
+            tracing::debug!(target: "gaitlab::sqp", "dropped equality rows: {:?}", self.dropped);
+        }
+        let minus_g: Vec<f64> = cb.carried_rows().iter().map(|&i| -p.g[i]).collect();
+        Ok((cb.minimum_norm(&minus_g), fresh))
+    }
+
+    /// B for this step: the exact reduced Hessian when the problem gives it all or the basis is
+    /// fresh (plus the proximal term under BFGS), floored when round-off left it indefinite.
+    fn prepare_hessian(&mut self, nlp: &dyn Nlp, x: &[f64], w: &[f64], fresh: bool) {
+        if self.exact || fresh {
+            self.hessian = self.exact_reduced_hessian(nlp, x, w);
+        }
+        if fresh && !self.exact {
+            for k in 0..self.hessian.nrows() {
+                self.hessian[(k, k)] += self.proximal;
+            }
+        }
+        // Damped BFGS keeps B positive definite in exact arithmetic, but a transport through a
+        // nearly rank-deficient basis change can leave it indefinite in round-off. The dense
+        // active-set QP then fails its Cholesky factorization and every later QP falls back to
+        // clarabel (short-foot's seed: 41 of 75 QPs, 3.6 s of its 6.5 s). Raising B's
+        // eigenvalues to the floor once restores it (docs/decisions/052-reduced-hessian-floor.md).
+        if self.hessian.clone().cholesky().is_none() {
+            self.hessian = convexified(std::mem::take(&mut self.hessian));
+        }
     }
 
     /// Zᵀ H Z (convexified) with H the problem's exact Hessian blocks at (x, w).
@@ -170,30 +216,28 @@ impl StepModel for ReducedSpaceQp {
         elastic: f64,
     ) -> Step {
         let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
-        let first = self.basis.is_none();
-        let Ok(p_y) = self.update_basis(nlp, p) else {
-            return Step::failed(n, ne + ni, QpStatus::Stalled);
-        };
-        if self.exact || first {
-            self.hessian = self.exact_reduced_hessian(nlp, x, w);
-        }
-        if first && !self.exact {
-            for k in 0..self.hessian.nrows() {
-                self.hessian[(k, k)] += self.proximal;
+        let (p_y, fresh) = match self.update_basis(nlp, p) {
+            Ok(update) => update,
+            Err(e) => {
+                tracing::warn!(target: "gaitlab::sqp", "no null-space basis: {e}");
+                return Step::failed(n, ne + ni, QpStatus::Stalled);
             }
-        }
-        // Damped BFGS keeps B positive definite in exact arithmetic, but a transport through a
-        // nearly rank-deficient basis change can leave it indefinite in round-off. The dense
-        // active-set QP then fails its Cholesky factorization and every later QP falls back to
-        // clarabel (short-foot's seed: 41 of 75 QPs, 3.6 s of its 6.5 s). Raising B's
-        // eigenvalues to the floor once restores it (docs/decisions/052-reduced-hessian-floor.md).
-        if self.hessian.clone().cholesky().is_none() {
-            self.hessian = convexified(std::mem::take(&mut self.hessian));
-        }
+        };
+        self.prepare_hessian(nlp, x, w, fresh);
         let cb = self.coordinates.as_ref().expect("factored");
         let z = self.basis.as_ref().expect("basis set");
         let p_y = within_bounds(p_y, z, x, bounds);
-        let qp = ReducedQp::new(nlp, x, p, z, &p_y, &self.hessian, bounds, elastic);
+        let qp = ReducedQp::new(
+            nlp,
+            x,
+            p,
+            z,
+            &p_y,
+            &self.hessian,
+            bounds,
+            elastic,
+            &self.dropped,
+        );
         let solution = match self.method {
             ReducedQpMethod::ActiveSet => qp.solve_active_set(self.trust),
             ReducedQpMethod::InteriorPoint => None,
@@ -217,7 +261,7 @@ impl StepModel for ReducedSpaceQp {
         // multipliers: the other thread evaluates them meanwhile.
         let this = &*self;
         let ((), full_trial) = rayon::join(
-            || equality_multipliers(cb, p, ne, &mut w_new, &bound_z),
+            || equality_multipliers(cb, p, ne, &self.dropped, &mut w_new, &bound_z),
             || {
                 let x = super::within(x.iter().zip(&d).map(|(xi, di)| xi + di), bounds);
                 let values = super::evaluate_values(nlp, &x);
@@ -229,6 +273,9 @@ impl StepModel for ReducedSpaceQp {
                 }
             },
         );
+        if qp.dropped_rows_rejoin() {
+            self.coordinates.as_mut().expect("factored").choose_anew();
+        }
         Step {
             d,
             w: w_new,
@@ -250,7 +297,7 @@ impl StepModel for ReducedSpaceQp {
         let (Some(cb), Some(z)) = (&self.coordinates, &self.basis) else {
             return super::second_order_correction(nlp, p, g_trial);
         };
-        let minus_g: Vec<f64> = g_trial[..ne].iter().map(|v| -v).collect();
+        let minus_g: Vec<f64> = cb.carried_rows().iter().map(|&i| -g_trial[i]).collect();
         let mut d = cb.minimum_norm(&minus_g);
         let violated: Vec<usize> = (0..nlp.n_ineq())
             .filter(|&k| g_trial[ne + k] < 0.0)
@@ -321,18 +368,22 @@ impl StepModel for ReducedSpaceQp {
     }
 }
 
-/// Sets w_E to the least-squares multipliers of c = ∇f + J_Iᵀw_I + z_bounds, so that
-/// ∇L = c + J_Eᵀw_E is the part of c in null(J_E).
+/// Sets the carried rows' w_E to the least-squares multipliers of c = ∇f + J_Iᵀw_I + J_Dᵀw_D +
+/// z_bounds (D: the dropped equality rows, whose multipliers are the QP's), so that
+/// ∇L = c + J_Eᵀw_E is the part of c in the carried rows' null space.
 fn equality_multipliers(
     cb: &CoordinateBasis,
     p: &Point,
     ne: usize,
+    dropped: &[usize],
     w: &mut [f64],
     bound_z: &[f64],
 ) {
+    let mut from_qp = vec![false; ne];
+    dropped.iter().for_each(|&i| from_qp[i] = true);
     let mut c = p.grad.clone();
     for (i, j, v) in p.jac.triplets() {
-        if i >= ne {
+        if i >= ne || from_qp[i] {
             c[j] += v * w[i];
         }
     }
@@ -340,7 +391,9 @@ fn equality_multipliers(
         *ci += zi;
     }
     let (mu, _) = cb.least_squares_multipliers(&c);
-    w[..ne].copy_from_slice(&mu);
+    for (&i, m) in cb.carried_rows().iter().zip(mu) {
+        w[i] = m;
+    }
 }
 
 /// Rounds of [`within_bounds`] (each fixes the variables the last one pushed out).
@@ -395,11 +448,6 @@ fn within_bounds(p_y: Vec<f64>, z: &DMatrix<f64>, x: &[f64], bounds: &Bounds) ->
 fn convexified(h: DMatrix<f64>) -> DMatrix<f64> {
     let sym = (&h + h.transpose()) * 0.5;
     clip_eigenvalues(sym, |top| (RELATIVE_FLOOR * top).max(ABSOLUTE_FLOOR))
-}
-
-fn random_directions(n: usize, r: usize) -> DMatrix<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(BASIS_SEED);
-    DMatrix::from_fn(n, r, |_, _| rng.random_range(-1.0..1.0))
 }
 
 #[cfg(test)]

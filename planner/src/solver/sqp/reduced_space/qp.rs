@@ -22,13 +22,27 @@ pub(super) enum RowKind {
     Upper(usize),
     /// x_j + d_j ≥ lo_j: a_k = Z_j.
     Lower(usize),
+    /// One side of the e-th dropped equality row i: sign · (g_i + J_i d) ≥ 0, a_k = sign ·
+    /// (J_i Z). The pair holds g_i + J_i d = 0, elastic where p_z = 0 violates a side (which is
+    /// the rule, since p_y does not see the row).
+    Equality(usize, f64),
 }
+
+/// A dropped row whose part in the null space, ‖J_i Z‖ / ‖J_i‖, exceeds this is independent of
+/// the carried rows again (it was dropped at most at the loosest of
+/// [`DEPENDENCE_TOLERANCES`], ten times less): the basis is chosen anew.
+///
+/// [`DEPENDENCE_TOLERANCES`]: crate::solver::dependent_rows::DEPENDENCE_TOLERANCES
+const REJOIN_DISTANCE: f64 = 1e-3;
 
 /// The reduced QP's rows and data, before screening.
 pub(super) struct ReducedQp<'a> {
     z: &'a DMatrix<f64>,
-    /// J_I Z (n_I × r).
+    /// J_I Z (n_I × r), then the dropped equality rows' J_D Z.
     pub(super) jz: DMatrix<f64>,
+    /// The dropped equality rows (J_E rows), and their lengths ‖J_i‖.
+    dropped: Vec<usize>,
+    dropped_norms: Vec<f64>,
     rows: Vec<(RowKind, f64)>,
     /// B's symmetric part, and its upper triangle as triplets (the same in every screening round).
     hessian: DMatrix<f64>,
@@ -69,23 +83,41 @@ impl<'a> ReducedQp<'a> {
         hessian: &DMatrix<f64>,
         bounds: &Bounds,
         elastic: f64,
+        dropped: &[usize],
     ) -> Self {
         let (n, ne, ni) = (nlp.n(), nlp.n_eq(), nlp.n_ineq());
         let r = z.ncols();
         let (lo, hi) = bounds;
-        let mut jz = DMatrix::<f64>::zeros(ni, r);
-        let mut jpy = vec![0.0; ni];
+        // Row of jz of each constraint row: inequality k at k, dropped equality e at n_I + e.
+        let mut row_in_jz = vec![None; ne];
+        for (e, &i) in dropped.iter().enumerate() {
+            row_in_jz[i] = Some(ni + e);
+        }
+        let nd = dropped.len();
+        let mut jz = DMatrix::<f64>::zeros(ni + nd, r);
+        let mut jpy = vec![0.0; ni + nd];
+        let mut dropped_norms = vec![0.0; nd];
         for (i, j, v) in p.jac.triplets() {
-            if i >= ne {
+            let row = if i >= ne { Some(i - ne) } else { row_in_jz[i] };
+            if let Some(row) = row {
                 for k in 0..r {
-                    jz[(i - ne, k)] += v * z[(j, k)];
+                    jz[(row, k)] += v * z[(j, k)];
                 }
-                jpy[i - ne] += v * p_y[j];
+                jpy[row] += v * p_y[j];
+                if row >= ni {
+                    dropped_norms[row - ni] += v * v;
+                }
             }
         }
+        dropped_norms.iter_mut().for_each(|v| *v = v.sqrt());
         let mut rows: Vec<(RowKind, f64)> = (0..ni)
             .map(|k| (RowKind::Inequality(k), p.g[ne + k] + jpy[k]))
             .collect();
+        for (e, &i) in dropped.iter().enumerate() {
+            let residual = p.g[i] + jpy[ni + e];
+            rows.push((RowKind::Equality(e, 1.0), residual));
+            rows.push((RowKind::Equality(e, -1.0), -residual));
+        }
         for j in 0..n {
             if hi[j].is_finite() {
                 rows.push((RowKind::Upper(j), hi[j] - x[j] - p_y[j]));
@@ -115,7 +147,17 @@ impl<'a> ReducedQp<'a> {
             gradient: z.tr_mul(&DVector::from_column_slice(&p.grad)),
             elastic,
             ne,
+            dropped: dropped.to_vec(),
+            dropped_norms,
         }
+    }
+
+    /// Whether a dropped equality row has a part in the null space above [`REJOIN_DISTANCE`]
+    /// of its length (Z orthonormal: ‖J_i Z‖ is its distance from the carried rows' span).
+    pub(super) fn dropped_rows_rejoin(&self) -> bool {
+        let ni = self.jz.nrows() - self.dropped.len();
+        (0..self.dropped.len())
+            .any(|e| self.jz.row(ni + e).norm() > REJOIN_DISTANCE * self.dropped_norms[e])
     }
 
     fn coefficients(&self, kind: RowKind) -> DVector<f64> {
@@ -133,6 +175,11 @@ impl<'a> ReducedQp<'a> {
                 to.neg_mut();
             }
             RowKind::Lower(j) => to.tr_copy_from(&self.z.row(j)),
+            RowKind::Equality(e, sign) => {
+                let ni = self.jz.nrows() - self.dropped.len();
+                to.tr_copy_from(&self.jz.row(ni + e));
+                to.scale_mut(sign);
+            }
         }
     }
 
@@ -319,6 +366,19 @@ impl<'a> ReducedQp<'a> {
                 .collect()
         };
         let nv = r + elastic_of.iter().flatten().count();
+        if nv == 0 {
+            // No freedom and every kept row held at p_z = 0 (clarabel cannot take a problem
+            // without variables): the step is p_y alone, at no price.
+            let solution = ReducedSolution {
+                p_z: DVector::zeros(0),
+                status: QpStatus::Solved,
+                multipliers: active.iter().map(|&k| (self.rows[k].0, 0.0)).collect(),
+            };
+            let violated = (0..self.rows.len())
+                .filter(|&k| !kept[k] && self.rows[k].1 < 0.0)
+                .collect();
+            return Some((solution, violated));
+        }
         let (a, b) = self.kept_constraints(&active, &elastic_of, coefficients, trust, nv);
         let row = a.m;
         let (pr, pc, pv) = self.hessian_upper.clone();
@@ -357,8 +417,9 @@ impl<'a> ReducedQp<'a> {
         ))
     }
 
-    /// w_I = −z of the inequality rows (the equality entries are left 0) and the bound
-    /// multipliers z_U − z_L per variable.
+    /// w_I = −z of the inequality rows, w_i = −Σ sign · z of a dropped equality row's two sides
+    /// (the carried equality rows' entries are left 0), and the bound multipliers z_U − z_L per
+    /// variable.
     pub(super) fn multipliers(
         &self,
         solution: &ReducedSolution,
@@ -370,6 +431,7 @@ impl<'a> ReducedQp<'a> {
         for &(kind, z) in &solution.multipliers {
             match kind {
                 RowKind::Inequality(k) => w[self.ne + k] = -z,
+                RowKind::Equality(e, sign) => w[self.dropped[e]] -= sign * z,
                 RowKind::Upper(j) => bound_z[j] += z,
                 RowKind::Lower(j) => bound_z[j] -= z,
             }
@@ -402,6 +464,8 @@ mod tests {
             gradient: DVector::from_column_slice(gradient),
             elastic: rho,
             ne: 0,
+            dropped: Vec::new(),
+            dropped_norms: Vec::new(),
         }
     }
 
