@@ -6,7 +6,7 @@ mod common;
 
 use common::nlp::{assert_derivatives, every_step_computation, pattern_of, values_into};
 use gaitlab_planner::solver::nlp::{HessianBlock, Nlp};
-use gaitlab_planner::solver::sqp::{solve, SqpStatus};
+use gaitlab_planner::solver::sqp::{solve, SqpStatus, StepSpace};
 use nalgebra::DMatrix;
 use std::sync::Arc;
 
@@ -132,6 +132,14 @@ fn dependent_equality_rows_converge_to_the_optimum_of_the_independent_ones() {
                     r.x
                 );
             }
+            // At the optimum the rows are dependent: the reduced step's last basis dropped one.
+            let dropped = usize::from(settings.space == StepSpace::Reduced);
+            assert_eq!(
+                r.dependent_rows.len(),
+                dropped,
+                "{which:?}: {:?}",
+                r.dependent_rows
+            );
             eprintln!("{which:?}: {} iterations", r.log.len());
         }
     }

@@ -19,6 +19,9 @@ pub struct Planned {
     pub worst_rows: Vec<crate::transcription::problem::RowViolation>,
     /// The last iterate's toe strike (`None` where singular or not computed).
     pub toe_strike: Option<crate::transcription::problem::ToeStrike>,
+    /// The equality rows the SQP's last basis found dependent on the others, with |g| at the
+    /// last iterate (docs/decisions/057).
+    pub dependent_rows: Vec<crate::transcription::problem::RowViolation>,
 }
 
 /// One plan of a continuation.
@@ -232,6 +235,7 @@ mod tests {
                 status,
                 seconds: 0.0,
                 worst_rows: Vec::new(),
+                dependent_rows: Vec::new(),
                 toe_strike: None,
             }
         }

@@ -225,6 +225,7 @@ fn plan_gait_from(
         seconds,
         worst_rows: problem.worst_rows(&result.x, 3),
         toe_strike: problem.toe_strike(&result.x),
+        dependent_rows: problem.equality_rows(&result.x, &result.dependent_rows),
     }))
 }
 
@@ -417,6 +418,14 @@ fn print_worst_rows(planned: &Planned, touchdown_speed: f64) {
         "most violated rows (feasibility tolerance {tolerance:.0e}): {}",
         rows.join("; ")
     );
+    if let Some(first) = planned.dependent_rows.first() {
+        println!(
+            "dependent rows: at the last iterate {} equality rows were dependent on the others \
+             and the QP held them as elastic rows (docs/decisions/057-dependent-equality-rows.md), \
+             e.g. {first}",
+            planned.dependent_rows.len()
+        );
+    }
     let Some(strike) = planned.toe_strike else {
         return;
     };

@@ -295,6 +295,7 @@ mod tests {
             seconds: 0.0,
             worst_rows: Vec::new(),
             toe_strike: None,
+            dependent_rows: Vec::new(),
         };
         vec![Stage {
             speed: 0.2,

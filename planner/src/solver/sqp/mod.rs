@@ -254,6 +254,10 @@ pub struct SqpResult {
     pub violation: f64,
     pub optimality: f64,
     pub log: Vec<IterationLog>,
+    /// The equality rows the reduced step's last basis did not carry: within its dependence
+    /// tolerance of the other rows' span, so the QP held them (docs/decisions/057). Empty when
+    /// the rows were independent, and in the full space.
+    pub dependent_rows: Vec<usize>,
 }
 
 struct Point {
@@ -332,6 +336,10 @@ trait StepModel {
         step: &Step,
         alpha: f64,
     );
+    /// The equality rows the model's last step did not treat as independent.
+    fn dependent_rows(&self) -> Vec<usize> {
+        Vec::new()
+    }
 }
 
 fn evaluate(nlp: &dyn Nlp, x: &[f64]) -> Point {
@@ -492,6 +500,7 @@ fn solve_keeping_best(nlp: &dyn Nlp, x0: &[f64], settings: &SqpSettings) -> SqpR
             r = SqpResult {
                 status: r.status,
                 log: r.log,
+                dependent_rows: r.dependent_rows,
                 ..b
             };
         }

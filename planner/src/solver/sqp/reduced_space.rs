@@ -366,6 +366,10 @@ impl StepModel for ReducedSpaceQp {
         let y = z.tr_mul(&DVector::from_vec(dg));
         damped_update(&mut self.hessian, &s, &y);
     }
+
+    fn dependent_rows(&self) -> Vec<usize> {
+        self.dropped.clone()
+    }
 }
 
 /// Sets the carried rows' w_E to the least-squares multipliers of c = ∇f + J_Iᵀw_I + J_Dᵀw_D +

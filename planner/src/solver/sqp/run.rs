@@ -189,6 +189,7 @@ impl<'a> Run<'a> {
                 violation: m.violation,
                 optimality: m.optimality,
                 log: Vec::new(),
+                dependent_rows: Vec::new(),
             });
         }
     }
@@ -291,6 +292,7 @@ impl<'a> Run<'a> {
             objective: self.p.f,
             violation: m.violation,
             optimality: m.optimality,
+            dependent_rows: self.model.dependent_rows(),
             log: self.log,
         }
     }

@@ -198,18 +198,32 @@ impl GaitProblem {
         violated.truncate(k);
         violated
             .into_iter()
-            .map(|(row, amount)| {
-                let (block, index) = self.row_label(row);
-                let place = self.row_place(row);
-                RowViolation {
-                    block,
-                    index,
-                    place: place.map(|(p, _, _)| p),
-                    offset: place.map_or(index, |(_, o, _)| o),
-                    rows_there: place.map_or(0, |(_, _, n)| n),
-                    amount,
-                }
-            })
+            .map(|(row, amount)| self.row_violation(row, amount))
             .collect()
+    }
+
+    /// The equality rows `rows` with their place and |g_E| at `x`, in that order: the rows the
+    /// SQP found dependent ([`crate::solver::sqp::SqpResult::dependent_rows`]).
+    pub fn equality_rows(&self, x: &[f64], rows: &[usize]) -> Vec<RowViolation> {
+        let mut g = vec![0.0; self.n_eq + self.n_ineq];
+        self.constraints(x, &mut g);
+        rows.iter()
+            .filter(|&&row| row < self.n_eq)
+            .map(|&row| self.row_violation(row, g[row].abs()))
+            .collect()
+    }
+
+    /// Row `row` labelled, violated by `amount`.
+    fn row_violation(&self, row: usize, amount: f64) -> RowViolation {
+        let (block, index) = self.row_label(row);
+        let place = self.row_place(row);
+        RowViolation {
+            block,
+            index,
+            place: place.map(|(p, _, _)| p),
+            offset: place.map_or(index, |(_, o, _)| o),
+            rows_there: place.map_or(0, |(_, _, n)| n),
+            amount,
+        }
     }
 }
