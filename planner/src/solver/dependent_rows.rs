@@ -23,15 +23,13 @@
 //! J_E at 10 intervals: 0.2–0.3 s, at 20: 1.1 s). It runs only when no split of every row
 //! factors well.
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering,
-};
+use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
 use faer::sparse::linalg::matmul::sparse_sparse_matmul;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Par, Side};
+use faer::Par;
+
+use crate::solver::ldlt::{regularized_ldlt, Regularization};
 
 /// The tolerances a row's distance from the span of the rows kept before it, relative to its
 /// length, is tested against, tightest first ([`crate::solver::coordinate_basis`] takes the
@@ -66,13 +64,18 @@ pub fn independent_rows(
         return Ok(Vec::new());
     }
     let gram = scaled_gram(n, m, triplets)?;
-    let params = CholeskySymbolicParams {
-        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
-        ..Default::default()
+    let signs = vec![1i8; m];
+    let regularization = Regularization {
+        signs: &signs,
+        delta: DROPPED_PIVOT,
+        epsilon: tolerance * tolerance,
     };
-    let symbolic =
-        factorize_symbolic_cholesky(gram.symbolic(), Side::Upper, SymmetricOrdering::Amd, params)
-            .map_err(|e| DependentRowsError::Factorization(format!("{e:?}")))?;
+    let (symbolic, values) = regularized_ldlt(
+        gram.as_ref(),
+        SupernodalThreshold::FORCE_SUPERNODAL,
+        regularization,
+    )
+    .map_err(|e| DependentRowsError::Factorization(e.to_string()))?;
     let SymbolicCholeskyRaw::Supernodal(supernodal) = symbolic.raw() else {
         return Err(DependentRowsError::Factorization(
             "faer chose a simplicial factor".into(),
@@ -92,27 +95,6 @@ pub fn independent_rows(
         let start = supernodal.col_ptr_for_val()[s];
         pivot_at.extend((0..end - begin).map(|c| start + c * rows + c));
     }
-    let mut values = vec![0.0; symbolic.len_val()];
-    let mut mem = MemBuffer::new(
-        symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
-    );
-    let signs = vec![1i8; m];
-    let regularization = LdltRegularization {
-        dynamic_regularization_signs: Some(&signs),
-        dynamic_regularization_delta: DROPPED_PIVOT,
-        dynamic_regularization_epsilon: tolerance * tolerance,
-    };
-    symbolic
-        .factorize_numeric_ldlt(
-            &mut values,
-            gram.as_ref(),
-            Side::Upper,
-            regularization,
-            Par::Seq,
-            MemStack::new(&mut mem),
-            Default::default(),
-        )
-        .map_err(|e| DependentRowsError::Factorization(format!("{e:?}")))?;
     // Pivot k of the factor is row order[k] of G.
     let order: Vec<usize> = match symbolic.perm() {
         Some(perm) => perm.arrays().0.to_vec(),

@@ -15,16 +15,13 @@
 //! exact solve leaves it. The solves are our own, on many right-hand sides at once, row by row
 //! (`Rows`).
 
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering,
-};
+use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
-use faer::{Par, Side};
 use multiversion::multiversion;
 use nalgebra::DMatrix;
+
+use crate::solver::ldlt::{regularized_ldlt, Regularization};
 
 /// Shift of the (2,2) block that makes K quasi-definite, and the dynamic regularization of
 /// pivots that come out smaller than `PIVOT_EPSILON` with the wrong sign.
@@ -169,13 +166,18 @@ impl NullSpace {
             triplets.iter().copied().filter(|t| t.0 < m).collect();
         let k = augmented_matrix(n, m, &jacobian)?;
         // Simplicial: the row-major solves below read its pattern directly.
-        let params = CholeskySymbolicParams {
-            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
-            ..Default::default()
+        let signs: Vec<i8> = (0..n + m).map(|i| if i < n { 1 } else { -1 }).collect();
+        let regularization = Regularization {
+            signs: &signs,
+            delta: PIVOT_DELTA,
+            epsilon: PIVOT_EPSILON,
         };
-        let symbolic =
-            factorize_symbolic_cholesky(k.symbolic(), Side::Upper, SymmetricOrdering::Amd, params)
-                .map_err(|e| NullSpaceError::Pattern(format!("{e:?}")))?;
+        let (symbolic, values) = regularized_ldlt(
+            k.as_ref(),
+            SupernodalThreshold::FORCE_SIMPLICIAL,
+            regularization,
+        )
+        .map_err(|e| NullSpaceError::Factorization(e.to_string()))?;
         let SymbolicCholeskyRaw::Simplicial(simplicial) = symbolic.raw() else {
             return Err(NullSpaceError::Pattern(
                 "faer chose a supernodal factor".into(),
@@ -191,27 +193,6 @@ impl NullSpace {
         for (i, &o) in order.iter().enumerate() {
             position[o] = i;
         }
-        let signs: Vec<i8> = (0..n + m).map(|i| if i < n { 1 } else { -1 }).collect();
-        let mut values = vec![0.0; symbolic.len_val()];
-        let mut mem = MemBuffer::new(
-            symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
-        );
-        let regularization = LdltRegularization {
-            dynamic_regularization_signs: Some(&signs),
-            dynamic_regularization_delta: PIVOT_DELTA,
-            dynamic_regularization_epsilon: PIVOT_EPSILON,
-        };
-        symbolic
-            .factorize_numeric_ldlt(
-                &mut values,
-                k.as_ref(),
-                Side::Upper,
-                regularization,
-                Par::Seq,
-                MemStack::new(&mut mem),
-                Default::default(),
-            )
-            .map_err(|e| NullSpaceError::Factorization(format!("{e:?}")))?;
         Ok(NullSpace {
             n,
             m,
