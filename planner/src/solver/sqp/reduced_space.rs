@@ -156,7 +156,8 @@ impl ReducedSpaceQp {
                  nearly rank-deficient); the QP holds them as elastic rows",
                 self.dropped.len()
             );
-            tracing::debug!(target: "gaitlab::sqp", "dropped equality rows: {:?}", self.dropped);
+            let rows: Vec<String> = self.dropped.iter().map(|i| i.to_string()).collect();
+            tracing::debug!(target: "gaitlab::sqp", "dropped equality rows: {}", rows.join(", "));
         }
         let minus_g: Vec<f64> = cb.carried_rows().iter().map(|&i| -p.g[i]).collect();
         Ok((cb.minimum_norm(&minus_g), fresh))
