@@ -56,8 +56,8 @@ pub use choice::{choose_nonbasic, random_directions};
 pub const GROWTH_LIMIT: f64 = 1e3;
 /// The largest estimate of κ∞(B) of a well-conditioned B
 /// ([`CoordinateBasis::condition_estimate`]): 1/ε, beyond which B is singular to working
-/// precision (LAPACK's test on its reciprocal condition estimate). Measured along P1's solve: at most 3.5e11 (the variables' units make
-/// B's entries span many decades).
+/// precision (LAPACK's test on its reciprocal condition estimate). Measured along P1's solve:
+/// at most 3.5e11 (the variables' units make B's entries span many decades).
 const CONDITION_LIMIT: f64 = 1.0 / f64::EPSILON;
 /// `row_of`'s mark of a J_E row the basis does not carry.
 const DROPPED: usize = usize::MAX;
@@ -290,7 +290,7 @@ impl CoordinateBasis {
             );
         }
         self.set_x(x)?;
-        self.condition = self.condition_estimate(jacobian);
+        self.condition = self.condition_estimate();
         Ok(current_basic)
     }
 
@@ -323,18 +323,13 @@ impl CoordinateBasis {
     /// range, as it does when J_E itself is rank-deficient (a 23 × 23 B of rank 20 gave
     /// |X| = 10 and |y| = 2e16 in `tests/coordinate_basis.rs`); a right-hand side outside that
     /// range shows it.
-    fn condition_estimate(&self, jacobian: &Jacobian) -> f64 {
+    fn condition_estimate(&self) -> f64 {
         let b: Vec<f64> = (0..self.m).map(|i| ((i + 1) as f64).sin()).collect();
         let mut y = b.clone();
         self.solve_basic(&mut y, false);
-        let mut is_basic = vec![false; self.n];
-        self.basic.iter().for_each(|&j| is_basic[j] = true);
         let mut row_sums = vec![0.0; self.m];
-        let rows = self.row_of.len();
-        for (i, j, value) in jacobian.triplets().filter(|t| t.0 < rows) {
-            if self.row_of[i] != DROPPED && is_basic[j] {
-                row_sums[self.row_of[i]] += value.abs();
-            }
+        for (&i, value) in self.b_symbolic.row_idx().iter().zip(&self.b_values) {
+            row_sums[i] += value.abs();
         }
         let norm = |v: &[f64]| v.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         let estimate = norm(&row_sums) * norm(&y) / norm(&b).max(f64::MIN_POSITIVE);

@@ -19,9 +19,9 @@
 //! row-scaled J_E is 5e-8, and no row is dropped at 1e-6). Looser tolerances then drop the rows
 //! that make it so.
 //!
-//! Cost: the supernodal factor of G, whose fill the domain durations' dense columns set (P1's
-//! J_E at 10 intervals: 0.2–0.3 s, at 20: 1.1 s). It runs only when no split of every row
-//! factors well.
+//! Cost: the supernodal factor of G, whose fill the domain durations' dense columns set
+//! (planar7's transcription at 10 intervals per domain: 0.2–0.3 s, at 20: 1.1 s). It runs only
+//! when no split of every row factors well.
 
 use faer::sparse::linalg::cholesky::SymbolicCholeskyRaw;
 use faer::sparse::linalg::matmul::sparse_sparse_matmul;

@@ -99,36 +99,47 @@ impl CoordinateBasis {
             Self::on_rows(n, m, jacobian, &equalities, carried, directions)
                 .map(|cb| cb.dropped_at(tolerance))
         };
-        let mut fallback: Option<Result<Self, BasisError>> = None;
-        let mut candidates: Vec<(Vec<usize>, Option<f64>)> =
-            previous.into_iter().map(|rows| (rows, None)).collect();
-        candidates.push(((0..m).collect(), None));
-        let mut ladder = DEPENDENCE_TOLERANCES.iter();
-        loop {
-            for (carried, tolerance) in candidates.drain(..) {
-                let basis = attempt(&carried, tolerance);
-                if matches!(&basis, Ok(cb) if cb.well_conditioned()) {
-                    return basis;
-                }
-                if fallback.as_ref().is_none_or(|f| f.is_err()) {
-                    fallback = Some(basis);
-                }
+        let mut fallback = None;
+        for carried in previous.into_iter().chain([(0..m).collect()]) {
+            if let Some(basis) = Self::conditioned(attempt(&carried, None), &mut fallback) {
+                return Ok(basis);
             }
-            let factored = matches!(fallback, Some(Ok(_)));
-            let Some(&tolerance) = ladder.next() else {
-                break;
-            };
-            if factored && tolerance != DEPENDENCE_TOLERANCES[0] {
+        }
+        for (k, &tolerance) in DEPENDENCE_TOLERANCES.iter().enumerate() {
+            if k > 0 && matches!(fallback, Some(Ok(_))) {
                 break;
             }
             let Ok(kept) = independent_rows(n, m, &equalities, tolerance) else {
                 break;
             };
-            if kept.iter().any(|&k| !k) {
-                candidates.push(((0..m).filter(|&i| kept[i]).collect(), Some(tolerance)));
+            if kept.iter().all(|&k| k) {
+                continue;
+            }
+            let carried: Vec<usize> = (0..m).filter(|&i| kept[i]).collect();
+            if let Some(basis) =
+                Self::conditioned(attempt(&carried, Some(tolerance)), &mut fallback)
+            {
+                return Ok(basis);
             }
         }
         fallback.expect("every row was tried")
+    }
+
+    /// `basis` when it is well conditioned; otherwise it becomes `fallback` unless an earlier
+    /// basis that factored already is.
+    fn conditioned(
+        basis: Result<Self, BasisError>,
+        fallback: &mut Option<Result<Self, BasisError>>,
+    ) -> Option<Self> {
+        match basis {
+            Ok(cb) if cb.well_conditioned() => Some(cb),
+            basis => {
+                if fallback.as_ref().is_none_or(|f| f.is_err()) {
+                    *fallback = Some(basis);
+                }
+                None
+            }
+        }
     }
 
     /// The basis of the J_E rows `carried` (of `equalities`, J_E's m rows).

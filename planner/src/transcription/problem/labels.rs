@@ -205,6 +205,9 @@ impl GaitProblem {
     /// The equality rows `rows` with their place and |g_E| at `x`, in that order: the rows the
     /// SQP found dependent ([`crate::solver::sqp::SqpResult::dependent_rows`]).
     pub fn equality_rows(&self, x: &[f64], rows: &[usize]) -> Vec<RowViolation> {
+        if rows.is_empty() {
+            return Vec::new();
+        }
         let mut g = vec![0.0; self.n_eq + self.n_ineq];
         self.constraints(x, &mut g);
         rows.iter()

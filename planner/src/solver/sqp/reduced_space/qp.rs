@@ -155,9 +155,14 @@ impl<'a> ReducedQp<'a> {
     /// Whether a dropped equality row has a part in the null space above [`REJOIN_DISTANCE`]
     /// of its length (Z orthonormal: ‖J_i Z‖ is its distance from the carried rows' span).
     pub(super) fn dropped_rows_rejoin(&self) -> bool {
-        let ni = self.jz.nrows() - self.dropped.len();
         (0..self.dropped.len())
-            .any(|e| self.jz.row(ni + e).norm() > REJOIN_DISTANCE * self.dropped_norms[e])
+            .any(|e| self.dropped_jz(e).norm() > REJOIN_DISTANCE * self.dropped_norms[e])
+    }
+
+    /// J_i Z of the e-th dropped equality row (jz's rows after the inequalities').
+    fn dropped_jz(&self, e: usize) -> nalgebra::DMatrixView<'_, f64> {
+        let ni = self.jz.nrows() - self.dropped.len();
+        self.jz.rows(ni + e, 1)
     }
 
     fn coefficients(&self, kind: RowKind) -> DVector<f64> {
@@ -176,8 +181,7 @@ impl<'a> ReducedQp<'a> {
             }
             RowKind::Lower(j) => to.tr_copy_from(&self.z.row(j)),
             RowKind::Equality(e, sign) => {
-                let ni = self.jz.nrows() - self.dropped.len();
-                to.tr_copy_from(&self.jz.row(ni + e));
+                to.tr_copy_from(&self.dropped_jz(e));
                 to.scale_mut(sign);
             }
         }
